@@ -1,0 +1,141 @@
+"""Test functions, location of special points, and branch switching.
+
+* Fold (LP): the continuation parameter's component of the tangent changes sign.
+* Branch point (BP): the sign of det [F_u; t^T] changes (from the LU factors, never the raw
+  product). The bordered determinant does not change sign at folds, so folds and BPs are told
+  apart.
+* Events (UZ) and bounds (EP): a monitor or parameter minus a value changes sign.
+
+All are located by the Illinois variant of regula falsi in the arclength ``s`` from the last
+point before the crossing, each trial point computed by the corrector on the hyperplane
+``<u − u_A, t_A>_W = s``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .results import Point
+
+if TYPE_CHECKING:
+    from .continuation import Continuer
+
+log = logging.getLogger(__name__)
+
+TestFn = Callable[[Point], float]
+
+
+def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
+                   ) -> list[tuple[str, TestFn, bool]]:
+    """The test functions that change sign between A and B, as (kind, fn, stop)."""
+    st = cont.set
+    cands: list[tuple[str, TestFn, bool]] = []
+    if st.detect_folds and A.tangent[cont.ipar] != 0:
+        cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), False))
+    if st.detect_branch_points and not skip_bp:
+        ref = A.logdet
+        cands.append(("BP", lambda p: p.bp_sign * float(np.exp(p.logdet - ref)), False))
+    for ev in st.events:
+        cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), ev.stop))
+    for name, (lo, hi) in st.bounds.items():
+        cands.append(("EP", _minus(cont, name, lo), True))
+        cands.append(("EP", _minus(cont, name, hi), True))
+    out = []
+    for kind, fn, stop in cands:
+        fa, fb = fn(A), fn(B)
+        if np.isfinite(fa) and np.isfinite(fb) and fa != 0 and fa * fb <= 0:
+            out.append((kind, fn, stop))
+    return out
+
+
+def _minus(cont: Continuer, name: str, value: float) -> TestFn:
+    return lambda p: cont._value(p, name) - value
+
+
+def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
+           max_iterations: int = 60) -> tuple[float, Point | None]:
+    """Zero of ``fn`` between A (s = 0) and B (s = ds) by the Illinois method."""
+    lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
+    best, side = B, 0
+    if fhi == 0:
+        return hi, B
+    scale = max(abs(flo), abs(fhi))
+    s = hi
+    for _ in range(max_iterations):
+        s = (lo * fhi - hi * flo) / (fhi - flo)
+        if not lo < s < hi:
+            s = 0.5 * (lo + hi)
+        _, P = cont._correct_from(A, s)
+        if P is None:  # corrector failed at the secant point: bisect instead
+            s = 0.5 * (lo + hi)
+            _, P = cont._correct_from(A, s)
+            if P is None:
+                log.warning("location failed: corrector does not converge near s=%.3g "
+                            "(between steps %d and %d)", s, A.step, B.step)
+                return s, None
+        fs = fn(P)
+        best = P
+        if fs * fhi > 0:
+            hi, fhi = s, fs
+            if side == -1:
+                flo *= 0.5
+            side = -1
+        elif fs * flo > 0:
+            lo, flo = s, fs
+            if side == 1:
+                fhi *= 0.5
+            side = 1
+        else:
+            break
+        if hi - lo <= cont.set.locate_tolerance or abs(fs) <= 1e-15 * scale:
+            break
+    return s, best
+
+
+def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list[np.ndarray]:
+    """Tangent(s) of the branch crossing the arriving one at a located simple branch point.
+
+    The kernel of F_u at the BP is spanned by the arriving tangent t and a second vector φ;
+    the algebraic branching equation ψ·F''[αt + βφ]² = 0 (ψ the left kernel vector) gives the
+    crossing branch's direction αt + βφ (β = 1, α the root other than the arriving branch;
+    α = 0 at a symmetry-breaking pitchfork). Returns the direction(s) normalised in the
+    continuation norm.
+    """
+    coll, W = cont.coll, cont.W
+    t = bp.tangent
+    _, Jnz = cont.ev(bp.u)
+    fac = cont.bm.factor(Jnz, W * t)
+    rng = np.random.default_rng(12345)
+    phi = rng.standard_normal(coll.size)
+    psi = rng.standard_normal(coll.size)
+    for _ in range(3):  # inverse iteration: the bordered matrix is nearly singular here
+        phi = fac.solve(phi)
+        phi /= np.linalg.norm(phi)
+        psi = fac.solve(psi, transpose=True)
+        psi /= np.linalg.norm(psi)
+    phi -= (phi @ (W * t)) * t
+    phi /= cont.wnorm(phi)
+    psi = psi[:-1]
+    d2 = coll.second_derivative()
+    args = (bp.u, cont.p_fixed, cont.mesh)
+
+    def q(v, w):
+        return float(psi @ np.array(d2(*args, v, w)).ravel())
+
+    a, b, c = q(t, t), q(t, phi), q(phi, phi)
+    disc = b * b - a * c
+    if disc < 0 or abs(b) < 1e-12 * max(abs(a), abs(c), 1e-300):
+        log.warning("branching equation degenerate at %s (a=%.3g b=%.3g c=%.3g): "
+                    "using the kernel direction transverse to the branch", bp.label, a, b, c)
+        alpha = 0.0
+    else:
+        alpha = c / (-b - np.copysign(np.sqrt(disc), b))  # the root away from the old branch
+    d = alpha * t + phi
+    d /= cont.wnorm(d)
+    log.info("%s: branching equation a=%.3g b=%.3g c=%.3g -> alpha=%.3g", bp.label, a, b, c,
+             alpha)
+    return [d, -d] if both else [d]

@@ -1,0 +1,205 @@
+"""What a boundary-value problem is: segments, parameters, conditions, integrals, monitors.
+
+A problem is *grown* (as in COCO's construction paradigm) by adding pieces to a :class:`BVP`:
+
+* segments: states ``x(σ)``, ``σ ∈ [0, 1]``, with ``dx/ds = f(s, x, p)`` in the segment's own
+  arc length ``s = ℓ σ``; the length scale ``ℓ`` is a number or an expression of the parameters
+  (an unknown segment length for contact problems);
+* conditions: any number of zero functions ``g(a, b, p) = 0`` of the segment end values
+  (boundary conditions, interface conditions gluing segments, non-separated conditions);
+* integral constraints ``Σ_seg ∫ h(s, x, p) ds = 0``;
+* monitors: named scalar functions of a computed solution (numeric, evaluated at every point).
+
+Everything symbolic is CasADi ``SX``; the callables receive dictionaries of symbols keyed by
+name, so that a user's boundary condition is a one-line library call::
+
+    prob.add_conditions("clamp", lambda a, b, p: [a["theta"], b["theta"]])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+Expr = Any  # a CasADi SX expression or a float
+RhsFn = Callable[[Expr, Mapping[str, Expr], Mapping[str, Expr]], Sequence[Expr]]
+ConditionFn = Callable[["EndValues", "EndValues", Mapping[str, Expr]], Sequence[Expr]]
+IntegrandFn = Callable[[Expr, Mapping[str, Expr], Mapping[str, Expr]], Expr]
+MonitorFn = Callable[[Any], float]
+GuessFn = Callable[[np.ndarray, Mapping[str, float]], np.ndarray]
+
+
+class ProblemError(ValueError):
+    """A problem definition that cannot be discretised (bad names, wrong counts...)."""
+
+
+@dataclass
+class Segment:
+    """One piece of the domain, ``σ ∈ [0, 1]``, with its own states and length scale."""
+
+    name: str
+    states: list[str]
+    rhs: RhsFn
+    length: float | Callable[[Mapping[str, Expr]], Expr] = 1.0
+    guess: GuessFn | None = None
+
+    @property
+    def n(self) -> int:
+        return len(self.states)
+
+
+@dataclass
+class Condition:
+    name: str
+    fn: ConditionFn
+
+
+@dataclass
+class Integral:
+    name: str
+    fn: IntegrandFn
+    segments: list[str] | None = None
+
+
+@dataclass
+class Monitor:
+    name: str
+    fn: MonitorFn
+    at_labels_only: bool = False
+
+
+class EndValues(Mapping):
+    """Symbols of the states at one end (σ = 0 or σ = 1) of every segment.
+
+    ``v["theta"]`` works when the state name is unique across segments; ``v["seg", "theta"]``
+    always works.
+    """
+
+    def __init__(self, per_segment: dict[str, dict[str, Expr]]):
+        self._seg = per_segment
+        self._flat: dict[str, Expr] = {}
+        counts: dict[str, int] = {}
+        for vals in per_segment.values():
+            for k, v in vals.items():
+                counts[k] = counts.get(k, 0) + 1
+                self._flat[k] = v
+        self._ambiguous = {k for k, c in counts.items() if c > 1}
+
+    def __getitem__(self, key):
+        if isinstance(key, tuple):
+            seg, state = key
+            return self._seg[seg][state]
+        if key in self._ambiguous:
+            raise ProblemError(
+                f"state {key!r} exists in several segments; write v[segment, {key!r}]"
+            )
+        if key not in self._flat:
+            raise ProblemError(f"unknown state {key!r}; known: {sorted(self._flat)}")
+        return self._flat[key]
+
+    def __iter__(self):
+        return iter(self._flat)
+
+    def __len__(self) -> int:
+        return len(self._flat)
+
+    def segment(self, name: str) -> dict[str, Expr]:
+        return self._seg[name]
+
+
+@dataclass
+class BVP:
+    """A boundary-value problem built from segments, conditions, integrals and monitors.
+
+    Parameters
+    ----------
+    name
+        Problem name (used in output metadata).
+    parameters
+        Names and initial values of all parameters.
+    free
+        Parameters that are unknowns besides the continuation parameter (e.g. a reaction force).
+    """
+
+    name: str
+    parameters: dict[str, float] = field(default_factory=dict)
+    free: list[str] = field(default_factory=list)
+    segments: list[Segment] = field(default_factory=list)
+    conditions: list[Condition] = field(default_factory=list)
+    integrals: list[Integral] = field(default_factory=list)
+    monitors: list[Monitor] = field(default_factory=list)
+
+    # -- growing the problem -------------------------------------------------------------
+    def add_parameter(self, name: str, value: float = 0.0, free: bool = False) -> BVP:
+        if name in self.parameters:
+            raise ProblemError(f"parameter {name!r} defined twice")
+        self.parameters[name] = float(value)
+        if free:
+            self.free.append(name)
+        return self
+
+    def add_segment(
+        self,
+        name: str,
+        states: Sequence[str],
+        rhs: RhsFn,
+        length: float | Callable[[Mapping[str, Expr]], Expr] = 1.0,
+        guess: GuessFn | None = None,
+    ) -> Segment:
+        """Add a segment; ``rhs(s, x, p)`` returns ``dx/ds`` in the order of ``states``.
+
+        ``guess(sigma, p)`` returns an array ``(len(sigma), n)`` of starting values.
+        """
+        if any(s.name == name for s in self.segments):
+            raise ProblemError(f"segment {name!r} defined twice")
+        if len(set(states)) != len(states):
+            raise ProblemError(f"segment {name!r}: repeated state names {list(states)}")
+        seg = Segment(name, list(states), rhs, length, guess)
+        self.segments.append(seg)
+        return seg
+
+    def add_conditions(self, name: str, fn: ConditionFn) -> BVP:
+        """Add zero functions ``fn(a, b, p) -> [g1, g2, ...]`` of the segment end values."""
+        self.conditions.append(Condition(name, fn))
+        return self
+
+    def add_integral(
+        self, name: str, fn: IntegrandFn, segments: Sequence[str] | None = None
+    ) -> BVP:
+        """Add the constraint ``Σ_seg ∫ fn(s, x, p) ds = 0`` (physical arc length)."""
+        self.integrals.append(Integral(name, fn, None if segments is None else list(segments)))
+        return self
+
+    def add_monitor(self, name: str, fn: MonitorFn, at_labels_only: bool = False) -> BVP:
+        """Add a named scalar ``fn(solution) -> float`` recorded at every point.
+
+        ``at_labels_only`` monitors (expensive diagnostics) are evaluated at labelled points only.
+        """
+        if any(m.name == name for m in self.monitors) or name in self.parameters:
+            raise ProblemError(f"monitor name {name!r} already used")
+        self.monitors.append(Monitor(name, fn, at_labels_only))
+        return self
+
+    # -- queries -------------------------------------------------------------------------
+    def segment(self, name: str) -> Segment:
+        for s in self.segments:
+            if s.name == name:
+                return s
+        raise ProblemError(f"unknown segment {name!r}")
+
+    def check(self) -> None:
+        if not self.segments:
+            raise ProblemError(f"problem {self.name!r} has no segment")
+        for p in self.free:
+            if p not in self.parameters:
+                raise ProblemError(f"free parameter {p!r} is not a parameter")
+
+    def symbols(self) -> tuple[dict[str, ca.SX], ca.SX]:
+        """Parameter symbols by name and stacked in definition order."""
+        names = list(self.parameters)
+        vec = ca.SX.sym("p", len(names))
+        return {n: vec[i] for i, n in enumerate(names)}, vec

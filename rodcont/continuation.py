@@ -1,0 +1,353 @@
+"""The pseudo-arclength loop: tangent predictor, corrector, step control, detection, events.
+
+One :class:`Continuer` serves one discretisation (problem × mesh size × free parameters); it can
+follow any number of branches (the first one and those switched onto at branch points).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import bifurcation
+from .collocation import Collocation, Evaluator
+from .correctors import CorrectorResult
+from .linalg import BorderedMatrix, SingularMatrix
+from .results import Branch, Point, ResultWriter
+from .solution import Solution
+
+log = logging.getLogger(__name__)
+
+
+class ContinuationError(RuntimeError):
+    """A run that cannot start (e.g. the starting point does not converge)."""
+
+
+@dataclass
+class Event:
+    """A located point where ``monitor − value`` changes sign (AUTO's UZR).
+
+    ``monitor`` may also name a parameter. ``stop`` ends the branch there.
+    """
+
+    monitor: str
+    value: float
+    stop: bool = False
+    kind: str = "UZ"
+
+
+@dataclass
+class Settings:
+    """Continuation settings (AUTO names in brackets).
+
+    Attributes
+    ----------
+    parameter
+        Continuation parameter [ICP(1)].
+    ds, ds_min, ds_max
+        Initial, smallest and largest arclength step [DS, DSMIN, DSMAX]; the sign of ``ds``
+        gives the direction of the parameter at the start.
+    max_steps
+        Steps per branch [NMX].
+    bounds
+        ``{name: (lo, hi)}`` for parameters or monitors; leaving them ends the branch at a
+        located end point [RL0, RL1, UZSTOP].
+    events
+        Located user points [UZR].
+    theta
+        Weight of the free parameters in the arclength norm [THL].
+    adapt_every
+        Mesh redistribution every k steps, 0 = fixed mesh [IAD].
+    error_tolerance
+        Warn when the collocation error estimate exceeds it.
+    locate_tolerance
+        Arclength tolerance for locating special points [EPSS].
+    """
+
+    parameter: str
+    ds: float = 0.01
+    ds_min: float = 1e-7
+    ds_max: float = 0.5
+    max_steps: int = 100
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+    detect_folds: bool = True
+    detect_branch_points: bool = True
+    theta: float = 1.0
+    adapt_every: int = 3
+    error_tolerance: float = 1e-6
+    locate_tolerance: float = 1e-10
+    step_growth: float = 1.5
+
+
+@dataclass
+class Stats:
+    steps: int = 0
+    newton_iterations: int = 0
+    failed_steps: int = 0
+    continuation_s: float = 0.0
+
+
+class Continuer:
+    """Follows branches of one discretised problem.
+
+    Parameters
+    ----------
+    coll
+        The discretisation (its first free parameter is the continuation parameter).
+    corrector
+        A :class:`~rodcont.correctors.NewtonCorrector` or ``IpoptCorrector``.
+    settings
+        Step control, bounds, events.
+    params
+        Values of all parameters (free ones are starting values).
+    writer
+        Where results go as they are computed.
+    mesh
+        Starting mesh (uniform if omitted).
+    """
+
+    def __init__(self, coll: Collocation, corrector, settings: Settings,
+                 params: dict[str, float], writer: ResultWriter | None = None,
+                 mesh: np.ndarray | None = None):
+        self.coll, self.corr, self.set = coll, corrector, settings
+        self.writer = writer or ResultWriter(None, {})
+        self.p_fixed = coll.param_vector(params)
+        self.mesh = coll.uniform_mesh() if mesh is None else np.array(mesh, float)
+        self.ev = Evaluator(coll, self.p_fixed, self.mesh)
+        self.bm = BorderedMatrix(coll.jac_sparsity)
+        self.corr.setup(coll, self.ev, self.bm)
+        self.stats = Stats()
+        self.ipar = coll.n_states_total  # index of the continuation parameter in u
+        self._branch_count = 0
+        self._warned_error = False
+        self._set_weights()
+        self.monitor_names = [m.name for m in coll.bvp.monitors if not m.at_labels_only]
+        for name in list(settings.bounds) + [e.monitor for e in settings.events]:
+            if name not in coll.param_names and name not in [m.name for m in coll.bvp.monitors]:
+                raise ValueError(f"unknown parameter or monitor {name!r} in bounds/events; "
+                                 f"known: {coll.param_names + self.monitor_names}")
+
+    # ------------------------------------------------------------------------------------
+    def _set_weights(self) -> None:
+        self.W = self.coll.norm_weights(self.mesh, self.set.theta)
+
+    def wnorm(self, v: np.ndarray) -> float:
+        return float(np.sqrt(v @ (self.W * v)))
+
+    def solution(self, pt: Point) -> Solution:
+        return Solution(self.coll, pt.u, self.p_fixed, pt.mesh)
+
+    def _monitors(self, u: np.ndarray, labelled: bool = False) -> dict[str, float]:
+        sol = Solution(self.coll, u, self.p_fixed, self.mesh)
+        out = {}
+        for m in self.coll.bvp.monitors:
+            if m.at_labels_only and not labelled:
+                continue
+            try:
+                out[m.name] = float(m.fn(sol))
+            except Exception as e:  # a broken monitor must not kill the run
+                log.warning("monitor %r failed: %s", m.name, e)
+                out[m.name] = float("nan")
+        return out
+
+    def _value(self, pt: Point, name: str) -> float:
+        return pt.params[name] if name in pt.params else pt.monitors[name]
+
+    # ------------------------------------------------------------------------------------
+    def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
+                step: int) -> Point:
+        """Tangent, test functions, monitors of a converged point."""
+        wt = self.W * t_border
+        if fac is None:
+            _, Jnz = self.ev(u)
+            fac = self.bm.factor(Jnz, wt)
+        rhs = np.zeros(self.coll.size)
+        rhs[-1] = 1.0
+        t = fac.solve(rhs)
+        t /= self.wnorm(t)
+        sign, logdet = fac.slogdet()
+        params = self.coll.all_params(u, self.p_fixed)
+        err = self.coll.error_estimate(u, self.mesh)
+        pt = Point(step=step, u=u.copy(), tangent=t, mesh=self.mesh.copy(), params=params,
+                   monitors=self._monitors(u), ds=ds, iterations=iterations, error=err,
+                   tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
+                   bp_sign=sign, logdet=logdet)
+        return pt
+
+    def _correct_from(self, A: Point, s: float) -> tuple[CorrectorResult, Point | None]:
+        """Predictor A + s t_A, corrector on the hyperplane <u − u_A, t_A>_W = s."""
+        wt = self.W * A.tangent
+        res = self.corr.correct(A.u + s * A.tangent, A.u, wt, s)
+        self.stats.newton_iterations += res.iterations
+        if not res.converged:
+            return res, None
+        try:
+            pt = self._finish(res.u, A.tangent, res.factor, res.iterations, s, A.step + 1)
+        except SingularMatrix as e:
+            res.converged, res.message = False, f"singular at converged point ({e})"
+            return res, None
+        pt.s = A.s + s
+        return res, pt
+
+    # ------------------------------------------------------------------------------------
+    def start(self, u_guess: np.ndarray, direction: float = 1.0) -> Point:
+        """Correct a guess at fixed continuation parameter and orient the tangent."""
+        e = np.zeros(self.coll.size)
+        e[self.ipar] = 1.0 / self.set.theta  # border row W e = e_par: fixes the parameter
+        res = self.corr.correct(u_guess, u_guess, self.W * e, 0.0)
+        self.stats.newton_iterations += res.iterations
+        if not res.converged:
+            raise ContinuationError(
+                f"starting point does not converge ({res.message}); check the parameters "
+                f"and the problem's starting guess"
+            )
+        pt = self._finish(res.u, e, res.factor, res.iterations, 0.0, 0)
+        if np.sign(pt.tangent[self.ipar]) != np.sign(direction) and pt.tangent[self.ipar] != 0:
+            pt.tangent = -pt.tangent
+            pt.tests["fold"] = float(pt.tangent[self.ipar])
+        return pt
+
+    def _label(self, br: Branch, pt: Point, kind: str) -> None:
+        pt.type = kind
+        pt.label = self.writer.new_label(kind)
+        pt.monitors.update(self._monitors(pt.u, labelled=True))
+        br.special.append(pt)
+        self.writer.add_special(br, pt)
+        log.info("%s at %s = %.12g (branch %d, step %d)", pt.label, self.set.parameter,
+                 pt.params[self.set.parameter], br.id, pt.step)
+
+    def _columns(self) -> list[str]:
+        return (["step", "label", "type"] + self.coll.param_names + self.monitor_names
+                + ["ds", "newton_iterations", "error_estimate", "arclength",
+                   "test_fold", "test_bp_sign", "test_bp_logdet"])
+
+    # ------------------------------------------------------------------------------------
+    def follow(self, start: Point, parent: str | None = None, label_start: bool = True,
+               progress: Callable[[Point], None] | None = None) -> Branch:
+        """Follow a branch from ``start`` (whose tangent gives the direction)."""
+        self._branch_count += 1
+        br = Branch(self._branch_count, self.coll.free, self.set.parameter, parent)
+        self.writer.open_branch(br, self._columns())
+        t0 = time.perf_counter()
+        self.mesh = start.mesh.copy()
+        self.ev.set_mesh(self.mesh)
+        self._set_weights()
+        A = start
+        if label_start:
+            self._label(br, A, "EP")
+        br.points.append(A)
+        self.writer.add_point(br, A)
+        ds = abs(self.set.ds)
+        fresh = parent is not None  # tests at a branch point itself are meaningless
+        try:
+            for _ in range(self.set.max_steps):
+                B, ds_used = self._step(A, ds)
+                if B is None:
+                    br.stop_reason = (f"step size below ds_min={self.set.ds_min:g} at "
+                                      f"{self.set.parameter}={A.params[self.set.parameter]:.10g}")
+                    self._label(br, A, "MX")
+                    break
+                self.stats.steps += 1
+                stop = self._detect(br, A, B, ds_used, skip_bp=fresh)
+                fresh = False
+                if stop is not None:
+                    br.stop_reason = stop
+                    break
+                br.points.append(B)
+                self.writer.add_point(br, B)
+                if progress:
+                    progress(B)
+                self._check_error(B)
+                ds = self._next_ds(ds_used, B.iterations)
+                if self.set.adapt_every and B.step % self.set.adapt_every == 0:
+                    B = self._adapt(B)
+                A = B
+            else:
+                br.stop_reason = f"max_steps={self.set.max_steps} reached"
+                self._label(br, A, "EP")
+        finally:
+            self.stats.continuation_s += time.perf_counter() - t0
+            self.writer.close_branch(br)
+        log.info("branch %d: %d points, stopped: %s", br.id, len(br.points), br.stop_reason)
+        return br
+
+    def _step(self, A: Point, ds: float) -> tuple[Point | None, float]:
+        while ds >= self.set.ds_min:
+            res, B = self._correct_from(A, ds)
+            if B is not None and self._acceptable(A, B, ds):
+                return B, ds
+            self.stats.failed_steps += 1
+            log.debug("step from step %d failed (%s); ds %.3g -> %.3g", A.step,
+                      res.message if B is None else "tangent turned", ds, ds / 2)
+            ds /= 2
+        return None, ds
+
+    def _acceptable(self, A: Point, B: Point, ds: float) -> bool:
+        """Reject steps whose tangent turns by more than ~80° (branch jumping)."""
+        return float(A.tangent @ (self.W * B.tangent)) > 0.15
+
+    def _next_ds(self, ds: float, iterations: int) -> float:
+        if iterations <= 2:
+            ds *= self.set.step_growth
+        elif iterations >= 5:
+            ds *= 0.5
+        return float(np.clip(ds, self.set.ds_min, self.set.ds_max))
+
+    def _check_error(self, pt: Point) -> None:
+        if pt.error > self.set.error_tolerance and not self._warned_error:
+            self._warned_error = True
+            log.warning("collocation error estimate %.2e exceeds error_tolerance %.1e at step "
+                        "%d: increase ntst/ncol (results beyond this point may be inaccurate)",
+                        pt.error, self.set.error_tolerance, pt.step)
+
+    def _adapt(self, B: Point) -> Point:
+        new = self.coll.adapted_mesh(B.u, self.mesh)
+        if np.max(np.abs(new - self.mesh)) < 1e-3 / self.coll.ntst:
+            return B
+        u = self.coll.remesh(B.u, self.mesh, new)
+        t = self.coll.remesh(B.tangent, self.mesh, new)
+        self.mesh = new
+        self.ev.set_mesh(new)
+        self._set_weights()
+        t /= self.wnorm(t)
+        B2 = Point(**{**B.__dict__, "u": u, "tangent": t, "mesh": new.copy()})
+        return B2
+
+    # ------------------------------------------------------------------------------------
+    def _detect(self, br: Branch, A: Point, B: Point, ds: float, skip_bp: bool) -> str | None:
+        """Find, locate and record special points between A and B; return a stop reason."""
+        found: list[tuple[float, str, Point, bool]] = []
+        tests = bifurcation.crossing_tests(self, A, B, skip_bp)
+        for kind, fn, stop in tests:
+            log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
+            s, pt = bifurcation.locate(self, A, B, ds, fn)
+            if pt is not None:
+                found.append((s, kind, pt, stop))
+        found.sort(key=lambda f: f[0])
+        for s, kind, pt, stop in found:
+            pt.ds = s
+            self._label(br, pt, kind)
+            br.points.append(pt)
+            self.writer.add_point(br, pt)
+            if stop:
+                return f"{pt.label} reached"
+        return None
+
+    def switch(self, bp: Point, both: bool = False) -> list[Branch]:
+        """Follow the branch(es) crossing at the located branch point ``bp``."""
+        self.mesh = bp.mesh.copy()
+        self.ev.set_mesh(self.mesh)
+        self._set_weights()
+        branches = []
+        for d in bifurcation.switching_directions(self, bp, both):
+            d = d.copy()
+            d[self.ipar] = 0.0 if abs(d[self.ipar]) < 1e-9 else d[self.ipar]  # pitchfork: no LP
+            start = Point(**{**bp.__dict__, "tangent": d, "label": "", "type": "", "s": 0.0,
+                             "step": 0, "monitors": dict(bp.monitors)})
+            branches.append(self.follow(start, parent=bp.label, label_start=False))
+        return branches

@@ -1,0 +1,131 @@
+"""Correctors for the pseudo-arclength system ``F(u) = 0, <u − u_prev, t_prev>_W = ds``.
+
+Both return the converged point and, when they have one, the factorisation of the bordered
+matrix ``[F_u; (W t_prev)^T]`` at (or within the tolerance of) that point, reused for the tangent
+and the branch-point test function.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .collocation import Collocation, Evaluator
+from .linalg import BorderedMatrix, SingularMatrix
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class CorrectorResult:
+    u: np.ndarray
+    converged: bool
+    iterations: int
+    message: str = ""
+    factor: Any = None  # factorisation of the bordered matrix near u
+
+
+class NewtonCorrector:
+    """Damped Newton with a direct solve of the bordered system.
+
+    Converged when ``max|Δu| ≤ tol (1 + max|u|)`` (AUTO's EPSU/EPSL in one number).
+    """
+
+    name = "newton"
+
+    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 8, max_halvings: int = 4):
+        self.tol, self.max_it, self.max_halvings = tolerance, max_iterations, max_halvings
+
+    def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedMatrix) -> None:
+        self.coll, self.ev, self.bm = coll, evaluator, bordered
+
+    def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
+        u = u_pred.copy()
+        G = np.empty(self.coll.size)
+        fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
+        for it in range(1, self.max_it + 1):
+            F, Jnz = self.ev(u)
+            G[:-1] = F
+            G[-1] = wt @ (u - u_prev) - ds
+            gnorm = float(np.max(np.abs(G)))
+            if not np.isfinite(gnorm):
+                return CorrectorResult(u, False, it, "residual not finite")
+            halvings = 0
+            while du is not None and gnorm > 2 * gnorm_old and halvings < self.max_halvings:
+                du *= 0.5  # damping: back off along the last Newton direction
+                u -= du
+                F, Jnz = self.ev(u)
+                G[:-1] = F
+                G[-1] = wt @ (u - u_prev) - ds
+                gnorm = float(np.max(np.abs(G)))
+                halvings += 1
+            try:
+                fac = self.bm.factor(Jnz, wt)
+            except SingularMatrix as e:
+                return CorrectorResult(u, False, it, f"singular Newton matrix ({e})")
+            du = -fac.solve(G)
+            u += du
+            gnorm_old = gnorm
+            if not np.all(np.isfinite(du)):
+                return CorrectorResult(u, False, it, "Newton step not finite")
+            step, scale = float(np.max(np.abs(du))), 1.0 + float(np.max(np.abs(u)))
+            if step <= self.tol * scale:
+                return CorrectorResult(u, True, it, "converged", fac)
+            if it > 2 and step <= 1e3 * self.tol * scale and step > 0.5 * last_step:
+                # Near a branch point the bordered matrix is ill-conditioned and rounding sets
+                # a floor on the Newton step: accept once it stagnates at a small size.
+                return CorrectorResult(u, True, it, "converged (stagnated at rounding level)", fac)
+            last_step = step
+        return CorrectorResult(u, False, self.max_it, f"no convergence in {self.max_it} iterations")
+
+
+class IpoptCorrector:
+    """IPOPT (CasADi ``nlpsol``) on the square system: f = 0, equality constraints
+    ``[F(u); <u − u_prev, t_prev>_W − ds] = 0``. Built once per discretisation: previous point,
+    weighted tangent, step, parameters and mesh are NLP parameters; warm-started."""
+
+    name = "ipopt"
+
+    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 50,
+                 options: dict | None = None):
+        self.tol, self.max_it = tolerance, max_iterations
+        self.extra = dict(options or {})
+
+    def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedMatrix) -> None:
+        self.coll, self.ev = coll, evaluator
+        N = coll.size
+        u = ca.MX.sym("u", N)
+        prm = ca.MX.sym("prm", 2 * N + 1 + len(coll.param_names) + len(evaluator.mesh))
+        u0, wt, ds = prm[:N], prm[N : 2 * N], prm[2 * N]
+        pf = prm[2 * N + 1 : 2 * N + 1 + len(coll.param_names)]
+        mesh = prm[2 * N + 1 + len(coll.param_names) :]
+        g = ca.vertcat(coll.residual(u, pf, mesh), ca.dot(wt, u - u0) - ds)
+        opts = {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.tol": self.tol, "ipopt.constr_viol_tol": self.tol,
+            "ipopt.max_iter": self.max_it, "ipopt.mu_strategy": "adaptive",
+            "ipopt.linear_solver": "mumps",
+        }
+        opts.update(self.extra)
+        self.solver = ca.nlpsol("corrector", "ipopt", {"x": u, "p": prm, "f": 0, "g": g}, opts)
+        self._ng = coll.size
+
+    def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
+        prm = np.concatenate([u_prev, wt, [ds], self.ev.p_fixed, self.ev.mesh])
+        sol = self.solver(x0=u_pred, p=prm, lbg=0, ubg=0)
+        st = self.solver.stats()
+        u = np.array(sol["x"]).ravel()
+        ok = bool(st["success"])
+        return CorrectorResult(u, ok, int(st.get("iter_count", 0)), st["return_status"])
+
+
+def make_corrector(name: str, tolerance: float, max_iterations: int):
+    if name == "newton":
+        return NewtonCorrector(tolerance, max_iterations)
+    if name == "ipopt":
+        return IpoptCorrector(tolerance, max(max_iterations, 30))
+    raise ValueError(f"solver.corrector must be 'newton' or 'ipopt', got {name!r}")

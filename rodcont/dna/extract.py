@@ -1,0 +1,440 @@
+"""From response curves to (theta, rho, K3/K0): the inversion of the paper's last part.
+
+Per force ``f`` (paper notation, ``sigma = n / Lk0``, ``z = Z / L``, ``K0 = A kT``):
+
+* ``z(0)``: extension at zero turns;
+* ``alpha``, ``z_beta``: slope and intercept of the linear regime in the (sigma, z) plane,
+  eq. (12): ``z / z0 = 1 + (K0/K3)(1/cos 2theta - 1) - 4 pi rho sigma / (H sin 2theta)``;
+* theta: root in (0, pi/4) of the alpha equation (paper eq. (13))
+  ``alpha = -(4 pi z0 / (H sin 2theta)) sqrt(K0 phi3(theta) / f)``,
+  required to exist and to be unique;
+* rho from eq. (7): ``rho = sqrt(K0 phi3(theta) / f)``;
+* K3/K0 from the intercept (paper eq. (14)):
+  ``K3/K0 = (1/cos 2theta - 1) / (z_beta / z0 - 1)``.
+
+Uncertainties: linearised propagation of the covariance of ``(z0, alpha, z_beta, K0)``
+(line-fit covariance, zero-turn scatter, and the persistence-length fit with its
+correlation to ``z0`` when A is fitted) through a central-difference Jacobian;
+:func:`monte_carlo_uncertainties` gives the sampling check.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .errors import DataError, DNAError, ExtractionError
+from .linear_regime import DetectionOptions, LinearFit, detect_linear_regime, fit_line
+from .ply import Phi3, load_phi3
+from .units import helical_pitch_nm, linking_number_relaxed
+from .wlc import WLC_MODELS, fit_persistence_length
+
+__all__ = [
+    "CurveAnalysis",
+    "ForceResult",
+    "ExtractionResult",
+    "analyse_curve",
+    "solve_theta",
+    "derive_parameters",
+    "extract",
+    "monte_carlo_uncertainties",
+    "RESULT_COLUMNS",
+]
+
+log = logging.getLogger(__name__)
+
+QUARTER_PI = math.pi / 4.0
+
+#: Columns of ``extraction.csv`` in order.
+RESULT_COLUMNS = (
+    "force_pN", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0",
+    "z0_err", "slope_err", "intercept_err", "theta_rad_err", "rho_nm_err", "K3_over_K0_err",
+    "slope_intercept_corr", "window_turns_min", "window_turns_max", "window_npoints",
+    "window_auto", "A_nm", "A_nm_err", "kT_pN_nm", "C_nm", "C_nm_err",
+)
+
+
+@dataclass(frozen=True)
+class CurveAnalysis:
+    """Fits of one curve that do not need K0: z(0) and the linear regime.
+
+    ``alpha`` and ``z_beta`` are in the (sigma, z) plane; ``fit`` is the line in
+    (turns, z) with the window in turns.
+    """
+
+    force_pN: float
+    z0: float
+    z0_err: float
+    z0_npoints: int
+    fit: LinearFit
+    lk0: float
+    alpha: float
+    z_beta: float
+    cov_alpha_beta: np.ndarray
+    turns: np.ndarray = field(repr=False)
+    z: np.ndarray = field(repr=False)
+
+    @property
+    def alpha_err(self) -> float:
+        return float(math.sqrt(self.cov_alpha_beta[0, 0]))
+
+    @property
+    def z_beta_err(self) -> float:
+        return float(math.sqrt(self.cov_alpha_beta[1, 1]))
+
+
+@dataclass(frozen=True)
+class ForceResult:
+    """Extraction at one force (values and standard uncertainties)."""
+
+    force_pN: float
+    z0: float
+    z0_err: float
+    slope: float
+    slope_err: float
+    intercept: float
+    intercept_err: float
+    slope_intercept_corr: float
+    theta_rad: float
+    theta_rad_err: float
+    rho_nm: float
+    rho_nm_err: float
+    K3_over_K0: float
+    K3_over_K0_err: float
+    window_turns_min: float
+    window_turns_max: float
+    window_npoints: int
+    window_auto: bool
+    cov_params: np.ndarray = field(repr=False)
+    jacobian: np.ndarray = field(repr=False)
+
+
+@dataclass
+class ExtractionResult:
+    """Whole-dataset extraction."""
+
+    forces: list[ForceResult]
+    analyses: list[CurveAnalysis]
+    A_nm: float
+    A_err: float
+    A_fitted: bool
+    kT: float
+    length_nm: float
+    pitch_nm: float
+    phi3_name: str
+    wlc_model: str
+    phi3: Phi3 = field(repr=False, default=None)
+
+    def rows(self) -> list[dict]:
+        """One dict per force with the :data:`RESULT_COLUMNS` keys."""
+        out = []
+        for r in self.forces:
+            C = r.K3_over_K0 * self.A_nm
+            C_err = math.hypot(r.K3_over_K0_err * self.A_nm, r.K3_over_K0 * self.A_err)
+            d = {k: getattr(r, k) for k in RESULT_COLUMNS if hasattr(r, k)}
+            d.update(A_nm=self.A_nm, A_nm_err=self.A_err, kT_pN_nm=self.kT, C_nm=C, C_nm_err=C_err)
+            out.append({k: d[k] for k in RESULT_COLUMNS})
+        return out
+
+
+def analyse_curve(
+    force_pN: float, turns, z, lk0: float, *, window: tuple[float, float] | None = None,
+    options: DetectionOptions | None = None, z0_tolerance_turns: float = 1e-9,
+) -> CurveAnalysis:
+    """z(0) and the linear-regime fit of one curve.
+
+    Parameters
+    ----------
+    force_pN : float
+        Force of the curve (for messages).
+    turns, z : array_like
+        Turns and relative extension of the curve's points.
+    lk0 : float
+        Relaxed linking number ``L / H`` (converts turns to sigma).
+    window : (float, float), optional
+        Manual window ``(n_min, n_max)`` in turns, inclusive; automatic detection if None.
+    options : DetectionOptions, optional
+        Thresholds of the automatic detection.
+    z0_tolerance_turns : float
+        Points with ``|n| <=`` this define z(0).
+    """
+    label = f"f = {force_pN:g} pN"
+    n = np.asarray(turns, dtype=float)
+    zz = np.asarray(z, dtype=float)
+    if window is None:
+        fit = detect_linear_regime(n, zz, options, label=label)
+    else:
+        lo, hi = float(window[0]), float(window[1])
+        if not hi > lo:
+            raise DataError(f"{label}: manual window [{lo:g}, {hi:g}] turns is empty")
+        sel = np.flatnonzero((n >= lo) & (n <= hi))
+        if sel.size < 3:
+            raise DataError(
+                f"{label}: manual window [{lo:g}, {hi:g}] turns holds {sel.size} points, need 3")
+        fit = fit_line(n[sel], zz[sel], automatic=False, indices=sel)
+        log.info("linear regime (%s): manual window [%g, %g] turns, %d points",
+                 label, lo, hi, sel.size)
+    at0 = np.flatnonzero(np.abs(n) <= z0_tolerance_turns)
+    if at0.size == 0:
+        raise DataError(f"{label}: no point at zero turns, cannot get z(0)")
+    z0 = float(np.mean(zz[at0]))
+    noise = fit.residual_std
+    if at0.size >= 3:
+        noise = float(np.std(zz[at0], ddof=1))
+    z0_err = noise / math.sqrt(at0.size)
+    alpha = fit.slope * lk0
+    z_beta = fit.intercept
+    J = np.diag([lk0, 1.0])
+    cov = J @ fit.cov @ J.T
+    return CurveAnalysis(force_pN=float(force_pN), z0=z0, z0_err=float(z0_err),
+                         z0_npoints=int(at0.size), fit=fit, lk0=lk0, alpha=float(alpha),
+                         z_beta=float(z_beta), cov_alpha_beta=cov, turns=n, z=zz)
+
+
+def _alpha_model(theta, z0, K0, force, pitch, phi3):
+    return 4.0 * math.pi * z0 * np.sqrt(K0 * phi3(theta) / force) / (pitch * np.sin(2.0 * theta))
+
+
+def solve_theta(alpha: float, z0: float, K0: float, force_pN: float, pitch_nm: float,
+                phi3: Phi3 | None = None, n_grid: int = 4001) -> float:
+    """Ply angle theta from the alpha equation, with existence and uniqueness check.
+
+    Solves ``|alpha| = (4 pi z0 / (H sin 2theta)) sqrt(K0 phi3(theta) / f)`` on
+    ``(0, pi/4)`` intersected with the domain of ``phi3``: the residual is scanned on a
+    grid of ``n_grid`` points, every sign change is counted, and the single bracketed
+    root is polished with Brent's method.
+
+    Raises
+    ------
+    ExtractionError
+        If ``alpha >= 0``, if there is no root, or if there are several.
+    """
+    phi3 = load_phi3(phi3)
+    label = f"f = {force_pN:g} pN"
+    if not (np.isfinite(alpha) and alpha < 0):
+        raise ExtractionError(
+            f"{label}: slope alpha = {alpha:.4g} is not negative; the extension must decrease "
+            f"with positive supercoiling")
+    if not (z0 > 0 and K0 > 0 and force_pN > 0):
+        raise ExtractionError(f"{label}: need z0 > 0, K0 > 0, f > 0 (got {z0}, {K0}, {force_pN})")
+    a = -alpha
+    lo = max(phi3.domain[0], 0.0)
+    hi = min(phi3.domain[1], QUARTER_PI)
+    eps = 1e-12
+    grid = np.linspace(lo + eps if lo <= 0 else lo, hi - eps if hi >= QUARTER_PI else hi, n_grid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = _alpha_model(grid, z0, K0, force_pN, pitch_nm, phi3) - a
+    good = np.isfinite(g)
+    if not np.any(good):
+        raise ExtractionError(f"{label}: phi3 is undefined on ({lo:g}, {hi:g}) rad")
+    sg = np.sign(g)
+    changes = np.flatnonzero(good[:-1] & good[1:] & (sg[:-1] * sg[1:] <= 0) & (sg[:-1] != 0))
+    if changes.size == 0:
+        gmin, gmax = float(np.nanmin(g + a)), float(np.nanmax(g + a))
+        raise ExtractionError(
+            f"{label}: the alpha equation has no root theta in ({lo:.4g}, {hi:.4g}) rad: "
+            f"|alpha| = {a:.4g} but the model gives |alpha| in [{gmin:.4g}, {gmax:.4g}] "
+            f"(check the slope, z0, K0 = A kT and the force)")
+    if changes.size > 1:
+        roots = ", ".join(f"{grid[i]:.4g}" for i in changes[:6])
+        raise ExtractionError(
+            f"{label}: the alpha equation has {changes.size} roots theta in "
+            f"({lo:.4g}, {hi:.4g}) rad (near {roots}); phi3 does not determine theta uniquely")
+    i = int(changes[0])
+
+    def fun(t):
+        return float(_alpha_model(t, z0, K0, force_pN, pitch_nm, phi3)) - a
+
+    if g[i] == 0.0:
+        return float(grid[i])
+    return float(brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps,
+                        maxiter=200))
+
+
+def derive_parameters(z0: float, alpha: float, z_beta: float, K0: float, force_pN: float,
+                      pitch_nm: float, phi3: Phi3 | None = None) -> tuple[float, float, float]:
+    """``(theta, rho, K3/K0)`` from ``z0``, slope ``alpha`` and intercept ``z_beta``.
+
+    Raises
+    ------
+    ExtractionError
+        No unique theta (see :func:`solve_theta`), or ``z_beta <= z0`` (K3/K0 would be
+        negative or infinite).
+    """
+    phi3 = load_phi3(phi3)
+    theta = solve_theta(alpha, z0, K0, force_pN, pitch_nm, phi3)
+    rho = float(np.sqrt(K0 * phi3(theta) / force_pN))
+    excess = z_beta / z0 - 1.0
+    if not excess > 0:
+        raise ExtractionError(
+            f"f = {force_pN:g} pN: intercept z_beta = {z_beta:.5g} is not above z(0) = {z0:.5g}; "
+            f"K3/K0 = (1/cos 2theta - 1)/(z_beta/z0 - 1) would be negative or infinite")
+    k3k0 = (1.0 / math.cos(2.0 * theta) - 1.0) / excess
+    return theta, rho, float(k3k0)
+
+
+def _jacobian(p, force, pitch, phi3):
+    p = np.asarray(p, dtype=float)
+    J = np.zeros((3, p.size))
+    for j in range(p.size):
+        h = 1e-6 * max(abs(p[j]), 1e-12)
+        pp, pm = p.copy(), p.copy()
+        pp[j] += h
+        pm[j] -= h
+        yp = np.array(derive_parameters(*pp, force, pitch, phi3))
+        ym = np.array(derive_parameters(*pm, force, pitch, phi3))
+        J[:, j] = (yp - ym) / (2 * h)
+    return J
+
+
+def _as_curves(data) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    if hasattr(data, "curves"):
+        data = data.curves
+    if not isinstance(data, Mapping):
+        raise DataError("data must map each force to (turns, extension_nm)")
+    return [(float(f), np.asarray(v[0], float), np.asarray(v[1], float))
+            for f, v in sorted(data.items())]
+
+
+def _match_windows(windows, forces) -> dict[int, tuple[float, float]]:
+    out: dict[int, tuple[float, float]] = {}
+    for wf, (lo, hi) in (windows or {}).items():
+        hits = [i for i, f in enumerate(forces) if abs(f - float(wf)) <= 1e-6 * max(abs(f), 1)]
+        if not hits:
+            avail = ", ".join(f"{f:g}" for f in forces)
+            raise DataError(f"window given for force {float(wf):g} pN, which is not in the data "
+                            f"(forces: {avail})")
+        out[hits[0]] = (float(lo), float(hi))
+    return out
+
+
+def extract(
+    data, *, length_nm: float, kT: float, A_nm: float | None = None, A_err: float = 0.0,
+    fit_persistence: bool = False, wlc_model: str = "marko-siggia",
+    pitch_nm: float | None = None, phi3=None, windows: Mapping | None = None,
+    options: DetectionOptions | None = None,
+) -> ExtractionResult:
+    """Run the whole extraction on a dataset.
+
+    Parameters
+    ----------
+    data : ResponseData or mapping
+        ``{force_pN: (turns, extension_nm)}`` or the result of
+        :func:`rodcont.dna.io.read_response_csv`.
+    length_nm : float
+        Contour length L (nm).
+    kT : float
+        Thermal energy (pN nm).
+    A_nm : float, optional
+        Persistence length (nm); required unless ``fit_persistence``.
+    A_err : float
+        Uncertainty of a given A (nm), propagated into the results.
+    fit_persistence : bool
+        Fit A to the zero-turn extensions with ``wlc_model``.
+    wlc_model : {"marko-siggia", "asymptote"}
+        WLC relation used by the persistence fit.
+    pitch_nm : float, optional
+        Helical pitch H (default 3.57 nm).
+    phi3 : spec, optional
+        Ply relation (see :func:`rodcont.dna.ply.load_phi3`).
+    windows : mapping, optional
+        Manual windows ``{force_pN: (n_min, n_max)}`` in turns.
+    options : DetectionOptions, optional
+        Automatic detection thresholds.
+
+    Returns
+    -------
+    ExtractionResult
+    """
+    H = helical_pitch_nm() if pitch_nm is None else float(pitch_nm)
+    phi = load_phi3(phi3)
+    if not (np.isfinite(kT) and kT > 0):
+        raise DNAError(f"kT must be positive, got {kT!r}")
+    if not (np.isfinite(length_nm) and length_nm > 0):
+        raise DNAError(f"contour length must be positive, got {length_nm!r}")
+    if wlc_model not in WLC_MODELS:
+        raise DNAError(f"unknown WLC model {wlc_model!r}; choose one of {', '.join(WLC_MODELS)}")
+    if fit_persistence == (A_nm is not None):
+        raise DNAError("give either a persistence length or fit_persistence=True, not both/neither")
+    curves = _as_curves(data)
+    forces = [c[0] for c in curves]
+    wmap = _match_windows(windows, forces)
+    lk0 = linking_number_relaxed(length_nm, H)
+    analyses = [
+        analyse_curve(f, n, ext / length_nm, lk0, window=wmap.get(i), options=options)
+        for i, (f, n, ext) in enumerate(curves)
+    ]
+    z0s = np.array([a.z0 for a in analyses])
+    if fit_persistence:
+        pf = fit_persistence_length(forces, z0s, kT, z0_err=[a.z0_err for a in analyses],
+                                    model=wlc_model)
+        A, A_e, dA = pf.A_nm, pf.A_err, pf.dA_dz0
+    else:
+        A = float(A_nm)
+        if not (np.isfinite(A) and A > 0):
+            raise DNAError(f"persistence length must be positive, got {A_nm!r}")
+        A_e, dA = float(A_err), np.zeros(len(forces))
+    K0 = A * kT
+    results = []
+    for i, a in enumerate(analyses):
+        theta, rho, k3k0 = derive_parameters(a.z0, a.alpha, a.z_beta, K0, a.force_pN, H, phi)
+        C = np.zeros((4, 4))
+        C[0, 0] = a.z0_err**2
+        C[1:3, 1:3] = a.cov_alpha_beta
+        C[3, 3] = (kT * A_e) ** 2
+        C[0, 3] = C[3, 0] = kT * dA[i] * a.z0_err**2
+        J = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
+        cy = J @ C @ J.T
+        err = np.sqrt(np.clip(np.diag(cy), 0, None))
+        fit = a.fit
+        denom = math.sqrt(fit.cov[0, 0] * fit.cov[1, 1])
+        corr = fit.cov[0, 1] / denom if denom > 0 else 0.0
+        results.append(ForceResult(
+            force_pN=a.force_pN, z0=a.z0, z0_err=a.z0_err, slope=a.alpha, slope_err=a.alpha_err,
+            intercept=a.z_beta, intercept_err=a.z_beta_err, slope_intercept_corr=float(corr),
+            theta_rad=theta, theta_rad_err=float(err[0]), rho_nm=rho, rho_nm_err=float(err[1]),
+            K3_over_K0=k3k0, K3_over_K0_err=float(err[2]), window_turns_min=fit.x_min,
+            window_turns_max=fit.x_max, window_npoints=fit.n_points, window_auto=fit.automatic,
+            cov_params=C, jacobian=J))
+        log.info("f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
+                 a.force_pN, theta, err[0], rho, err[1], k3k0, err[2])
+    return ExtractionResult(forces=results, analyses=analyses, A_nm=A, A_err=A_e,
+                            A_fitted=bool(fit_persistence), kT=float(kT), length_nm=float(length_nm),
+                            pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi)
+
+
+def monte_carlo_uncertainties(result: ExtractionResult, n_samples: int = 2000,
+                              seed: int | None = 0) -> np.ndarray:
+    """Sampling check of the linearised uncertainties.
+
+    Draws ``(z0, alpha, z_beta, K0)`` from the normal distribution with each force's
+    parameter covariance and re-derives ``(theta, rho, K3/K0)``; samples for which the
+    inversion fails are discarded (their fraction is logged).
+
+    Returns
+    -------
+    ndarray, shape (n_forces, 3)
+        Sample standard deviations of theta, rho and K3/K0.
+    """
+    rng = np.random.default_rng(seed)
+    out = np.zeros((len(result.forces), 3))
+    K0 = result.A_nm * result.kT
+    for i, r in enumerate(result.forces):
+        mean = np.array([r.z0, r.slope, r.intercept, K0])
+        draws = rng.multivariate_normal(mean, r.cov_params, size=n_samples, method="eigh")
+        vals, failed = [], 0
+        for p in draws:
+            try:
+                vals.append(derive_parameters(*p, r.force_pN, result.pitch_nm, result.phi3))
+            except DNAError:
+                failed += 1
+        if failed:
+            log.warning("f = %g pN: %d of %d Monte Carlo samples could not be inverted",
+                        r.force_pN, failed, n_samples)
+        out[i] = np.std(np.array(vals), axis=0, ddof=1)
+    return out

@@ -1,0 +1,110 @@
+"""Factorisations of the bordered Newton matrix that also give sign and log|det|.
+
+One factorisation serves the Newton step, the tangent and the branch-point test function.
+Dense LAPACK LU for small systems (the Python call overhead of a sparse LU dominates there),
+SuperLU for large ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
+
+DENSE_LIMIT = 400
+
+
+class SingularMatrix(ArithmeticError):
+    """The bordered matrix is numerically singular."""
+
+
+def _perm_parity(p: np.ndarray) -> int:
+    """+1 for an even permutation, −1 for an odd one (cycle count)."""
+    p = np.asarray(p)
+    seen = np.zeros(len(p), bool)
+    swaps = 0
+    for i in range(len(p)):
+        if seen[i]:
+            continue
+        j, length = i, 0
+        while not seen[j]:
+            seen[j] = True
+            j = p[j]
+            length += 1
+        swaps += length - 1
+    return -1 if swaps % 2 else 1
+
+
+class DenseLU:
+    def __init__(self, A: np.ndarray):
+        lu, piv, info = lapack.dgetrf(A, overwrite_a=True)
+        if info > 0:
+            raise SingularMatrix(f"zero pivot at {info}")
+        self._lu, self._piv = lu, piv
+
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+        x, info = lapack.dgetrs(self._lu, self._piv, b, trans=int(transpose))
+        return x
+
+    def slogdet(self) -> tuple[float, float]:
+        d = np.diag(self._lu)
+        flips = int(np.count_nonzero(self._piv != np.arange(len(self._piv))))
+        sign = (-1.0) ** (flips + int(np.count_nonzero(d < 0)))
+        return sign, float(np.sum(np.log(np.abs(d))))
+
+
+class SparseLU:
+    def __init__(self, A: sps.csc_matrix):
+        try:
+            self._f = spla.splu(A, permc_spec="COLAMD")
+        except RuntimeError as e:
+            raise SingularMatrix(str(e)) from e
+
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+        return self._f.solve(b, trans="T" if transpose else "N")
+
+    def slogdet(self) -> tuple[float, float]:
+        d = self._f.U.diagonal()
+        sign = _perm_parity(self._f.perm_r) * _perm_parity(self._f.perm_c)
+        sign *= (-1) ** int(np.count_nonzero(d < 0))
+        return float(sign), float(np.sum(np.log(np.abs(d))))
+
+
+class BorderedMatrix:
+    """Assembles ``[J; r^T]`` from CasADi CSC data with the sparsity fixed once per branch."""
+
+    def __init__(self, sparsity: tuple[np.ndarray, np.ndarray, tuple[int, int]]):
+        rows, colind, (nr, nc) = sparsity
+        if nr != nc - 1:
+            raise ValueError(f"Jacobian must be (N-1) x N, got {nr} x {nc}")
+        self.n = nc
+        self.dense = nc <= DENSE_LIMIT
+        # Border row appended as a full row: CSC with the extra row index nr in every column.
+        counts = np.diff(colind)
+        self._pos_border = colind[1:] + np.arange(1, nc + 1) - 1
+        new_colind = np.concatenate([[0], np.cumsum(counts + 1)])
+        new_rows = np.empty(new_colind[-1], dtype=np.int32)
+        mask = np.ones(new_colind[-1], bool)
+        mask[self._pos_border] = False
+        new_rows[mask] = rows
+        new_rows[self._pos_border] = nr
+        self._mask, self._rows, self._colind = mask, new_rows, new_colind
+        self._jrows, self._jcols = rows, np.repeat(np.arange(nc), counts)
+        self._jcolind = colind
+        self._data = np.empty(new_colind[-1])
+
+    def factor(self, jac_nz: np.ndarray, border: np.ndarray):
+        """Factor ``[J; border^T]`` given J's nonzeros in CasADi's CSC order."""
+        if self.dense:
+            A = np.zeros((self.n, self.n), order="F")
+            A[self._jrows, self._jcols] = jac_nz
+            A[-1, :] = border
+            return DenseLU(A)
+        self._data[self._mask] = jac_nz
+        self._data[self._pos_border] = border
+        A = sps.csc_matrix((self._data.copy(), self._rows, self._colind), shape=(self.n, self.n))
+        return SparseLU(A)
+
+    def jacobian(self, jac_nz: np.ndarray) -> sps.csc_matrix:
+        return sps.csc_matrix((jac_nz, self._jrows, self._jcolind), shape=(self.n - 1, self.n))

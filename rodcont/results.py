@@ -1,0 +1,176 @@
+"""Branches, labelled points, and results written while the run goes.
+
+Output folder layout::
+
+    summary.json            metadata, timing, branches, special points (rewritten as it grows)
+    branch_<id>.csv         one row per point (written and flushed at every point)
+    solutions/<LABEL>.npz   full solution of every labelled point (restart from any label)
+    branch_<id>.npz         all points of a branch (written when the branch ends)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Point:
+    """One converged point of a branch."""
+
+    step: int
+    u: np.ndarray
+    tangent: np.ndarray
+    mesh: np.ndarray
+    params: dict[str, float]
+    monitors: dict[str, float]
+    ds: float
+    iterations: int
+    error: float
+    tests: dict[str, float]
+    label: str = ""
+    type: str = ""
+    bp_sign: float = 0.0
+    logdet: float = 0.0
+    s: float = 0.0  # arclength from the branch start
+
+
+@dataclass
+class Branch:
+    id: int
+    free: list[str]
+    parameter: str
+    parent: str | None = None
+    points: list[Point] = field(default_factory=list)
+    special: list[Point] = field(default_factory=list)
+    stop_reason: str = ""
+
+
+class ResultWriter:
+    """Writes CSV rows, labelled solutions and the summary as the run goes."""
+
+    def __init__(self, out: str | os.PathLike | None, metadata: dict[str, Any]):
+        self.out = Path(out) if out is not None else None
+        self.meta = metadata
+        self.branches: list[dict[str, Any]] = []
+        self.special: list[dict[str, Any]] = []
+        self.timing: dict[str, float] = {}
+        self._csv: dict[int, tuple[Any, Any, list[str]]] = {}
+        self._counters: dict[str, int] = {}
+        if self.out is not None:
+            (self.out / "solutions").mkdir(parents=True, exist_ok=True)
+
+    # -- labels ----------------------------------------------------------------------------
+    def new_label(self, kind: str) -> str:
+        self._counters[kind] = self._counters.get(kind, 0) + 1
+        return f"{kind}{self._counters[kind]}"
+
+    # -- branches --------------------------------------------------------------------------
+    def open_branch(self, br: Branch, columns: list[str]) -> None:
+        info = {"id": br.id, "file": f"branch_{br.id}.csv", "parent": br.parent,
+                "parameter": br.parameter, "free": br.free, "points": 0, "stop_reason": ""}
+        self.branches.append(info)
+        if self.out is None:
+            return
+        fh = open(self.out / info["file"], "w", newline="")
+        w = csv.writer(fh)
+        w.writerow(columns)
+        fh.flush()
+        self._csv[br.id] = (fh, w, columns)
+        self.write_summary()
+
+    def add_point(self, br: Branch, pt: Point) -> None:
+        info = next(b for b in self.branches if b["id"] == br.id)
+        info["points"] += 1
+        if self.out is None:
+            return
+        fh, w, cols = self._csv[br.id]
+        row = {"step": pt.step, "label": pt.label, "type": pt.type, "ds": pt.ds,
+               "newton_iterations": pt.iterations, "error_estimate": pt.error,
+               "arclength": pt.s, **pt.params, **pt.monitors,
+               **{f"test_{k}": v for k, v in pt.tests.items()}}
+        w.writerow([_fmt(row.get(c, "")) for c in cols])
+        fh.flush()
+
+    def add_special(self, br: Branch, pt: Point) -> None:
+        rec = {"label": pt.label, "type": pt.type, "branch": br.id, "step": pt.step,
+               "parameters": dict(pt.params), "monitors": dict(pt.monitors),
+               "error_estimate": pt.error}
+        self.special.append(rec)
+        if self.out is not None:
+            np.savez(self.out / "solutions" / f"{pt.label}.npz", **_point_arrays(pt),
+                     branch=br.id, free=np.array(br.free), parameter=br.parameter)
+        self.write_summary()
+
+    def close_branch(self, br: Branch) -> None:
+        info = next(b for b in self.branches if b["id"] == br.id)
+        info["stop_reason"] = br.stop_reason
+        if self.out is None:
+            return
+        fh, _, _ = self._csv.pop(br.id)
+        fh.close()
+        if br.points:
+            np.savez(self.out / f"branch_{br.id}.npz",
+                     u=np.array([p.u for p in br.points], dtype=object),
+                     mesh=np.array([p.mesh for p in br.points], dtype=object),
+                     step=np.array([p.step for p in br.points]),
+                     label=np.array([p.label for p in br.points]), allow_pickle=True)
+        self.write_summary()
+
+    def write_summary(self) -> None:
+        if self.out is None:
+            return
+        doc = {**self.meta, "timing": self.timing, "branches": self.branches,
+               "special_points": self.special}
+        tmp = self.out / "summary.json.tmp"
+        tmp.write_text(json.dumps(doc, indent=2, default=_json_default))
+        tmp.replace(self.out / "summary.json")
+
+
+def _point_arrays(pt: Point) -> dict[str, Any]:
+    return {"u": pt.u, "tangent": pt.tangent, "mesh": pt.mesh,
+            "param_names": np.array(list(pt.params)),
+            "param_values": np.array(list(pt.params.values())),
+            "step": pt.step, "label": pt.label, "type": pt.type}
+
+
+def load_point(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a labelled solution written by :class:`ResultWriter` (for restarts)."""
+    with np.load(path, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    d["params"] = dict(zip(d.pop("param_names").tolist(), d.pop("param_values").tolist(),
+                           strict=True))
+    return d
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float | np.floating):
+        return repr(float(v))  # full double precision, round-trips exactly
+    return v
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.floating | np.integer):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def versions() -> dict[str, str]:
+    import casadi
+    import scipy
+
+    from . import __version__
+    return {"rodcont": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
+            "scipy": scipy.__version__, "python": platform.python_version()}

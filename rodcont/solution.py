@@ -1,0 +1,99 @@
+"""A computed solution as seen by monitors and users: states by name, at any σ."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .collocation import Collocation
+
+
+class Solution:
+    """One point of a branch: the unknown vector on its mesh, with named access.
+
+    Parameters
+    ----------
+    coll
+        The discretisation the vector belongs to.
+    u
+        Unknown vector (states at mesh and stage nodes, then free parameters).
+    p_fixed
+        Values of all parameters (free entries are taken from ``u``).
+    mesh
+        The σ-mesh of every segment, stacked.
+    """
+
+    def __init__(self, coll: Collocation, u: np.ndarray, p_fixed: np.ndarray, mesh: np.ndarray):
+        self.coll, self.u, self.mesh = coll, np.asarray(u), np.asarray(mesh)
+        self.p_fixed = np.asarray(p_fixed)
+        self.params = coll.all_params(self.u, self.p_fixed)
+        self._segnames = [s.name for s in coll.bvp.segments]
+
+    # -- lookup ----------------------------------------------------------------------------
+    def _seg(self, state: str, segment: str | None) -> tuple[int, int]:
+        if segment is None:
+            hits = [i for i, s in enumerate(self.coll.bvp.segments) if state in s.states]
+            if len(hits) != 1:
+                raise KeyError(
+                    f"state {state!r} found in {len(hits)} segments; name the segment"
+                )
+            si = hits[0]
+        else:
+            si = self._segnames.index(segment)
+        return si, self.coll.bvp.segments[si].states.index(state)
+
+    def length(self, segment: str | None = None) -> float:
+        """Length scale ℓ of a segment (evaluated at this point's parameters)."""
+        seg = self.coll.bvp.segments[0 if segment is None else self._segnames.index(segment)]
+        if callable(seg.length):
+            return float(seg.length(self.params))
+        return float(seg.length)
+
+    def start(self, state: str, segment: str | None = None) -> float:
+        si, k = self._seg(state, segment)
+        return float(self.coll.unpack(self.u, si)[0][0, k])
+
+    def end(self, state: str, segment: str | None = None) -> float:
+        si, k = self._seg(state, segment)
+        return float(self.coll.unpack(self.u, si)[0][-1, k])
+
+    def at(self, sigma: float, state: str, segment: str | None = None) -> float:
+        si, k = self._seg(state, segment)
+        return float(self.coll.evaluate(self.u, self.mesh, si, [sigma])[0, k])
+
+    def nodes(self, state: str, segment: str | None = None) -> np.ndarray:
+        """Values at all mesh and stage nodes, in σ order; without ``segment``, of every
+        segment that has the state, concatenated in segment order."""
+        if segment is None:
+            segs = [s.name for s in self.coll.bvp.segments if state in s.states]
+            return np.concatenate([self.nodes(state, s) for s in segs])
+        si, k = self._seg(state, segment)
+        return self.sample_segment(si)[1][:, k]
+
+    def sample_segment(self, si: int, per_interval: int | None = None):
+        """(σ, states) at mesh + stage nodes, or ``per_interval`` equispaced points."""
+        sg = self.coll.segment_mesh(self.mesh, si)
+        if per_interval is None:
+            st = self.coll.stage_sigma(sg)
+            sig = np.concatenate([np.column_stack([sg[:-1], st]).ravel(), sg[-1:]])
+        else:
+            t = np.linspace(0, 1, per_interval, endpoint=False)
+            sig = np.concatenate([(sg[:-1, None] + np.diff(sg)[:, None] * t).ravel(), [1.0]])
+        return sig, self.coll.evaluate(self.u, self.mesh, si, sig)
+
+    def integral(self, fn: Callable, segment: str | None = None) -> float:
+        """``Σ ∫ fn(s, x, p) ds`` over the segment(s) by the collocation's Gauss quadrature;
+        ``x`` maps state names to arrays of stage values, ``s`` is physical arc length."""
+        total = 0.0
+        for si, seg in enumerate(self.coll.bvp.segments):
+            if segment is not None and seg.name != segment:
+                continue
+            sg = self.coll.segment_mesh(self.mesh, si)
+            _, Xs = self.coll.unpack(self.u, si)
+            ell = self.length(seg.name)
+            x = {nm: Xs[:, :, i] for i, nm in enumerate(seg.states)}
+            s = ell * self.coll.stage_sigma(sg)
+            w = np.diff(sg)[:, None] * self.coll.basis.b[None, :]
+            total += ell * float(np.sum(w * np.asarray(fn(s, x, self.params))))
+        return total
