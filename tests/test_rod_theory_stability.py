@@ -1,0 +1,93 @@
+"""Linear stability of the clamped twisted rod under tension: closed form vs independent methods."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from rodcont.rod.stability import (
+    characteristic_function,
+    critical_moment,
+    critical_moment_dimensionless,
+    critical_moment_spectral,
+    critical_turns,
+    greenhill_clamped,
+)
+
+
+def test_greenhill_limit_f0():
+    # Independent: first positive root of tan x = x beyond pi, by bisection on a different bracket.
+    x = brentq(lambda x: np.tan(x) - x, np.pi + 1e-3, 1.5 * np.pi - 1e-3, xtol=1e-14)
+    mu0 = critical_moment_dimensionless(0.0)
+    assert abs(mu0 - 2 * x) < 1e-10
+    assert abs(mu0 - greenhill_clamped()) < 1e-12
+    assert abs(mu0 / (2 * np.pi) - 1.4303) < 1e-4  # the classical "2 pi * 1.4303"
+    # continuity at F -> 0 (the raw determinant is identically zero at F = 0)
+    assert abs(critical_moment_dimensionless(1e-10) - mu0) < 1e-8
+
+
+@pytest.mark.parametrize("F", [0.0, 0.5, 10.0, 100.0, 400.0, 1000.0])
+def test_against_chebyshev_eigenproblem(F):
+    mu = critical_moment_dimensionless(F)
+    mu_cheb = critical_moment_spectral(F, N=64)
+    assert abs(mu - mu_cheb) < 1e-8 * mu
+
+
+def test_infinite_rod_limit():
+    # M_c -> 2 sqrt(K0 f); the next term is pi^2 / sqrt(F) (the root tends to q = pi/2)
+    prev = np.inf
+    for F in [1e2, 1e3, 1e4, 1e6, 1e8]:
+        mu = critical_moment_dimensionless(F)
+        rel = mu / (2 * np.sqrt(F)) - 1
+        assert 0 < rel < prev
+        prev = rel
+        if F >= 1e4:
+            assert abs((mu - 2 * np.sqrt(F)) * np.sqrt(F) / np.pi**2 - 1) < 5e-3
+    assert prev < 1e-7
+
+
+def test_no_zero_below_two_sqrt_K0f_and_sign_at_start():
+    # Phi < 0 on the whole scan before the first zero, for many F (robust bracketing)
+    for F in np.geomspace(1e-6, 1e4, 25):
+        mu = critical_moment_dimensionless(F)
+        qc = 0.25 * np.sqrt(mu**2 - 4 * F)
+        q = np.linspace(1e-4, qc * (1 - 1e-9), 2000)
+        assert np.all(characteristic_function(q, F) < 0)
+
+
+def _shooting_det(mu, F):
+    """det [w(1), w'(1)] of the two solutions with w(0)=w'(0)=0 (K0 = L = 1), by solve_ivp."""
+
+    def rhs(s, y):
+        w, w1, w2, w3 = y
+        return [w1, w2, w3, 1j * mu * w3 + F * w2]
+
+    cols = []
+    for ic in ([0, 0, 1, 0], [0, 0, 0, 1]):
+        sol = solve_ivp(rhs, (0, 1), np.array(ic, dtype=complex), method="DOP853",
+                        rtol=1e-12, atol=1e-14)
+        cols.append(sol.y[:2, -1])
+    return np.linalg.det(np.array(cols).T)
+
+
+@pytest.mark.parametrize("F", [0.0, 10.0, 100.0])
+def test_shooting_determinant_vanishes(F):
+    mu = critical_moment_dimensionless(F)
+    d0 = abs(_shooting_det(mu, F))
+    d_off = min(abs(_shooting_det(mu * (1 + 1e-3), F)), abs(_shooting_det(mu * (1 - 1e-3), F)))
+    assert d0 < 1e-6 * d_off
+
+
+def test_dimensional_wrappers():
+    f, K0, K3, L = 2.5, 1.7, 1.3, 3.0
+    F = f * L**2 / K0
+    Mc = critical_moment(f, K0, L)
+    assert abs(Mc - K0 / L * critical_moment_dimensionless(F)) < 1e-14
+    assert abs(critical_turns(f, K0, K3, L) - Mc * L / (2 * np.pi * K3)) < 1e-14
+    # scaling: doubling L at fixed F divides M_c by 2
+    assert abs(critical_moment(f / 4, K0, 2 * L) - Mc / 2) < 1e-12
+
+
+def test_negative_tension_rejected():
+    with pytest.raises(ValueError):
+        characteristic_function(1.0, -1.0)
