@@ -404,7 +404,8 @@ def extract(
         log.info("f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
                  a.force_pN, theta, err[0], rho, err[1], k3k0, err[2])
     return ExtractionResult(forces=results, analyses=analyses, A_nm=A, A_err=A_e,
-                            A_fitted=bool(fit_persistence), kT=float(kT), length_nm=float(length_nm),
+                            A_fitted=bool(fit_persistence), kT=float(kT),
+                            length_nm=float(length_nm),
                             pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi)
 
 

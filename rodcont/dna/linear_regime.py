@@ -68,7 +68,7 @@ class DetectionOptions:
     drop_significance: float = 10.0
     noise_floor: float = 1e-10
     edge_threshold: float = 2.5
-    guard_fraction: float = 0.1
+    guard_fraction: float = 0.2
 
 
 @dataclass(frozen=True)

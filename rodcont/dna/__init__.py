@@ -1,0 +1,25 @@
+"""DNA supercoiling analysis: from magnetic-tweezer curves to rho and K3/K0.
+
+Implements the last part of S. Neukirch, "Getting DNA twist rigidity from single
+molecule experiments" (see docs/dna.md): worm-like-chain relations (:mod:`.wlc`), units
+(:mod:`.units`), the ply relation phi3 (:mod:`.ply`), linear-regime detection
+(:mod:`.linear_regime`), the inversion (:mod:`.extract`), CSV input/output (:mod:`.io`),
+a synthetic-curve generator (:mod:`.synthetic`), the paper's tables (:mod:`.paper`) and
+the ``extract`` command (:mod:`.cli`).
+"""
+
+from .errors import DataError, DNAError, ExtractionError, NoLinearRegimeError
+from .extract import ExtractionResult, ForceResult, derive_parameters, extract, solve_theta
+from .io import ResponseData, read_response_csv
+from .linear_regime import DetectionOptions, LinearFit, detect_linear_regime
+from .ply import CallablePhi3, Phi3, PowerLawPhi3, TablePhi3, load_phi3
+from .synthetic import CurveSpec, generate_curves, write_response_csv
+
+__all__ = [
+    "DNAError", "DataError", "ExtractionError", "NoLinearRegimeError",
+    "ExtractionResult", "ForceResult", "derive_parameters", "extract", "solve_theta",
+    "ResponseData", "read_response_csv",
+    "DetectionOptions", "LinearFit", "detect_linear_regime",
+    "CallablePhi3", "Phi3", "PowerLawPhi3", "TablePhi3", "load_phi3",
+    "CurveSpec", "generate_curves", "write_response_csv",
+]

@@ -1,0 +1,157 @@
+"""``rodcont extract``: the command-line front end of the DNA analysis.
+
+The main ``rodcont`` CLI registers the sub-command with :func:`add_extract_parser` and
+dispatches to :func:`run_extract`; ``python -m rodcont.dna.cli extract ...`` works on
+its own.  Bad input gives a one-line message on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from .errors import DNAError
+from .extract import RESULT_COLUMNS, extract, monte_carlo_uncertainties
+from .io import read_response_csv, write_rows_csv
+from .linear_regime import DetectionOptions
+from .ply import load_phi3
+from .units import (
+    HELICAL_REPEAT_BP,
+    RISE_NM_PER_BP,
+    contour_length_nm,
+    helical_pitch_nm,
+    kT_from_temperature,
+)
+from .wlc import WLC_MODELS
+
+__all__ = ["add_extract_parser", "run_extract", "main"]
+
+log = logging.getLogger(__name__)
+PROG = "rodcont extract"
+
+
+def _window(text: str) -> tuple[float, float, float]:
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"window {text!r} must be force:nmin:nmax")
+    try:
+        f, lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"window {text!r}: non-numeric field") from None
+    if not hi > lo:
+        raise argparse.ArgumentTypeError(f"window {text!r}: nmax must exceed nmin")
+    return f, lo, hi
+
+
+def add_extract_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``extract`` sub-command on an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "extract",
+        help="supercoiling radius and K3/K0 from extension-rotation curves",
+        description="Extract the ply angle theta, the effective supercoiling radius rho and "
+                    "the stiffness ratio K3/K0 from magnetic-tweezer extension-rotation curves "
+                    "(Neukirch's method). See docs/dna.md.")
+    p.add_argument("data", help="CSV with columns force_pN, turns, extension_nm")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--contour-length-nm", type=float, metavar="L", help="contour length (nm)")
+    g.add_argument("--basepairs", type=float, metavar="N", help="number of base pairs")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--persistence-length", type=float, metavar="A_nm",
+                   help="bending persistence length A (nm), K0 = A kT")
+    g.add_argument("--fit-persistence", action="store_true",
+                   help="fit A to z(0) over the forces with the WLC model of --wlc")
+    p.add_argument("--persistence-length-err", type=float, default=0.0, metavar="dA_nm",
+                   help="uncertainty of a given A, propagated (default 0)")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--kT", type=float, metavar="KT", help="thermal energy (pN nm)")
+    g.add_argument("--temperature-K", type=float, metavar="T", help="temperature (K), kT = kB T")
+    p.add_argument("--wlc", choices=WLC_MODELS, default="marko-siggia",
+                   help="WLC relation for --fit-persistence (default marko-siggia)")
+    p.add_argument("--phi", default="paper", metavar="paper|FILE",
+                   help="ply relation phi3(theta): the paper's 1.65805 theta^4 or a CSV table "
+                        "theta,phi (default paper)")
+    p.add_argument("--window", type=_window, action="append", default=[],
+                   metavar="F:NMIN:NMAX", help="manual linear-regime window in turns for force F "
+                                               "(repeatable); other forces are automatic")
+    p.add_argument("--helical-repeat-bp", type=float, default=HELICAL_REPEAT_BP,
+                   help="bp per helical turn h (default 10.5)")
+    p.add_argument("--rise-nm", type=float, default=RISE_NM_PER_BP,
+                   help="rise per bp (nm, default 0.34)")
+    p.add_argument("--min-window-points", type=int, default=DetectionOptions.min_points,
+                   help="smallest automatic window (default %(default)s)")
+    p.add_argument("--drop-nan-rows", action="store_true",
+                   help="drop rows with NaN (they are reported) instead of failing")
+    p.add_argument("--monte-carlo", type=int, default=0, metavar="N",
+                   help="also estimate the uncertainties from N Monte Carlo samples")
+    p.add_argument("--no-plot", action="store_true", help="do not write the figure")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    p.set_defaults(func=run_extract)
+    return p
+
+
+def run_extract(args: argparse.Namespace) -> int:
+    """Run the extraction described by parsed ``args``; returns the exit code."""
+    if getattr(args, "verbose", False):
+        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        kT = args.kT if args.kT is not None else kT_from_temperature(args.temperature_K)
+        if not (kT > 0):
+            raise DNAError(f"--kT must be positive, got {kT:g}")
+        L = contour_length_nm(length_nm=args.contour_length_nm, basepairs=args.basepairs,
+                              rise_nm=args.rise_nm)
+        H = helical_pitch_nm(args.helical_repeat_bp, args.rise_nm)
+        phi = load_phi3(args.phi)
+        if args.min_window_points < 3:
+            raise DNAError("--min-window-points must be at least 3")
+        data = read_response_csv(args.data, drop_nan_rows=args.drop_nan_rows)
+        windows = {}
+        for f, lo, hi in args.window:
+            windows[f] = (lo, hi)
+        res = extract(
+            data, length_nm=L, kT=kT,
+            A_nm=None if args.fit_persistence else args.persistence_length,
+            A_err=args.persistence_length_err, fit_persistence=args.fit_persistence,
+            wlc_model=args.wlc, pitch_nm=H, phi3=phi, windows=windows,
+            options=DetectionOptions(min_points=args.min_window_points))
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        rows = res.rows()
+        cols = list(RESULT_COLUMNS)
+        if args.monte_carlo > 0:
+            mc = monte_carlo_uncertainties(res, n_samples=args.monte_carlo, seed=0)
+            for r, s in zip(rows, mc, strict=True):
+                r["theta_rad_err_mc"], r["rho_nm_err_mc"], r["K3_over_K0_err_mc"] = map(float, s)
+            cols += ["theta_rad_err_mc", "rho_nm_err_mc", "K3_over_K0_err_mc"]
+        csv_path = write_rows_csv(rows, out / "extraction.csv", cols)
+        if not args.no_plot:
+            from .plotting import plot_extraction
+
+            plot_extraction(res, out / "extraction.png")
+    except DNAError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    log.info("wrote %s", csv_path)
+    print(f"{PROG}: {len(rows)} forces, A = {res.A_nm:.4g} nm, kT = {kT:.4g} pN nm -> {csv_path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point: ``python -m rodcont.dna.cli extract ...``."""
+    parser = argparse.ArgumentParser(prog="rodcont")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_extract_parser(sub)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its one-line usage error
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
