@@ -58,27 +58,34 @@ def _minus(cont: Continuer, name: str, value: float) -> TestFn:
 
 def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
            max_iterations: int = 60) -> tuple[float, Point | None]:
-    """Zero of ``fn`` between A (s = 0) and B (s = ds) by the Illinois method."""
+    """Zero of ``fn`` between A (s = 0) and B (s = ds) by the Illinois method.
+
+    Returns the arclength and the trial point with the smallest |fn|. At a branch point the
+    corrector cannot converge arbitrarily close to the singular point: once the bracket is
+    tiny a failed trial ends the search with the best point so far.
+    """
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
-    best, side = B, 0
     if fhi == 0:
         return hi, B
+    best, best_s, best_f, side = B, hi, abs(fhi), 0
     scale = max(abs(flo), abs(fhi))
-    s = hi
     for _ in range(max_iterations):
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
             s = 0.5 * (lo + hi)
-        _, P = cont._correct_from(A, s)
-        if P is None:  # corrector failed at the secant point: bisect instead
+        res, P = cont._correct_from(A, s)
+        if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
-            _, P = cont._correct_from(A, s)
-            if P is None:
+            res, P = cont._correct_from(A, s)
+        if P is None:
+            if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "
-                            "(between steps %d and %d)", s, A.step, B.step)
+                            "(between steps %d and %d): %s", s, A.step, B.step, res.message)
                 return s, None
+            break
         fs = fn(P)
-        best = P
+        if abs(fs) < best_f:
+            best, best_s, best_f = P, s, abs(fs)
         if fs * fhi > 0:
             hi, fhi = s, fs
             if side == -1:
@@ -93,7 +100,7 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
             break
         if hi - lo <= cont.set.locate_tolerance or abs(fs) <= 1e-15 * scale:
             break
-    return s, best
+    return best_s, best
 
 
 def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list[np.ndarray]:

@@ -46,7 +46,7 @@ class NewtonCorrector:
     def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
         u = u_pred.copy()
         G = np.empty(self.coll.size)
-        fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
+        fac, gnorm_old, du = None, np.inf, None
         for it in range(1, self.max_it + 1):
             F, Jnz = self.ev(u)
             G[:-1] = F
@@ -54,8 +54,15 @@ class NewtonCorrector:
             gnorm = float(np.max(np.abs(G)))
             if not np.isfinite(gnorm):
                 return CorrectorResult(u, False, it, "residual not finite")
+            if it > 2 and fac is not None and gnorm <= 100 * self.tol and (
+                    gnorm > 0.25 * gnorm_old or it == self.max_it):
+                # Near a branch point the bordered matrix is ill-conditioned: the residual
+                # stalls at rounding level while the step wanders. Accept the point.
+                return CorrectorResult(u, True, it - 1, "converged (residual at rounding level)",
+                                       fac)
             halvings = 0
-            while du is not None and gnorm > 2 * gnorm_old and halvings < self.max_halvings:
+            while (du is not None and gnorm > 2 * gnorm_old and gnorm > 100 * self.tol
+                   and halvings < self.max_halvings):
                 du *= 0.5  # damping: back off along the last Newton direction
                 u -= du
                 F, Jnz = self.ev(u)
@@ -75,11 +82,7 @@ class NewtonCorrector:
             step, scale = float(np.max(np.abs(du))), 1.0 + float(np.max(np.abs(u)))
             if step <= self.tol * scale:
                 return CorrectorResult(u, True, it, "converged", fac)
-            if it > 2 and step <= 1e3 * self.tol * scale and step > 0.5 * last_step:
-                # Near a branch point the bordered matrix is ill-conditioned and rounding sets
-                # a floor on the Newton step: accept once it stagnates at a small size.
-                return CorrectorResult(u, True, it, "converged (stagnated at rounding level)", fac)
-            last_step = step
+
         return CorrectorResult(u, False, self.max_it, f"no convergence in {self.max_it} iterations")
 
 
