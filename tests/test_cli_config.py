@@ -1,0 +1,152 @@
+"""YAML + CLI: runs, overrides, results files, restarts, and clear errors."""
+
+import csv
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from rodcont.cli import main
+from rodcont.problems import bratu
+
+BRATU = textwrap.dedent("""
+    problem: bratu
+    parameters: {lambda: 0.0}
+    continuation:
+      parameter: lambda
+      ds: 0.1
+      ds_max: 0.5
+      max_steps: 60
+      events: [{monitor: u_max, value: 1.0}]
+    discretization: {ntst: 10, ncol: 4}
+    output: {plot_y: u_max}
+""")
+
+
+def _write(tmp_path, text, name="c.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_run_writes_results(tmp_path):
+    cfg = _write(tmp_path, BRATU)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["timing"]) >= {"build_s", "continuation_s", "steps", "newton_iterations"}
+    sps = {p["label"]: p for p in summary["special_points"]}
+    assert {"EP1", "LP1", "UZ1"} <= set(sps)
+    lp = sps["LP1"]
+    assert set(lp) >= {"label", "type", "branch", "step", "parameters", "monitors"}
+    assert abs(lp["parameters"]["lambda"] - bratu.fold_lambda()) < 1e-9
+    assert abs(sps["UZ1"]["monitors"]["u_max"] - 1.0) < 1e-9
+    with open(out / summary["branches"][0]["file"]) as fh:
+        rows = list(csv.DictReader(fh))
+    assert {"step", "lambda", "u_max", "ds", "newton_iterations", "error_estimate",
+            "test_fold", "test_bp_sign"} <= set(rows[0])
+    # full double precision in the CSV
+    lam = [float(r["lambda"]) for r in rows if r["label"] == "LP1"][0]
+    assert lam == lp["parameters"]["lambda"]
+    assert (out / "solutions" / "LP1.npz").is_file()
+    assert list(out.glob("bifurcation_*.png"))
+
+
+def test_set_override_and_ipopt(tmp_path):
+    cfg = _write(tmp_path, BRATU)
+    out = tmp_path / "o2"
+    assert main(["run", str(cfg), "--out", str(out), "--set", "solver.corrector=ipopt",
+                 "--set", "continuation.max_steps=40"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["solver"]["corrector"] == "ipopt"
+    lp = [p for p in summary["special_points"] if p["type"] == "LP"][0]
+    assert abs(lp["parameters"]["lambda"] - bratu.fold_lambda()) < 1e-9
+
+
+def test_restart_from_label(tmp_path):
+    cfg = _write(tmp_path, BRATU)
+    out = tmp_path / "o3"
+    assert main(["run", str(cfg), "--out", str(out)]) == 0
+    out2 = tmp_path / "o4"
+    assert main(["run", str(cfg), "--out", str(out2), "--set",
+                 f"continuation.restart={out}/solutions/UZ1.npz", "--set",
+                 "continuation.max_steps=5", "--set", "continuation.events=[]"]) == 0
+    rows = list(csv.DictReader(open(out2 / "branch_1.csv")))
+    first = json.loads((out / "summary.json").read_text())
+    uz = [p for p in first["special_points"] if p["label"] == "UZ1"][0]
+    assert abs(float(rows[0]["lambda"]) - uz["parameters"]["lambda"]) < 1e-12
+    assert len(rows) >= 6
+
+
+def test_user_problem_file(tmp_path):
+    user = tmp_path / "myprob.py"
+    user.write_text(textwrap.dedent("""
+        import casadi as ca
+        import numpy as np
+        from rodcont.bvp import BVP
+
+        def make(mu=1.0):
+            # u'' + lam e^u = 0 written with a custom (mixed) boundary condition:
+            # u(0) = 0, u(1) = 0 given as u(0) + u(1) = 0 and u(0) - u(1) = 0
+            p = BVP("user", parameters={"lam": 0.0})
+            p.add_segment("s", ["u", "v"], lambda s, x, q: [x["v"], -q["lam"] * ca.exp(x["u"])],
+                          guess=lambda s, q: np.zeros((len(s), 2)))
+            p.add_conditions("mixed", lambda a, b, q: [a["u"] + b["u"], mu * (a["u"] - b["u"])])
+            p.add_monitor("v0", lambda sol: sol.start("v"))
+            return p
+    """))
+    cfg = _write(tmp_path, textwrap.dedent(f"""
+        problem: {user}:make
+        continuation: {{parameter: lam, ds: 0.1, ds_max: 0.5, max_steps: 50}}
+        output: {{plot: false}}
+    """))
+    out = tmp_path / "o5"
+    assert main(["run", str(cfg), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    lp = [p for p in summary["special_points"] if p["type"] == "LP"][0]
+    assert abs(lp["parameters"]["lam"] - bratu.fold_lambda()) < 1e-9
+
+
+@pytest.mark.parametrize("override,needle", [
+    ("continuation.bogus=1", "continuation.bogus"),
+    ("discretization.ntst=0", "discretization.ntst"),
+    ("discretization.ncol=9", "discretization.ncol"),
+    ("discretization.ntst=ten", "discretization.ntst"),
+    ("continuation.ds_min=1.0", "ds_min"),
+    ("solver.corrector=magic", "solver.corrector"),
+    ("continuation.parameter=mu", "continuation.parameter"),
+    ("problem=nosuch", "nosuch"),
+    ("problem=missing.py:f", "missing.py"),
+    ("parameters.zeta=1", "parameters.zeta"),
+    ("continuation.events=[{monitor: nosuch, value: 1}]", "nosuch"),
+])
+def test_bad_config_gives_one_clear_message(tmp_path, capsys, override, needle):
+    cfg = _write(tmp_path, BRATU)
+    rc = main(["run", str(cfg), "--out", str(tmp_path / "x"), "--set", override])
+    err = capsys.readouterr().err
+    assert rc != 0
+    assert needle in err and "Traceback" not in err
+
+
+def test_missing_config_file_subprocess(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "rodcont.cli", "run", str(tmp_path / "no.yaml")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "config file not found" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_step_failure_keeps_results(tmp_path):
+    # ds_min just below ds: Newton cannot follow the fold with so large steps at 2 iterations
+    cfg = _write(tmp_path, BRATU)
+    out = tmp_path / "o6"
+    rc = main(["run", str(cfg), "--out", str(out), "--set", "solver.max_iterations=1",
+               "--set", "continuation.ds_min=0.05", "--set", "continuation.ds=0.1"])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert "ds_min" in summary["branches"][0]["stop_reason"]
+    assert summary["branches"][0]["points"] >= 1
+    assert (out / "branch_1.csv").stat().st_size > 0
+    assert np.isfinite(summary["timing"]["continuation_s"])

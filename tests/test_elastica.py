@@ -1,0 +1,94 @@
+"""Clamped–clamped elastica: branch points and the buckled branch against closed forms."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from rodcont.problems import elastica
+
+P1, P2 = elastica.branch_points()
+
+
+def test_reference_formulas_are_consistent():
+    assert math.isclose(P1, 4 * math.pi**2, rel_tol=1e-15)
+    x1 = math.sqrt(P2) / 2
+    assert abs(math.tan(x1) - x1) < 1e-9 and math.pi < x1 < 1.5 * math.pi
+    # elliptic reference vs direct integration of the clamped shape from its end moment
+    P = 120.0
+    ref = elastica.buckled_reference(P)
+    sol = solve_ivp(lambda s, z: [z[1], -P * math.sin(z[0]), math.cos(z[0]), math.sin(z[0])],
+                    (0, 1), [0, ref["end_moment"], 0, 0], rtol=1e-12, atol=1e-13,
+                    dense_output=True)
+    th1, _, x1e, y1e = sol.y[:, -1]
+    assert abs(th1) < 1e-8 and abs(y1e) < 1e-8
+    assert abs((1 - x1e) - ref["end_shortening"]) < 1e-8
+    assert abs(sol.sol(0.5)[3] - ref["midpoint_deflection"]) < 1e-8
+
+
+@pytest.fixture(scope="module")
+def run():
+    from rodcont.collocation import Collocation
+    from rodcont.continuation import Continuer, Settings
+    from rodcont.correctors import NewtonCorrector
+    from rodcont.runner import initial_guess
+
+    prob = elastica.build()
+    coll = Collocation(prob, 20, 6, ["P", "Q"])
+    cont = Continuer(coll, NewtonCorrector(), Settings("P", ds=5, ds_max=5, max_steps=100,
+                     bounds={"P": (-1, 100)}, adapt_every=0), prob.parameters)
+    trivial = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    cont.set.bounds = {"P": (0, 170)}
+    cont.set.ds_max = 2.0
+    bps = [p for p in trivial.special if p.type == "BP"]
+    buckled = cont.switch(bps[0])[0]
+    return trivial, bps, buckled
+
+
+def test_two_branch_points_below_100(run):
+    _, bps, _ = run
+    assert len(bps) == 2
+    assert abs(bps[0].params["P"] - P1) <= 1e-8
+    assert abs(bps[1].params["P"] - P2) <= 1e-8
+
+
+def test_buckled_branch_matches_elliptic_solution(run):
+    _, _, buckled = run
+    Ps = [p.params["P"] for p in buckled.points]
+    assert max(Ps) > 160
+    checked = 0
+    for p in buckled.points[1:]:
+        if p.params["P"] < P1 + 1.0:
+            continue
+        ref = elastica.buckled_reference(p.params["P"])
+        for k in ("end_shortening", "midpoint_deflection", "end_moment"):
+            assert abs(abs(p.monitors[k]) - ref[k]) <= 1e-7, (p.params, k)
+        if p.type != "BP":  # at the secondary branch point Q is undetermined to first order
+            assert abs(p.params["Q"]) < 1e-6  # symmetric mode: no lateral reaction
+        checked += 1
+    assert checked > 40
+
+
+def test_secondary_branch_point_on_buckled_branch(run):
+    # Where the ends meet (Δ = 1) the symmetric branch has an asymmetric branch point; AUTO
+    # with NCOL = 2 sees it only as a spurious fold near P = 86.
+    _, _, buckled = run
+    bp = [p for p in buckled.special if p.type == "BP"]
+    assert len(bp) == 1
+    assert 85 < bp[0].params["P"] < 88
+    assert abs(bp[0].monitors["end_shortening"] - 1.0) < 1e-3
+    ref = elastica.buckled_reference(bp[0].params["P"])
+    assert abs(ref["end_shortening"] - 1.0) < 1e-3
+    assert np.all(np.diff([p.params["P"] for p in buckled.points]) > 0)  # no spurious fold
+
+
+def test_correctors_agree(continuer):
+    found = {}
+    for corr in ("newton", "ipopt"):
+        cont, start = continuer(elastica.build(), 10, 4, ["P", "Q"], corrector=corr, ds=5,
+                                ds_max=5, max_steps=30, bounds={"P": (-1, 90)}, adapt_every=0)
+        br = cont.follow(start)
+        found[corr] = [p.params["P"] for p in br.special if p.type == "BP"]
+    assert len(found["newton"]) == len(found["ipopt"]) == 2
+    assert np.allclose(found["newton"], found["ipopt"], atol=1e-8, rtol=0)
