@@ -5,11 +5,13 @@ molecule experiments" (see docs/dna.md): worm-like-chain relations (:mod:`.wlc`)
 (:mod:`.units`), the ply relation phi3 (:mod:`.ply`), linear-regime detection
 (:mod:`.linear_regime`), the inversion (:mod:`.extract`), CSV input/output (:mod:`.io`),
 a synthetic-curve generator (:mod:`.synthetic`), the paper's tables (:mod:`.paper`) and
-the ``extract`` command (:mod:`.cli`).
+the ``extract`` command (:mod:`.cli`).  The whole-dataset entry point is
+:func:`rodcont.dna.extract.extract` (not re-exported here, so that
+``rodcont.dna.extract`` stays the module).
 """
 
 from .errors import DataError, DNAError, ExtractionError, NoLinearRegimeError
-from .extract import ExtractionResult, ForceResult, derive_parameters, extract, solve_theta
+from .extract import ExtractionResult, ForceResult, derive_parameters, solve_theta
 from .io import ResponseData, read_response_csv
 from .linear_regime import DetectionOptions, LinearFit, detect_linear_regime
 from .ply import CallablePhi3, Phi3, PowerLawPhi3, TablePhi3, load_phi3
@@ -17,7 +19,7 @@ from .synthetic import CurveSpec, generate_curves, write_response_csv
 
 __all__ = [
     "DNAError", "DataError", "ExtractionError", "NoLinearRegimeError",
-    "ExtractionResult", "ForceResult", "derive_parameters", "extract", "solve_theta",
+    "ExtractionResult", "ForceResult", "derive_parameters", "solve_theta",
     "ResponseData", "read_response_csv",
     "DetectionOptions", "LinearFit", "detect_linear_regime",
     "CallablePhi3", "Phi3", "PowerLawPhi3", "TablePhi3", "load_phi3",

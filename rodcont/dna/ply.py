@@ -2,7 +2,7 @@
 
 The paper fits its numerical ply solutions with ``phi3(theta) = 1.65805 theta^4``.  The
 rod model's own ply solutions can replace that fit later: any callable, or a table of
-(theta, phi) pairs read from a CSV file and interpolated monotonically (PCHIP).
+(theta, phi) pairs read from a CSV file and interpolated (cubic spline or PCHIP).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from .errors import DataError, DNAError
 
@@ -76,13 +76,16 @@ class CallablePhi3(Phi3):
 
 
 class TablePhi3(Phi3):
-    """Monotone cubic (PCHIP) interpolation of a table of (theta, phi) values.
+    """Interpolation of a table of (theta, phi) values.
 
+    ``method="spline"`` (default): not-a-knot cubic spline, fourth-order accurate for
+    the smooth tables that ply computations produce; ``method="pchip"``: monotone
+    piecewise cubic, for coarse or noisy tables (lower order).
     Outside ``[theta.min(), theta.max()]`` the function is undefined (NaN); the theta
     solver then reports that the root is not bracketed by the table.
     """
 
-    def __init__(self, theta, phi, name: str = "table"):
+    def __init__(self, theta, phi, name: str = "table", method: str = "spline"):
         t = np.asarray(theta, dtype=float)
         p = np.asarray(phi, dtype=float)
         if t.ndim != 1 or t.shape != p.shape or t.size < 2:
@@ -96,7 +99,13 @@ class TablePhi3(Phi3):
         if np.any(p < 0):
             raise DataError("phi3 table has negative phi values")
         self.theta, self.phi = t, p
-        self._interp = PchipInterpolator(t, p, extrapolate=False)
+        if method == "spline" and t.size >= 4:
+            self._interp = CubicSpline(t, p, bc_type="not-a-knot", extrapolate=False)
+        elif method in ("spline", "pchip"):
+            self._interp = PchipInterpolator(t, p, extrapolate=False)
+        else:
+            raise DNAError(f"unknown interpolation method {method!r} (spline or pchip)")
+        self.method = method
         self.domain = (float(t[0]), float(t[-1]))
         self.name = name
 
@@ -104,7 +113,7 @@ class TablePhi3(Phi3):
         return self._interp(np.asarray(theta, dtype=float))
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> TablePhi3:
+    def from_csv(cls, path: str | Path, method: str = "spline") -> TablePhi3:
         """Read a two-column CSV ``theta,phi`` (header optional, '#' comments allowed)."""
         path = Path(path)
         if not path.is_file():
@@ -128,7 +137,7 @@ class TablePhi3(Phi3):
                 phis.append(b)
         if len(thetas) < 2:
             raise DataError(f"{path}: phi3 table needs at least two rows")
-        return cls(thetas, phis, name=path.name)
+        return cls(thetas, phis, name=path.name, method=method)
 
 
 def load_phi3(spec=None) -> Phi3:

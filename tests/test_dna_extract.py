@@ -1,0 +1,147 @@
+"""Inversion formulas, the theta root check, pluggable phi3, round trips, propagation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rodcont.dna import extract as ex
+from rodcont.dna.errors import ExtractionError
+from rodcont.dna.linear_regime import DetectionOptions
+from rodcont.dna.ply import CallablePhi3, PowerLawPhi3, TablePhi3, load_phi3
+from rodcont.dna.synthetic import CurveSpec, generate_curves
+
+L48 = 48000 * 0.34
+H = 3.57
+SPECS = [CurveSpec(0.25, 0.427, 1.88), CurveSpec(0.74, 0.504, 2.01), CurveSpec(2.95, 0.507, 1.62)]
+
+
+def _data(curves):
+    return {c.force_pN: (c.turns, c.extension_nm) for c in curves}
+
+
+def test_linear_part_formula_matches_link_balance():
+    # eq. (12) is the inversion of eq. (11): check it on numbers, not algebra
+    K0, K3, rho, th, L, z0 = 210.0, 380.0, 4.0, 0.45, 1e4, 0.8
+    Z0 = z0 * L
+    for sigma in (0.02, 0.04):
+        z = z0 * (1 + K0 / K3 * (1 / math.cos(2 * th) - 1) - 4 * math.pi * rho * sigma
+                  / (H * math.sin(2 * th)))
+        dlk = L / (4 * math.pi * rho) * (K0 / K3 * (math.tan(2 * th) - math.sin(2 * th))
+                                         + math.sin(2 * th) * (1 - z * L / Z0))
+        assert dlk / (L / H) == pytest.approx(sigma, rel=1e-12)
+
+
+def test_derive_parameters_inverts_the_forward_model():
+    A, kT, f, th, k = 51.0, 4.17, 0.6, 0.47, 1.9
+    K0 = A * kT
+    phi = load_phi3()
+    rho = math.sqrt(K0 * phi(th) / f)
+    z0 = 0.8
+    alpha = -4 * math.pi * rho * z0 / (H * math.sin(2 * th))   # eq. (13) / eq. (12)
+    zb = z0 * (1 + (1 / k) * (1 / math.cos(2 * th) - 1))
+    t2, r2, k2 = ex.derive_parameters(z0, alpha, zb, K0, f, H, phi)
+    assert (t2, r2, k2) == pytest.approx((th, rho, k), rel=1e-12)
+
+
+def test_theta_root_errors():
+    K0, f, z0 = 51 * 4.17, 1.0, 0.85
+    with pytest.raises(ExtractionError, match="not negative"):
+        ex.solve_theta(+3.0, z0, K0, f, H)
+    # |alpha| beyond the value at theta = pi/4 -> no root, message gives the range
+    amax = 4 * math.pi * z0 * math.sqrt(K0 * 1.65805 * (math.pi / 4) ** 4 / f) / H
+    with pytest.raises(ExtractionError, match="no root"):
+        ex.solve_theta(-1.01 * amax, z0, K0, f, H)
+    assert 0 < ex.solve_theta(-0.99 * amax, z0, K0, f, H) < math.pi / 4
+    # a non-monotone phi3 gives two roots -> refused
+    bumpy = CallablePhi3(lambda t: 1.65805 * t**4 * (1 + 30 * np.exp(-((t - 0.35) / 0.03) ** 2)))
+    t_probe = 0.30
+    a = -4 * math.pi * z0 * math.sqrt(K0 * bumpy(t_probe) / f) / (H * math.sin(2 * t_probe))
+    with pytest.raises(ExtractionError, match="roots"):
+        ex.solve_theta(a, z0, K0, f, H, bumpy)
+    with pytest.raises(ExtractionError, match="not above"):
+        ex.derive_parameters(z0, -10.0, 0.99 * z0, K0, f, H)
+
+
+def test_phi3_table_and_callable_agree_with_paper(tmp_path):
+    th = np.linspace(0.05, 0.75, 141)
+    p = tmp_path / "phi.csv"
+    p.write_text("theta,phi\n" + "".join(f"{float(a)!r},{float(1.65805 * a**4)!r}\n" for a in th))
+    table = load_phi3(str(p))
+    assert isinstance(table, TablePhi3)
+    call = load_phi3(lambda t: 1.65805 * t**4)
+    paper = load_phi3("paper")
+    assert isinstance(paper, PowerLawPhi3)
+    tt = np.linspace(0.06, 0.74, 50)
+    # cubic spline, h = 0.005 rad: |err| <= (5/384) h^4 max|phi^(4)| = (5/384) h^4 24 c;
+    # relative to c theta^4 that is 1.5e-5 at theta = 0.06 (smaller above)
+    np.testing.assert_allclose(table(tt), paper(tt), rtol=2e-5)
+    pchip = TablePhi3(th, 1.65805 * th**4, method="pchip")
+    np.testing.assert_allclose(pchip(tt), paper(tt), rtol=1e-3)
+    np.testing.assert_allclose(call(tt), paper(tt), rtol=1e-14)
+    curves = generate_curves(SPECS, A_nm=51, kT=4.17, length_nm=L48)
+    ref = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51)
+    for phi, tol in ((table, 1e-5), (call, 1e-10)):
+        r = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51, phi3=phi)
+        for a, b in zip(r.forces, ref.forces, strict=True):
+            assert a.theta_rad == pytest.approx(b.theta_rad, rel=tol)
+            assert a.rho_nm == pytest.approx(b.rho_nm, rel=tol)
+    # a table that does not reach the root is reported
+    p.write_text("theta,phi\n0.05,1e-5\n0.2,0.0026\n")
+    with pytest.raises(ExtractionError, match="no root"):
+        ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51, phi3=str(p))
+
+
+@pytest.mark.parametrize("wlc_model", ["marko-siggia", "asymptote"])
+@pytest.mark.parametrize("fit_A", [False, True])
+def test_noise_free_round_trip(wlc_model, fit_A):
+    specs = sorted(SPECS + [CurveSpec(1.31, 0.33, 0.9)], key=lambda s: s.force_pN)
+    curves = generate_curves(specs, A_nm=51, kT=4.17, length_nm=L48, wlc_model=wlc_model)
+    kw = dict(fit_persistence=True) if fit_A else dict(A_nm=51)
+    r = ex.extract(_data(curves), length_nm=L48, kT=4.17, wlc_model=wlc_model, **kw)
+    assert r.A_nm == pytest.approx(51, rel=1e-6)
+    for c, x in zip(curves, r.forces, strict=True):
+        assert x.theta_rad == pytest.approx(c.theta_rad, rel=1e-6)
+        assert x.rho_nm == pytest.approx(c.rho_nm, rel=1e-6)
+        assert x.K3_over_K0 == pytest.approx(c.K3_over_K0, rel=1e-6)
+        assert x.slope == pytest.approx(c.slope, rel=1e-6)
+        assert x.intercept == pytest.approx(c.intercept, rel=1e-6)
+        # the automatic window lies beyond the generator's transition (exact line there)
+        sig_lin = c.sigma_buckle * 1.3 * L48 / H
+        assert x.window_turns_min >= sig_lin - 1e-9
+        assert x.window_auto
+
+
+def test_manual_window_override():
+    curves = generate_curves(SPECS, A_nm=51, kT=4.17, length_nm=L48)
+    c = curves[1]
+    r = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
+                   windows={c.force_pN: (200.0, 300.0)})
+    x = r.forces[1]
+    assert not x.window_auto and 200 <= x.window_turns_min and x.window_turns_max <= 300
+    assert x.theta_rad == pytest.approx(c.theta_rad, rel=1e-9)
+    # a window inside the transition gives a different (wrong) answer: it is really used
+    sb = c.sigma_buckle * L48 / H
+    r2 = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
+                    windows={c.force_pN: (0.75 * sb, 1.25 * sb)})
+    assert abs(r2.forces[1].theta_rad / c.theta_rad - 1) > 1e-3
+
+
+def test_linearised_uncertainty_matches_monte_carlo():
+    curves = generate_curves(SPECS, A_nm=51, kT=4.17, length_nm=L48, noise_nm=15, seed=11)
+    for kw in (dict(A_nm=51, A_err=1.0), dict(fit_persistence=True)):
+        r = ex.extract(_data(curves), length_nm=L48, kT=4.17, **kw)
+        mc = ex.monte_carlo_uncertainties(r, n_samples=4000, seed=1)
+        lin = np.array([[x.theta_rad_err, x.rho_nm_err, x.K3_over_K0_err] for x in r.forces])
+        # 4000 samples: the MC standard deviation itself is known to ~1.1 %; allow
+        # 3 % + that for the non-linearity of the inversion at this noise level
+        np.testing.assert_allclose(mc, lin, rtol=0.05)
+
+
+def test_detection_options_are_used():
+    curves = generate_curves(SPECS, A_nm=51, kT=4.17, length_nm=L48, n_points=61)
+    r = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
+                   options=DetectionOptions(guard_fraction=0.5))
+    r0 = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51)
+    assert all(a.window_npoints < b.window_npoints for a, b in zip(r.forces, r0.forces,
+                                                                   strict=True))
