@@ -310,10 +310,11 @@ class Collocation:
         h = np.diff(self.segment_mesh(mesh, si))
         if self.ntst == 1:
             return np.zeros_like(dm), h
-        dd = 2 * np.abs(np.diff(dm, axis=0)) / (h[:-1] + h[1:])[:, None]  # at interior nodes
-        left = np.vstack([dd[:1], dd])
-        right = np.vstack([dd, dd[-1:]])
-        return 0.5 * (left + right), h
+        dd = 2 * np.abs(dm[1:] - dm[:-1]) / (h[:-1] + h[1:])[:, None]  # at interior nodes
+        out = np.empty_like(dm)
+        out[1:-1] = 0.5 * (dd[:-1] + dd[1:])
+        out[0], out[-1] = dd[0], dd[-1]
+        return out, h
 
     def error_estimate(self, u: np.ndarray, mesh: np.ndarray) -> float:
         """Estimated max-norm error of the piecewise polynomial inside intervals.
