@@ -1,0 +1,95 @@
+"""The paper's Tables 1 and 2: the kT that makes them self-consistent, and their round trip."""
+
+import numpy as np
+import pytest
+
+from rodcont.dna.extract import extract
+from rodcont.dna.paper import TABLE1, TABLE2, self_consistent_kT
+from rodcont.dna.synthetic import CurveSpec, generate_curves
+
+TABLES = [TABLE1, TABLE2]
+
+
+def _specs(t):
+    return [CurveSpec(f, th, k, rho) for f, th, rho, k in
+            zip(t.force, t.theta, t.rho, t.k3k0, strict=True)]
+
+
+def _data(curves):
+    return {c.force_pN: (c.turns, c.extension_nm) for c in curves}
+
+
+@pytest.mark.parametrize("table", TABLES, ids=["table1", "table2"])
+def test_self_consistent_kT(table):
+    res = self_consistent_kT(table)
+    # independent recomputation of each row's kT from f = A kT 1.65805 theta^4 / rho^2
+    kt = [f * r**2 / (table.A_nm * 1.65805 * th**4)
+          for f, th, r in zip(table.force, table.theta, table.rho, strict=True)]
+    np.testing.assert_allclose(res.per_row, kt, rtol=1e-14)
+    # 3-digit rounding: theta to +-5e-4 rad, rho to +-5e-3 nm; kT ~ rho^2 / theta^4, so a
+    # row fixes kT only within 2 d_rho/rho + 4 d_theta/theta (worst case).  A single kT
+    # makes the table self-consistent iff it lies in every row's interval.
+    bound = 2 * 0.005 / table.rho + 4 * 0.0005 / table.theta
+    np.testing.assert_allclose(res.rel_bound, bound, rtol=1e-12)
+    assert np.all(np.abs(res.adopted / res.per_row - 1) <= bound)
+    lo, hi = res.interval
+    assert lo <= res.adopted <= hi
+    # equivalently, every pair of rows differs by no more than their rounding allows
+    kt = np.asarray(kt)
+    diff = np.abs(kt[:, None] / kt[None, :] - 1)
+    assert np.all(diff <= bound[:, None] + bound[None, :] + bound[:, None] * bound[None, :])
+    # and it is a room temperature
+    assert 290 < res.temperature_K < 310
+
+
+def test_tables_admit_a_common_kT():
+    a, b = self_consistent_kT(TABLE1).interval, self_consistent_kT(TABLE2).interval
+    assert max(a[0], b[0]) < min(a[1], b[1])
+
+
+@pytest.mark.parametrize("table", TABLES, ids=["table1", "table2"])
+def test_round_trip_exact_with_each_rows_kT(table):
+    # with the kT of its own row, a row is exactly consistent: the round trip is exact
+    res = self_consistent_kT(table)
+    for spec, kT in zip(_specs(table), res.per_row, strict=True):
+        (c,) = generate_curves([spec], A_nm=table.A_nm, kT=kT, length_nm=table.length_nm)
+        (x,) = extract(_data([c]), length_nm=table.length_nm, kT=kT, A_nm=table.A_nm).forces
+        assert x.theta_rad == pytest.approx(spec.theta_rad, rel=1e-6)
+        assert x.rho_nm == pytest.approx(spec.rho_nm, rel=1e-6)
+        assert x.K3_over_K0 == pytest.approx(spec.K3_over_K0, rel=1e-6)
+
+
+@pytest.mark.parametrize("table", TABLES, ids=["table1", "table2"])
+@pytest.mark.parametrize("fit_A", [False, True])
+def test_round_trip_with_the_adopted_kT(table, fit_A):
+    res = self_consistent_kT(table)
+    kT = res.adopted
+    curves = generate_curves(_specs(table), A_nm=table.A_nm, kT=kT, length_nm=table.length_nm)
+    kw = dict(fit_persistence=True) if fit_A else dict(A_nm=table.A_nm)
+    out = extract(_data(curves), length_nm=table.length_nm, kT=kT, **kw)
+    assert out.A_nm == pytest.approx(table.A_nm, rel=1e-6)
+    th, rho, k = table.theta, table.rho, table.k3k0
+    x_th = np.array([x.theta_rad for x in out.forces])
+    x_rho = np.array([x.rho_nm for x in out.forces])
+    x_k = np.array([x.K3_over_K0 for x in out.forces])
+    # first-order prediction of the deviation caused by the row's inconsistency
+    # eps = kT_row / kT - 1 (derived by hand from eqs. (7), (12)-(14)):
+    # the slope fixes q = theta^2 / sin 2theta up to sqrt(1 + eps), d ln q / d ln theta = m
+    eps = res.per_row / kT - 1
+    m = 2 - 2 * th / np.tan(2 * th)
+    dlth = eps / (2 * m)
+    p_th = th * (1 + dlth)
+    p_rho = rho * (1 - eps / 2 + 2 * dlth)
+    sec = 1 / np.cos(2 * th)
+    p_k = k * (1 + 2 * sec * np.tan(2 * th) / (sec - 1) * th * dlth)
+    second_order = 10 * eps**2 + 1e-9
+    assert np.all(np.abs(x_th / p_th - 1) <= second_order)
+    assert np.all(np.abs(x_rho / p_rho - 1) <= second_order)
+    assert np.all(np.abs(x_k / p_k - 1) <= second_order)
+    # and the values reproduce the table within its rounding, propagated the same way
+    b = res.rel_bound
+    tol_th = b / (2 * m)
+    assert np.all(np.abs(x_th / th - 1) <= tol_th + 1e-9)
+    assert np.all(np.abs(x_rho / rho - 1) <= b / 2 + 2 * tol_th + 1e-9)
+    assert np.all(np.abs(x_k / k - 1) <= 2 * sec * np.tan(2 * th) / (sec - 1) * th * tol_th
+                  + 1e-9)
