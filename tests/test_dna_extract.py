@@ -21,15 +21,24 @@ def _data(curves):
 
 
 def test_linear_part_formula_matches_link_balance():
-    # eq. (12) is the inversion of eq. (11): check it on numbers, not algebra
+    # eq. (14) must follow from (8), (9), (11)-(13) with epsilon = -1, and eq. (15) must be
+    # its inversion: check both on numbers, not algebra
     K0, K3, rho, th, L, z0 = 210.0, 380.0, 4.0, 0.45, 1e4, 0.8
     Z0 = z0 * L
     for sigma in (0.02, 0.04):
         z = z0 * (1 + K0 / K3 * (1 / math.cos(2 * th) - 1) - 4 * math.pi * rho * sigma
                   / (H * math.sin(2 * th)))
-        dlk = L / (4 * math.pi * rho) * (K0 / K3 * (math.tan(2 * th) - math.sin(2 * th))
-                                         + math.sin(2 * th) * (1 - z * L / Z0))
-        assert dlk / (L / H) == pytest.approx(sigma, rel=1e-12)
+        Z = z * L
+        eps = -1.0                                                   # positive supercoiling
+        tau = -eps * K0 / (2 * rho * K3) * (math.tan(2 * th) - math.sin(2 * th))   # (9)
+        d_tw = tau * L / (2 * math.pi)
+        l_tails = Z * L / Z0                                          # (13)
+        l_ply = L - l_tails                                           # (12), no loop
+        wr = -eps * l_ply / (4 * math.pi * rho) * math.sin(2 * th)    # (11), (10)
+        dlk14 = L / (4 * math.pi * rho) * (K0 / K3 * (math.tan(2 * th) - math.sin(2 * th))
+                                           + math.sin(2 * th) * (1 - Z / Z0))
+        assert d_tw + wr == pytest.approx(dlk14, rel=1e-12)          # (8) -> (14)
+        assert dlk14 / (L / H) == pytest.approx(sigma, rel=1e-12)    # (15) inverts (14)
 
 
 def test_derive_parameters_inverts_the_forward_model():
@@ -38,7 +47,7 @@ def test_derive_parameters_inverts_the_forward_model():
     phi = load_phi3()
     rho = math.sqrt(K0 * phi(th) / f)
     z0 = 0.8
-    alpha = -4 * math.pi * rho * z0 / (H * math.sin(2 * th))   # eq. (13) / eq. (12)
+    alpha = -4 * math.pi * rho * z0 / (H * math.sin(2 * th))   # eqs. (16) and (15)
     zb = z0 * (1 + (1 / k) * (1 / math.cos(2 * th) - 1))
     t2, r2, k2 = ex.derive_parameters(z0, alpha, zb, K0, f, H, phi)
     assert (t2, r2, k2) == pytest.approx((th, rho, k), rel=1e-12)

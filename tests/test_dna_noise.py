@@ -2,10 +2,13 @@
 
 For honest standard errors a +-2 sigma interval covers the truth with probability
 ~0.95 (0.954 for a normal pull, a little less for the t-distributed window fits), a
-+-1 sigma interval with ~0.68.  With n trials the observed count is binomial; the
-thresholds below are binomial quantiles at 1e-3, i.e. the test fails with probability
-< 0.1 % if the true 2-sigma coverage is at least 0.92 and the 1-sigma coverage lies in
-[0.62, 0.74] - both would catch errors under- or over-estimated by ~20 %.
++-1 sigma interval with ~0.68.  With n = 360 forces per case the observed count is
+binomial; the thresholds are binomial quantiles at 1e-3, so the test fails with
+probability < 0.1 % if the true 2-sigma coverage is at least 0.92 and the true 1-sigma
+coverage lies in [0.62, 0.74].  It catches standard errors under-estimated by more than
+about 35 % (2-sigma coverage then <= 0.87) or over-estimated by more than about 50 %
+(1-sigma coverage then >= 0.87).  Measured (this seed set): 2-sigma 0.95 (Table 1 setup)
+and 0.93-0.94 (Table 2 setup), 1-sigma 0.62-0.69.
 """
 
 import numpy as np

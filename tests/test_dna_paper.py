@@ -73,7 +73,7 @@ def test_round_trip_with_the_adopted_kT(table, fit_A):
     x_rho = np.array([x.rho_nm for x in out.forces])
     x_k = np.array([x.K3_over_K0 for x in out.forces])
     # first-order prediction of the deviation caused by the row's inconsistency
-    # eps = kT_row / kT - 1 (derived by hand from eqs. (7), (12)-(14)):
+    # eps = kT_row / kT - 1 (derived by hand from eqs. (7), (15)-(17)):
     # the slope fixes q = theta^2 / sin 2theta up to sqrt(1 + eps), d ln q / d ln theta = m
     eps = res.per_row / kT - 1
     m = 2 - 2 * th / np.tan(2 * th)

@@ -4,12 +4,12 @@ Per force ``f`` (paper notation, ``sigma = n / Lk0``, ``z = Z / L``, ``K0 = A kT
 
 * ``z(0)``: extension at zero turns;
 * ``alpha``, ``z_beta``: slope and intercept of the linear regime in the (sigma, z) plane,
-  eq. (12): ``z / z0 = 1 + (K0/K3)(1/cos 2theta - 1) - 4 pi rho sigma / (H sin 2theta)``;
-* theta: root in (0, pi/4) of the alpha equation (paper eq. (13))
+  eq. (15): ``z / z0 = 1 + (K0/K3)(1/cos 2theta - 1) - 4 pi rho sigma / (H sin 2theta)``;
+* theta: root in (0, pi/4) of the alpha equation (paper eq. (16))
   ``alpha = -(4 pi z0 / (H sin 2theta)) sqrt(K0 phi3(theta) / f)``,
   required to exist and to be unique;
 * rho from eq. (7): ``rho = sqrt(K0 phi3(theta) / f)``;
-* K3/K0 from the intercept (paper eq. (14)):
+* K3/K0 from the intercept (paper eq. (17)):
   ``K3/K0 = (1/cos 2theta - 1) / (z_beta / z0 - 1)``.
 
 Uncertainties: linearised propagation of the covariance of ``(z0, alpha, z_beta, K0)``

@@ -2,7 +2,7 @@
 
 On the positive-supercoiling side (turns ``n >= 0``) a magnetic-tweezer curve is a
 plateau at ``z(0)``, a curved transition (buckling), then a straight descending line
-(the plectonemic regime, paper eq. (12)).  The automatic detection is a segmented fit:
+(the plectonemic regime, paper eq. (15)).  The automatic detection is a segmented fit:
 
 1. a robust noise estimate ``s`` from the deviations of each point from the chord of
    its neighbours (median absolute deviation, insensitive to a few curved points);

@@ -3,7 +3,7 @@
 For each force the curve is built from the paper's model:
 
 * plateau ``z = z(0)`` from the worm-like chain (Marko-Siggia by default);
-* linear plectonemic regime, eq. (12):
+* linear plectonemic regime, eq. (15):
   ``z = z_beta + alpha sigma`` with ``z_beta = z0 (1 + (K0/K3)(1/cos 2theta - 1))`` and
   ``alpha = -4 pi rho z0 / (H sin 2theta)``;
 * between them a C2-smooth transition of half-width ``w`` (in sigma) centred on the
