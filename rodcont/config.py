@@ -27,6 +27,23 @@ REQUIRED = object()
 SCHEMA: dict[str, Any] = {
     "problem": ((str,), REQUIRED),
     "problem_options": ((dict,), {}),
+    # rod scenes (passed to the scene factory as rod=..., load=..., units=...)
+    "rod": {
+        "length": (NUM + (type(None),), None),
+        "bending_stiffness": (NUM + (type(None),), None),
+        "twist_stiffness": (NUM + (type(None),), None),
+        "bending_stiffness_2": (NUM + (type(None),), None),
+        "radius": (NUM + (type(None),), None),
+        "formulation": ((str, type(None)), None),
+    },
+    "load": {
+        "tension": (NUM + (type(None),), None),
+    },
+    "units": {
+        "system": ((str,), "dimensionless"),
+        "kT_pN_nm": (NUM + (type(None),), None),
+        "persistence_length_nm": (NUM + (type(None),), None),
+    },
     "parameters": {"*": (NUM, None)},
     "continuation": {
         "parameter": ((str,), REQUIRED),
@@ -155,6 +172,14 @@ def _check_values(cfg: dict) -> None:
                               f"got {ev!r}")
         _check_type(f"{key}.value", ev["value"], NUM)
         _check_type(f"{key}.stop", ev.get("stop", False), (bool,))
+    if cfg["units"]["system"] not in ("dimensionless", "physical"):
+        raise ConfigError(f"units.system must be 'dimensionless' or 'physical', got "
+                          f"{cfg['units']['system']!r}")
+    for sect in ("rod", "load"):
+        for k, v in cfg[sect].items():
+            if isinstance(v, int | float) and k != "bending_stiffness_2" and v <= 0 \
+                    and not (sect == "load" and k == "tension" and v == 0):
+                raise ConfigError(f"{sect}.{k} must be > 0, got {v}")
     if s["corrector"] not in ("newton", "ipopt"):
         raise ConfigError(f"solver.corrector must be 'newton' or 'ipopt', got {s['corrector']!r}")
     if s["tolerance"] <= 0 or s["max_iterations"] < 1:

@@ -16,7 +16,7 @@ import numpy as np
 from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import CorrectorResult
-from .linalg import BorderedMatrix, SingularMatrix
+from .linalg import SingularMatrix, bordered_solver
 from .results import Branch, Point, ResultWriter
 from .solution import Solution
 
@@ -119,7 +119,7 @@ class Continuer:
         self.p_fixed = coll.param_vector(params)
         self.mesh = coll.uniform_mesh() if mesh is None else np.array(mesh, float)
         self.ev = Evaluator(coll, self.p_fixed, self.mesh)
-        self.bm = BorderedMatrix(coll.jac_sparsity)
+        self.bm = bordered_solver(coll)
         self.corr.setup(coll, self.ev, self.bm)
         self.stats = Stats()
         self.ipar = coll.n_states_total  # index of the continuation parameter in u

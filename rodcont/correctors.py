@@ -46,7 +46,7 @@ class NewtonCorrector:
     def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
         u = u_pred.copy()
         G = np.empty(self.coll.size)
-        fac, gnorm_old, du = None, np.inf, None
+        fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
         for it in range(1, self.max_it + 1):
             F, Jnz = self.ev(u)
             G[:-1] = F
@@ -71,17 +71,21 @@ class NewtonCorrector:
                 gnorm = float(np.max(np.abs(G)))
                 halvings += 1
             try:
-                fac = self.bm.factor(Jnz, wt)
+                fac = self.bm.factor(Jnz, wt, G)
             except SingularMatrix as e:
                 return CorrectorResult(u, False, it, f"singular Newton matrix ({e})")
-            du = -fac.solve(G)
+            du = -(fac.solve(G) if fac.presolved is None else fac.presolved)
             u += du
             gnorm_old = gnorm
             if not np.all(np.isfinite(du)):
                 return CorrectorResult(u, False, it, "Newton step not finite")
             step, scale = float(np.max(np.abs(du))), 1.0 + float(np.max(np.abs(u)))
-            if step <= self.tol * scale:
+            # converged when this step, or the next one predicted by quadratic convergence
+            # (|Δu_k|² / |Δu_{k−1}|), is below the tolerance
+            if step <= self.tol * scale or (it > 1 and step * step <= self.tol * scale
+                                            * last_step and step < 1e-3 * scale):
                 return CorrectorResult(u, True, it, "converged", fac)
+            last_step = step
 
         return CorrectorResult(u, False, self.max_it, f"no convergence in {self.max_it} iterations")
 

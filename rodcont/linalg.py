@@ -37,6 +37,8 @@ def _perm_parity(p: np.ndarray) -> int:
 
 
 class DenseLU:
+    presolved = None
+
     def __init__(self, A: np.ndarray):
         lu, piv, info = lapack.dgetrf(A, overwrite_a=True)
         if info > 0:
@@ -55,6 +57,8 @@ class DenseLU:
 
 
 class SparseLU:
+    presolved = None
+
     def __init__(self, A: sps.csc_matrix):
         try:
             self._f = spla.splu(A, permc_spec="COLAMD")
@@ -94,8 +98,11 @@ class BorderedMatrix:
         self._jcolind = colind
         self._data = np.empty(new_colind[-1])
 
-    def factor(self, jac_nz: np.ndarray, border: np.ndarray):
-        """Factor ``[J; border^T]`` given J's nonzeros in CasADi's CSC order."""
+    def factor(self, jac_nz: np.ndarray, border: np.ndarray, rhs: np.ndarray | None = None):
+        """Factor ``[J; border^T]`` given J's nonzeros in CasADi's CSC order.
+
+        ``rhs`` is accepted for interface compatibility with the condensed solver (which
+        solves it during the factorisation); here the caller solves afterwards."""
         if self.dense:
             A = np.zeros((self.n, self.n), order="F")
             A[self._jrows, self._jcols] = jac_nz
@@ -108,3 +115,16 @@ class BorderedMatrix:
 
     def jacobian(self, jac_nz: np.ndarray) -> sps.csc_matrix:
         return sps.csc_matrix((jac_nz, self._jrows, self._jcolind), shape=(self.n - 1, self.n))
+
+
+def bordered_solver(coll):
+    """The bordered-matrix factoriser for a discretisation: dense LU for small systems,
+    condensation of the collocation unknowns (AUTO-style) for larger ones."""
+    if coll.size <= DENSE_LIMIT:
+        return BorderedMatrix(coll.jac_sparsity)
+    from .condensation import CondensedBordered, collocation_blocks
+
+    try:
+        return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll))
+    except ValueError:  # mixed block sizes: plain sparse LU
+        return BorderedMatrix(coll.jac_sparsity)

@@ -25,10 +25,20 @@ def build_problem(cfg: dict) -> BVP:
         factory = resolve(cfg["problem"])
     except (KeyError, FileNotFoundError, AttributeError) as e:
         raise ConfigError(str(e).strip("'\"")) from None
+    kwargs = dict(cfg["problem_options"])
+    scene = {k: {kk: vv for kk, vv in cfg[k].items() if vv is not None}
+             for k in ("rod", "load", "units")}
+    if getattr(factory, "accepts_scene", False):  # rod scenes take the rod/load/units sections
+        kwargs.update(scene)
+    elif any(scene["rod"].values()) or any(scene["load"].values()):
+        raise ConfigError(f"rod/load sections given but problem {cfg['problem']!r} is not a "
+                          "rod scene")
     try:
-        prob = factory(**cfg["problem_options"])
+        prob = factory(**kwargs)
     except TypeError as e:
         raise ConfigError(f"problem_options: {e}") from None
+    except ValueError as e:  # impossible physical values reported by the scene
+        raise ConfigError(str(e)) from None
     for k, v in cfg["parameters"].items():
         if k not in prob.parameters:
             raise ConfigError(f"parameters.{k}: not a parameter of problem {prob.name!r} "

@@ -1,0 +1,219 @@
+"""Condensation of the collocation unknowns (as in AUTO-07p): interval-by-interval elimination.
+
+The bordered Newton matrix, rows and columns regrouped, is::
+
+        stage cols X   mesh values + parameters R
+      ┌──────────────┬─────────────────────────┐
+    C │ A (block     │ B  (x_j and p columns   │   collocation rows of interval j
+      │   diagonal)  │     of each block only) │
+      ├──────────────┼─────────────────────────┤
+    O │ E            │ G                       │   continuity, conditions, integrals, border
+      └──────────────┴─────────────────────────┘
+
+A has one small dense block (n·m × n·m) per interval: all of them are inverted in one batched
+call, K = A⁻¹B is formed block by block, and only the Schur complement S = G − E K (the size of
+the mesh values plus parameters, block-bidiagonal plus borders) is factorised. One factorisation
+gives the Newton step, the tangent and sign / log|det| = det A · det S (times the constant sign
+of the regrouping permutation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sps
+
+from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity
+
+SCHUR_DENSE_LIMIT = 120
+
+
+class CondensedBordered:
+    """Factorises ``[J; border^T]`` by condensation; same interface as ``BorderedMatrix``.
+
+    Parameters
+    ----------
+    sparsity
+        ``(rows, colind, shape)`` of the (N−1) × N Jacobian in CasADi's CSC order.
+    blocks
+        For every mesh interval of every segment: ``(row0, col0, size)`` — its collocation rows
+        ``row0 … row0+size`` and stage unknowns ``col0 … col0+size``. All blocks have one size.
+    """
+
+    def __init__(self, sparsity, blocks: list[tuple[int, int, int]]):
+        rows, colind, (nr, nc) = sparsity
+        rows, colind = np.asarray(rows), np.asarray(colind)
+        self.n = nc
+        sizes = {b[2] for b in blocks}
+        if len(sizes) != 1:
+            raise ValueError("condensation needs blocks of one size")
+        q = sizes.pop()
+        nb = len(blocks)
+        self.nb, self.q = nb, q
+        row_block = np.full(nc, -1)  # row index (incl. the border row nr) -> block
+        col_block = np.full(nc, -1)
+        row_pos = np.zeros(nc, int)
+        col_pos = np.zeros(nc, int)
+        for b, (r0, c0, _) in enumerate(blocks):
+            row_block[r0 : r0 + q], row_pos[r0 : r0 + q] = b, np.arange(q)
+            col_block[c0 : c0 + q], col_pos[c0 : c0 + q] = b, np.arange(q)
+        self.C_rows = np.concatenate([np.arange(r0, r0 + q) for r0, _, _ in blocks])
+        self.I_cols = np.concatenate([np.arange(c0, c0 + q) for _, c0, _ in blocks])
+        self.O_rows = np.flatnonzero(row_block < 0)  # includes the border row nr
+        self.R_cols = np.flatnonzero(col_block < 0)
+        r = len(self.R_cols)
+        if len(self.O_rows) != r:
+            raise ValueError(f"condensed system not square: {len(self.O_rows)} x {r}")
+        self.r = r
+        o_index = np.full(nc, -1)
+        o_index[self.O_rows] = np.arange(r)
+        r_index = np.full(nc, -1)
+        r_index[self.R_cols] = np.arange(r)
+        perm_rows = np.concatenate([self.C_rows, self.O_rows])
+        perm_cols = np.concatenate([self.I_cols, self.R_cols])
+        self.perm_sign = _perm_parity(perm_rows) * _perm_parity(perm_cols)
+
+        jr = rows
+        jc = np.repeat(np.arange(nc), np.diff(colind))
+        # border row: a full row nr over every column, appended after J's nonzeros
+        all_r = np.concatenate([jr, np.full(nc, nr)])
+        all_c = np.concatenate([jc, np.arange(nc)])
+        self.nnz_j = len(jr)
+        rb, cb = row_block[all_r], col_block[all_c]
+        kinds = {
+            "A": (rb >= 0) & (cb >= 0),
+            "B": (rb >= 0) & (cb < 0),
+            "E": (rb < 0) & (cb >= 0),
+            "G": (rb < 0) & (cb < 0),
+        }
+        if np.any(kinds["A"] & (rb != cb)):
+            raise ValueError("collocation rows couple stage unknowns of different intervals")
+        # A: (nb, q, q)
+        k = np.flatnonzero(kinds["A"])
+        self.A_src, self.A_dst = k, (rb[k] * q + row_pos[all_r[k]]) * q + col_pos[all_c[k]]
+        # B: per block, the R columns it touches (padded to L)
+        k = np.flatnonzero(kinds["B"])
+        cols_per_block = [np.unique(r_index[all_c[k[rb[k] == b]]]) for b in range(nb)]
+        L = max(1, max(len(c) for c in cols_per_block))
+        self.B_cols = np.zeros((nb, L), int)
+        local = np.full((nb, r), -1)
+        for b, cols in enumerate(cols_per_block):
+            self.B_cols[b, : len(cols)] = cols
+            local[b, cols] = np.arange(len(cols))
+        self.L = L
+        self.B_src = k
+        self.B_dst = (rb[k] * q + row_pos[all_r[k]]) * L + local[rb[k], r_index[all_c[k]]]
+        # E: per block, the O rows touching it (padded to Rm)
+        k = np.flatnonzero(kinds["E"])
+        rows_per_block = [np.unique(o_index[all_r[k[cb[k] == b]]]) for b in range(nb)]
+        Rm = max(1, max(len(rw) for rw in rows_per_block))
+        self.E_rows = np.zeros((nb, Rm), int)
+        local_r = np.full((nb, r), -1)
+        for b, rw in enumerate(rows_per_block):
+            self.E_rows[b, : len(rw)] = rw
+            local_r[b, rw] = np.arange(len(rw))
+        self.Rm = Rm
+        self.E_src = k
+        self.E_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
+        # G: dense r × r
+        k = np.flatnonzero(kinds["G"])
+        self.G_src, self.G_dst = k, o_index[all_r[k]] * r + r_index[all_c[k]]
+        # scatter targets of E_b K_b into S: (nb, Rm, L) flat indices
+        self.S_dst = (self.E_rows[:, :, None] * r + self.B_cols[:, None, :]).ravel()
+        self._vals = np.empty(len(all_r))
+        # one buffer holding A | [B g] | E | G, filled by a single scatter per factorisation
+        nA, nBG, nE = nb * q * q, nb * q * (L + 1), nb * Rm * q
+        bg_dst = (self.B_dst // L) * (L + 1) + self.B_dst % L
+        self._src = np.concatenate([self.A_src, self.B_src, self.E_src, self.G_src])
+        self._dst = np.concatenate([self.A_dst, nA + bg_dst, nA + nBG + self.E_dst,
+                                    nA + nBG + nE + self.G_dst])
+        self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + r * r)
+        self._g_dst = nA + (np.arange(nb * q) * (L + 1) + L)
+        self._sparsity = (rows, colind, nr)
+
+    def factor(self, jac_nz: np.ndarray, border: np.ndarray,
+               rhs: np.ndarray | None = None) -> CondensedLU:
+        """Factorise; with ``rhs``, its solution is formed in the same batched block solve
+        (``.presolved``), which is how the Newton corrector calls it."""
+        v = self._vals
+        v[: self.nnz_j] = jac_nz
+        v[self.nnz_j :] = border
+        nb, q, L, Rm, r = self.nb, self.q, self.L, self.Rm, self.r
+        buf = np.zeros(self._split[-1])
+        buf[self._dst] = v[self._src]
+        if rhs is not None:
+            buf[self._g_dst] = rhs[self.C_rows]
+        i1, i2, i3, _ = self._split
+        A = buf[:i1].reshape(nb, q, q)
+        BG = buf[i1:i2].reshape(nb, q, L + 1)
+        E = buf[i2:i3].reshape(nb, Rm, q)
+        G = buf[i3:]
+        try:
+            KZ = np.linalg.solve(A, BG)  # one LU per interval for K = A⁻¹B and z = A⁻¹ g_C
+        except np.linalg.LinAlgError as e:
+            raise SingularMatrix(f"singular collocation block ({e})") from None
+        K = KZ[:, :, :L]
+        EK = E @ K  # (nb, Rm, L)
+        S = (G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=r * r)).reshape(r, r)
+        if r <= SCHUR_DENSE_LIMIT:
+            fS = DenseLU(np.asfortranarray(S))
+        else:
+            fS = SparseLU(sps.csc_matrix(S))
+        f = CondensedLU(self, A, K, E, fS, v.copy())
+        if rhs is not None:
+            f.presolved = f._finish(rhs, KZ[:, :, L])
+        return f
+
+
+class CondensedLU:
+    def __init__(self, st: CondensedBordered, A, K, E, fS, vals):
+        self.st, self.A, self.K, self.E, self.fS = st, A, K, E, fS
+        self._vals = vals
+        self._full = None
+        self.presolved: np.ndarray | None = None
+
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+        if transpose:
+            return self._full_lu().solve(b, transpose=True)
+        st = self.st
+        gC = b[st.C_rows].reshape(st.nb, st.q)
+        z = np.linalg.solve(self.A, gC[:, :, None])[:, :, 0] if np.any(gC) else gC
+        return self._finish(b, z)
+
+    def _finish(self, b: np.ndarray, z: np.ndarray) -> np.ndarray:
+        st = self.st
+        Ez = np.einsum("bij,bj->bi", self.E, z)
+        rhs = b[st.O_rows] - np.bincount(st.E_rows.ravel(), weights=Ez.ravel(), minlength=st.r)
+        yR = self.fS.solve(rhs)
+        yI = z - np.einsum("bij,bj->bi", self.K, yR[st.B_cols])
+        y = np.empty(st.n)
+        y[st.R_cols] = yR
+        y[st.I_cols] = yI.ravel()
+        return y
+
+    def slogdet(self) -> tuple[float, float]:
+        """det = perm sign · Π det A_j · det S (the block determinants only when asked)."""
+        sa, la = np.linalg.slogdet(self.A)
+        s, l = self.fS.slogdet()
+        return float(s * np.prod(sa) * self.st.perm_sign), float(l + np.sum(la))
+
+    def _full_lu(self) -> SparseLU:
+        """Transposed solves (only for branch switching) use a plain sparse LU."""
+        if self._full is None:
+            rows, colind, nr = self.st._sparsity
+            n = self.st.n
+            J = sps.csc_matrix((self._vals[: self.st.nnz_j], rows, colind), shape=(nr, n))
+            M = sps.vstack([J, sps.csr_matrix(self._vals[self.st.nnz_j :][None, :])]).tocsc()
+            self._full = SparseLU(M)
+        return self._full
+
+
+def collocation_blocks(coll) -> list[tuple[int, int, int]]:
+    """``(row0, col0, size)`` of every interval's collocation rows and stage unknowns."""
+    blocks, row = [], 0
+    for lay in coll.layout:
+        q = lay.n * coll.ncol
+        for j in range(coll.ntst):
+            blocks.append((row + j * q, lay.stage_slice.start + j * q, q))
+        row += coll.ntst * q
+    return blocks
+
