@@ -365,6 +365,11 @@ def extract(
     forces = [c[0] for c in curves]
     wmap = _match_windows(windows, forces)
     lk0 = linking_number_relaxed(length_nm, H)
+    for f, _, ext in curves:
+        zmax = float(np.max(ext)) / length_nm
+        if zmax > 1.0:
+            log.warning("f = %g pN: extension reaches %.3g L, above the contour length %g nm; "
+                        "check --contour-length-nm / --basepairs", f, zmax, length_nm)
     analyses = [
         analyse_curve(f, n, ext / length_nm, lk0, window=wmap.get(i), options=options)
         for i, (f, n, ext) in enumerate(curves)
