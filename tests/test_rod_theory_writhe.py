@@ -280,3 +280,40 @@ def test_gauss_writhe_cost_n2000():
     g = gauss_writhe(c)
     assert time.perf_counter() - t0 < 10.0
     assert abs(g - localized_writhe(m)) < 1e-9
+
+
+def _pole_family_curve(c):
+    """Clamped curve whose tangent passes beside -e_z at distance ~c (exactly through it at c=0).
+
+    t = Rz(gamma) Rx(beta) (sin alpha, 0, cos alpha) with alpha = 4 arctan(e^s) (a full turn),
+    beta = c sech(s), gamma = 1.5 tanh(s): non-planar, so no self-crossing near c = 0.
+    """
+    def tangent(s):
+        al, be, ga = 4 * np.arctan(np.exp(s)), c / np.cosh(s), 1.5 * np.tanh(s)
+        v = np.stack([np.sin(al), -np.sin(be) * np.cos(al), np.cos(be) * np.cos(al)], -1)
+        cg, sg = np.cos(ga), np.sin(ga)
+        return np.stack([cg * v[:, 0] - sg * v[:, 1], sg * v[:, 0] + cg * v[:, 1], v[:, 2]], -1)
+
+    X = 25.0
+    s = piece_nodes(X * np.sinh(3 * np.linspace(-1, 1, 161)) / np.sinh(3), 8)
+    sol = solve_ivp(lambda x, y: tangent(np.array([x]))[0], (-X, X), np.zeros(3), t_eval=s,
+                    method="DOP853", rtol=1e-13, atol=1e-14)
+    return Centreline.from_nodes(s, sol.y.T, tangent(s), degree=8)
+
+
+def test_fuller_jumps_by_two_at_minus_ez_while_gauss_is_continuous():
+    res = {}
+    for c in (0.3, 0.1, -0.1, -0.3):
+        cc = _pole_family_curve(c)
+        res[c] = (fuller_writhe(cc), gauss_writhe(cc, nq=10))
+    for fw, g in res.values():
+        k = (g - fw.writhe) / 2
+        assert abs(k - round(k)) < 1e-8  # Gauss - Fuller is an even integer
+    # Gauss varies smoothly through c = 0 (no self-crossing), Fuller jumps by 2 there
+    g = {c: v[1] for c, v in res.items()}
+    f = {c: v[0].writhe for c, v in res.items()}
+    assert abs(g[0.1] - g[-0.1]) < 0.1 and abs((g[0.3] - g[0.1]) - (g[-0.1] - g[-0.3])) < 0.05
+    assert abs(abs(f[0.1] - f[-0.1]) - 2) < 0.1
+    assert round((g[0.1] - f[0.1]) / 2) != round((g[-0.1] - f[-0.1]) / 2)
+    # the diagnostic shrinks like c^2 as the tangent approaches -e_z
+    assert res[0.1][0].min_one_plus_cos < 0.006 < res[0.3][0].min_one_plus_cos
