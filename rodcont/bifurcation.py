@@ -36,7 +36,11 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
     cands: list[tuple[str, TestFn, bool]] = []
     if st.detect_folds and A.tangent[cont.ipar] != 0:
         cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), False))
-    if st.detect_branch_points and not skip_bp:
+    sub = []
+    if st.detect_branch_points and not skip_bp and A.nullspace is not None:
+        sub = _subspace_crossings(A, B)
+        cands += [("BP", fn, False) for fn in sub]
+    if st.detect_branch_points and not skip_bp and not sub:
         ref = A.logdet
         cands.append(("BP", lambda p: p.bp_sign * float(np.exp(p.logdet - ref)), False))
     for ev in st.events:
@@ -49,6 +53,70 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
         fa, fb = fn(A), fn(B)
         if np.isfinite(fa) and np.isfinite(fb) and fa != 0 and fa * fb <= 0:
             out.append((kind, fn, stop))
+    return out
+
+
+def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int = 2
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Right and left bases (V, U) of the k smallest singular directions of the bordered
+    matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
+    warm-started from the previous point."""
+    if warm is None:
+        V = np.random.default_rng(11).standard_normal((n, k))
+    else:
+        V = warm[0]
+    for _ in range(rounds):
+        U, _ = np.linalg.qr(np.column_stack([fac.solve(V[:, j], transpose=True)
+                                             for j in range(k)]))
+        V, _ = np.linalg.qr(np.column_stack([fac.solve(U[:, j]) for j in range(k)]))
+    return V, U
+
+
+def reduced_matrix(fac, bases: tuple) -> np.ndarray:
+    """``G = (Vᵀ M⁻¹ U)⁻¹`` (k × k) for fixed bases: a smooth Lyapunov–Schmidt-like reduction
+    of M whose eigenvalues pass through zero, one per branch point, where M is singular."""
+    V, U = bases
+    H = V.T @ np.column_stack([fac.solve(U[:, j]) for j in range(U.shape[1])])
+    return np.linalg.inv(H)
+
+
+def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
+    """Eigenvalues of the reduced matrix at p in the bases of the step's start; ordered to
+    follow the reference eigenvectors ``ref`` (k × k) when given."""
+    if p.fac is None:
+        raise RuntimeError("factorisation of the point was released before its test")
+    w, Y = np.linalg.eig(reduced_matrix(p.fac, bases))
+    if ref is None:
+        order = np.argsort(np.abs(w))
+        return w[order], Y[:, order]
+    overlap = np.abs(ref.conj().T @ (Y / np.linalg.norm(Y, axis=0)))
+    order = np.argmax(overlap, axis=1)
+    return w[order], Y[:, order]
+
+
+def _subspace_crossings(A: Point, B: Point) -> list[TestFn]:
+    """One test function per reduced eigenvalue that changes sign between A and B."""
+    bases = A.nullspace
+    wa, Ya = _reduced_eigs(A, bases)
+    wb, _ = _reduced_eigs(B, bases, Ya)
+    out = []
+    for i in range(len(wa)):
+        real = abs(wa[i].imag) <= 1e-6 * abs(wa[i]) and abs(wb[i].imag) <= 1e-6 * abs(wb[i])
+        if real and wa[i].real * wb[i].real < 0:
+            out.append(lambda p, i=i: float(_reduced_eigs(p, bases, Ya)[0][i].real))
+    return out
+
+
+def merge_coincident(found: list, ds: float) -> list:
+    """Branch points located at the same place (two eigenvalues at once) are one point of
+    multiplicity two: symmetry makes it double, and simple switching does not apply."""
+    out: list = []
+    for item in sorted(found, key=lambda f: f[0]):
+        if out and item[1] == "BP" and out[-1][1] == "BP" and \
+                abs(item[0] - out[-1][0]) <= 1e-6 * max(ds, 1e-12):
+            out[-1][2].multiplicity += 1
+            continue
+        out.append(item)
     return out
 
 
@@ -84,6 +152,7 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
                 return s, None
             break
         fs = fn(P)
+        P.fac = None  # trial points are tested once: release their factorisation
         if abs(fs) < best_f:
             best, best_s, best_f = P, s, abs(fs)
         if fs * fhi > 0:
@@ -113,6 +182,10 @@ def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list
     continuation norm.
     """
     coll, W = cont.coll, cont.W
+    if bp.multiplicity > 1:
+        log.warning("%s is a branch point of multiplicity %d (symmetry): the crossing branches "
+                    "form a family; switching along one kernel direction", bp.label,
+                    bp.multiplicity)
     t = bp.tangent
     _, Jnz = cont.ev(bp.u)
     fac = cont.bm.factor(Jnz, W * t)

@@ -168,12 +168,11 @@ class CondensedLU:
     def __init__(self, st: CondensedBordered, A, K, E, fS, vals):
         self.st, self.A, self.K, self.E, self.fS = st, A, K, E, fS
         self._vals = vals
-        self._full = None
         self.presolved: np.ndarray | None = None
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
         if transpose:
-            return self._full_lu().solve(b, transpose=True)
+            return self._solve_transposed(b)
         st = self.st
         gC = b[st.C_rows].reshape(st.nb, st.q)
         z = np.linalg.solve(self.A, gC[:, :, None])[:, :, 0] if np.any(gC) else gC
@@ -196,15 +195,21 @@ class CondensedLU:
         s, l = self.fS.slogdet()
         return float(s * np.prod(sa) * self.st.perm_sign), float(l + np.sum(la))
 
-    def _full_lu(self) -> SparseLU:
-        """Transposed solves (only for branch switching) use a plain sparse LU."""
-        if self._full is None:
-            rows, colind, nr = self.st._sparsity
-            n = self.st.n
-            J = sps.csc_matrix((self._vals[: self.st.nnz_j], rows, colind), shape=(nr, n))
-            M = sps.vstack([J, sps.csr_matrix(self._vals[self.st.nnz_j :][None, :])]).tocsc()
-            self._full = SparseLU(M)
-        return self._full
+    def _solve_transposed(self, g: np.ndarray) -> np.ndarray:
+        """``M^T y = g``: [Aᵀ Eᵀ; Bᵀ Gᵀ] [y_C; y_O] = [g_I; g_R] with the same blocks,
+        Sᵀ y_O = g_R − Kᵀ g_I, then y_C = A⁻ᵀ (g_I − Eᵀ y_O)."""
+        st = self.st
+        gI = g[st.I_cols].reshape(st.nb, st.q)
+        KTg = np.einsum("bij,bi->bj", self.K, gI)
+        rhs = g[st.R_cols] - np.bincount(st.B_cols.ravel(), weights=KTg.ravel(),
+                                         minlength=st.r)
+        yO = self.fS.solve(rhs, transpose=True)
+        w = gI - np.einsum("bij,bi->bj", self.E, yO[st.E_rows])
+        yC = np.linalg.solve(np.swapaxes(self.A, 1, 2), w[:, :, None])[:, :, 0]
+        y = np.empty(st.n)
+        y[st.O_rows] = yO
+        y[st.C_rows] = yC.ravel()
+        return y
 
 
 def collocation_blocks(coll) -> list[tuple[int, int, int]]:

@@ -61,6 +61,8 @@ SCHEMA: dict[str, Any] = {
         "detect_folds": ((bool,), True),
         "detect_branch_points": ((bool,), True),
         "locate_tolerance": (NUM, 1e-10),
+        "bp_test": ((str,), "determinant"),
+        "nullspace_dimension": ((int,), 2),
         "switch": {
             "at": ((list,), []),
             "both_directions": ((bool,), False),
@@ -157,6 +159,12 @@ def _check_values(cfg: dict) -> None:
         )
     if c["max_steps"] < 1:
         raise ConfigError(f"continuation.max_steps must be >= 1, got {c['max_steps']}")
+    if c["bp_test"] not in ("determinant", "subspace"):
+        raise ConfigError(f"continuation.bp_test must be 'determinant' or 'subspace', got "
+                          f"{c['bp_test']!r}")
+    if not 1 <= c["nullspace_dimension"] <= 6:
+        raise ConfigError(f"continuation.nullspace_dimension must be in 1..6, got "
+                          f"{c['nullspace_dimension']}")
     if c["direction"] not in (-1, 1):
         raise ConfigError(f"continuation.direction must be 1 or -1, got {c['direction']}")
     for sect, bounds in (("continuation.bounds", c["bounds"]),

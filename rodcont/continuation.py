@@ -64,6 +64,12 @@ class Settings:
         Mesh redistribution every k steps, 0 = fixed mesh [IAD].
     error_tolerance
         Warn when the collocation error estimate exceeds it.
+    bp_test
+        ``"determinant"``: sign of det [F_u; t^T] (cheap; misses two branch points inside one
+        step, and double ones). ``"subspace"``: reduce the bordered matrix onto its
+        ``nullspace_dimension`` smallest singular directions (fixed over a step) and follow
+        the reduced eigenvalues, one per branch point, so that close pairs are told apart and
+        double points (symmetry) are seen; costs about 6 k extra solves per point.
     locate_tolerance
         Arclength tolerance for locating special points [EPSS].
     """
@@ -82,6 +88,8 @@ class Settings:
     error_tolerance: float = 1e-6
     locate_tolerance: float = 1e-10
     step_growth: float = 1.5
+    bp_test: str = "determinant"
+    nullspace_dimension: int = 2
 
 
 @dataclass
@@ -160,8 +168,9 @@ class Continuer:
 
     # ------------------------------------------------------------------------------------
     def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
-                step: int) -> Point:
-        """Tangent, test functions, monitors of a converged point."""
+                step: int, prev: Point | None = None) -> Point:
+        """Tangent, test functions, monitors of a converged point (``prev``: warm start of
+        the eigenvalue test)."""
         wt = self.W * t_border
         if fac is None:
             _, Jnz = self.ev(u)
@@ -177,6 +186,11 @@ class Continuer:
                    monitors=self._monitors(u), ds=ds, iterations=iterations, error=err,
                    tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
                    bp_sign=sign, logdet=logdet)
+        if self.set.bp_test == "subspace":
+            pt.nullspace = bifurcation.nullspace_bases(
+                fac, None if prev is None else prev.nullspace, self.set.nullspace_dimension,
+                self.coll.size)
+            pt.fac = fac
         return pt
 
     def _correct_from(self, A: Point, s: float) -> tuple[CorrectorResult, Point | None]:
@@ -187,7 +201,7 @@ class Continuer:
         if not res.converged:
             return res, None
         try:
-            pt = self._finish(res.u, A.tangent, res.factor, res.iterations, s, A.step + 1)
+            pt = self._finish(res.u, A.tangent, res.factor, res.iterations, s, A.step + 1, A)
         except SingularMatrix as e:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
@@ -254,6 +268,7 @@ class Continuer:
                     break
                 self.stats.steps += 1
                 stop = self._detect(br, A, B, ds_used, skip_bp=fresh)
+                A.fac = None
                 fresh = False
                 if stop is not None:
                     br.stop_reason = stop
@@ -306,17 +321,31 @@ class Continuer:
                         pt.error, self.set.error_tolerance, pt.step)
 
     def _adapt(self, B: Point) -> Point:
+        """Redistribute the mesh, interpolate, and re-converge there, so that the next step's
+        test functions compare points of one discretisation."""
         new = self.coll.adapted_mesh(B.u, self.mesh)
         if np.max(np.abs(new - self.mesh)) < 1e-3 / self.coll.ntst:
             return B
-        u = self.coll.remesh(B.u, self.mesh, new)
-        t = self.coll.remesh(B.tangent, self.mesh, new)
+        old = self.mesh
+        u = self.coll.remesh(B.u, old, new)
+        t = self.coll.remesh(B.tangent, old, new)
         self.mesh = new
         self.ev.set_mesh(new)
         self._set_weights()
         t /= self.wnorm(t)
-        B2 = Point(**{**B.__dict__, "u": u, "tangent": t, "mesh": new.copy()})
-        return B2
+        res = self.corr.correct(u, u, self.W * t, 0.0)
+        self.stats.newton_iterations += res.iterations
+        if not res.converged:  # keep the old mesh rather than lose the branch
+            log.debug("re-convergence on the adapted mesh failed (%s); mesh kept", res.message)
+            self.mesh = old
+            self.ev.set_mesh(old)
+            self._set_weights()
+            return B
+        pt = self._finish(res.u, t, res.factor, B.iterations, B.ds, B.step)
+        pt.s, pt.label, pt.type = B.s, B.label, B.type
+        if float(pt.tangent @ (self.W * t)) < 0:
+            pt.tangent = -pt.tangent
+        return pt
 
     # ------------------------------------------------------------------------------------
     def _detect(self, br: Branch, A: Point, B: Point, ds: float, skip_bp: bool) -> str | None:
@@ -329,6 +358,7 @@ class Continuer:
             if pt is not None:
                 found.append((s, kind, pt, stop))
         found.sort(key=lambda f: f[0])
+        found = bifurcation.merge_coincident(found, abs(ds))
         for s, kind, pt, stop in found:
             pt.ds = s
             self._label(br, pt, kind)

@@ -43,6 +43,9 @@ class Point:
     bp_sign: float = 0.0
     logdet: float = 0.0
     s: float = 0.0  # arclength from the branch start
+    nullspace: tuple | None = None  # (V, U): near-null right/left bases (subspace BP test)
+    fac: Any = None  # factorisation, kept only while the point is tested
+    multiplicity: int = 1
 
 
 @dataclass
@@ -105,7 +108,7 @@ class ResultWriter:
     def add_special(self, br: Branch, pt: Point) -> None:
         rec = {"label": pt.label, "type": pt.type, "branch": br.id, "step": pt.step,
                "parameters": dict(pt.params), "monitors": dict(pt.monitors),
-               "error_estimate": pt.error}
+               "error_estimate": pt.error, "multiplicity": pt.multiplicity}
         self.special.append(rec)
         if self.out is not None:
             np.savez(self.out / "solutions" / f"{pt.label}.npz", **_point_arrays(pt),

@@ -76,6 +76,7 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
         detect_folds=c["detect_folds"], detect_branch_points=c["detect_branch_points"],
         theta=float(c["theta"]), adapt_every=adapt_every,
         error_tolerance=float(d["error_tolerance"]), locate_tolerance=float(c["locate_tolerance"]),
+        bp_test=c["bp_test"], nullspace_dimension=c["nullspace_dimension"],
     )
 
 

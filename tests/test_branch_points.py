@@ -1,0 +1,80 @@
+"""Branch points that the determinant test misses: close pairs and double points.
+
+Two weakly coupled Dirichlet problems u'' + λu − u³ = 0, w'' + (1+δ)λw − w³ + c u w = 0 have
+branch points of the trivial branch at λ = π²/(1+δ) and λ = π² (closed form: the linearisation
+decouples at u = w = 0). With a step larger than their distance the sign of the bordered
+determinant changes twice and AUTO-07p-style detection sees nothing; at δ = 0 the point is
+double (two kernel directions) and the determinant never changes sign.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from rodcont.bvp import BVP
+
+
+def two_mode(delta: float) -> BVP:
+    p = BVP("two_mode", parameters={"lam": 8.0})
+    p.add_segment(
+        "s", ["u", "up", "w", "wp"],
+        lambda s, x, q: [x["up"], -q["lam"] * x["u"] + x["u"] ** 3, x["wp"],
+                         -(1 + delta) * q["lam"] * x["w"] + x["w"] ** 3 + 0.1 * x["u"] * x["w"]],
+        guess=lambda s, q: np.zeros((len(s), 4)))
+    p.add_conditions("dirichlet", lambda a, b, q: [a["u"], b["u"], a["w"], b["w"]])
+    p.add_monitor("up0", lambda sol: sol.start("up"))
+    return p
+
+
+def _bps(continuer, delta, test, ds):
+    cont, start = continuer(two_mode(delta), 10, 4, ["lam"], ds=ds, ds_max=ds, max_steps=40,
+                            bounds={"lam": (7.0, 12.0)}, adapt_every=0, bp_test=test)
+    br = cont.follow(start)
+    return [p for p in br.special if p.type == "BP"]
+
+
+@pytest.mark.parametrize("delta", [0.01, 0.002])
+def test_close_pair_found_and_told_apart(continuer, delta):
+    exact = sorted([math.pi**2 / (1 + delta), math.pi**2])
+    step = 0.5  # 5x to 25x the distance between the two branch points
+    assert step > exact[1] - exact[0]
+    assert _bps(continuer, delta, "determinant", step) == []  # the failure we fix
+    bps = _bps(continuer, delta, "subspace", step)
+    assert [p.label for p in bps] == ["BP1", "BP2"]
+    for p, lam in zip(bps, exact, strict=True):
+        assert abs(p.params["lam"] - lam) < 1e-8  # discretisation error ~1e-10 at 10 x 4
+        assert p.multiplicity == 1
+
+
+def test_switching_at_each_of_a_close_pair_follows_its_own_mode(continuer):
+    cont, start = continuer(two_mode(0.01), 10, 4, ["lam"], ds=0.5, ds_max=0.5, max_steps=40,
+                            bounds={"lam": (7.0, 12.0)}, adapt_every=0, bp_test="subspace")
+    br = cont.follow(start)
+    bp1, bp2 = [p for p in br.special if p.type == "BP"]
+    cont.set.max_steps = 5
+    cont.set.ds = 0.05
+    b1 = cont.switch(bp1)[0]
+    b2 = cont.switch(bp2)[0]
+    # mode 1 (λ = π²/1.01) buckles w only, mode 2 (λ = π²) buckles u (w follows through the
+    # coupling only at second order)
+    sol1, sol2 = cont.solution(b1.points[-1]), cont.solution(b2.points[-1])
+    assert np.max(np.abs(sol1.nodes("w"))) > 0.05 and np.max(np.abs(sol1.nodes("u"))) < 1e-8
+    assert np.max(np.abs(sol2.nodes("u"))) > 0.05
+
+
+def test_double_branch_point_is_seen_with_multiplicity_two(continuer):
+    assert _bps(continuer, 0.0, "determinant", 0.3) == []
+    bps = _bps(continuer, 0.0, "subspace", 0.3)
+    assert len(bps) == 1
+    assert bps[0].multiplicity == 2
+    assert abs(bps[0].params["lam"] - math.pi**2) < 1e-8
+
+
+def test_subspace_test_agrees_with_determinant_on_simple_points(continuer):
+    a = [p.params["lam"] for p in _bps(continuer, 0.2, "determinant", 0.2)]
+    b = [p.params["lam"] for p in _bps(continuer, 0.2, "subspace", 0.2)]
+    assert len(a) == len(b) == 2
+    assert np.allclose(a, b, atol=1e-9, rtol=0)
+
+
