@@ -39,36 +39,55 @@ NCOL_RANGE = (1, 7)
 
 @dataclass(frozen=True)
 class Basis:
-    """Gauss–Legendre nodes and the Lagrange basis on τ = (0, c_1, …, c_m)."""
+    """Gauss–Legendre nodes and the Lagrange basis on τ = (0, c_1, …, c_m).
+
+    Built with barycentric weights (never a Vandermonde inverse, which loses ~1e-11 at m = 7).
+    """
 
     m: int
     c: np.ndarray  # Gauss nodes in (0, 1)
     b: np.ndarray  # Gauss weights on (0, 1)
-    coef: np.ndarray  # coef[i, k]: ℓ_i(τ) = Σ_k coef[i, k] τ^k
+    nodes: np.ndarray  # (0, c_1, …, c_m)
+    w: np.ndarray  # barycentric weights 1 / Π_{j≠i} (τ_i − τ_j)
     D: np.ndarray  # D[k, i] = ℓ_i'(c_k)
     E: np.ndarray  # E[i] = ℓ_i(1)
-    Dm: np.ndarray  # Dm[i] = ℓ_i^{(m)} (constant)
+    Dm: np.ndarray  # Dm[i] = ℓ_i^{(m)} (constant) = m! w_i
     err_const: float  # max_τ |Π(τ − c_k)| / (m + 1)!
 
     @staticmethod
     def gauss(m: int) -> Basis:
-        x, w = np.polynomial.legendre.leggauss(m)
-        c, b = (x + 1) / 2, w / 2
+        x, wq = np.polynomial.legendre.leggauss(m)
+        c, b = (x + 1) / 2, wq / 2
         nodes = np.concatenate([[0.0], c])
-        V = np.vander(nodes, m + 1, increasing=True)
-        coef = np.linalg.inv(V).T  # rows: basis polynomials
-        dcoef = coef[:, 1:] * np.arange(1, m + 1)
-        D = np.stack([np.vander(c, m, increasing=True) @ dcoef[i] for i in range(m + 1)], 1)
-        E = coef.sum(axis=1)
-        Dm = coef[:, m] * math.factorial(m)
+        diff = nodes[:, None] - nodes[None, :]
+        np.fill_diagonal(diff, 1.0)
+        w = 1.0 / np.prod(diff, axis=1)
+        D = np.zeros((m, m + 1))
+        for k in range(m):
+            a = k + 1  # collocation point c_k is node a
+            for i in range(m + 1):
+                if i != a:
+                    D[k, i] = (w[i] / w[a]) / (nodes[a] - nodes[i])
+            D[k, a] = -np.sum(D[k])
+        t = w / (1.0 - nodes)
+        E = t / np.sum(t)
+        Dm = w * math.factorial(m)
         tau = np.linspace(0, 1, 2001)
         err_const = np.max(np.abs(np.prod(tau[:, None] - c[None, :], axis=1)))
         err_const /= math.factorial(m + 1)
-        return Basis(m, c, b, coef, D, E, Dm, float(err_const))
+        return Basis(m, c, b, nodes, w, D, E, Dm, float(err_const))
 
     def values(self, tau: np.ndarray) -> np.ndarray:
-        """Basis values ``L[a, i] = ℓ_i(τ_a)``."""
-        return np.vander(np.asarray(tau, float), self.m + 1, increasing=True) @ self.coef.T
+        """Basis values ``L[a, i] = ℓ_i(τ_a)`` (barycentric formula, exact at the nodes)."""
+        tau = np.asarray(tau, float)
+        d = tau[:, None] - self.nodes[None, :]
+        exact = d == 0
+        d[exact] = 1.0
+        t = self.w[None, :] / d
+        L = t / np.sum(t, axis=1, keepdims=True)
+        rows = np.any(exact, axis=1)
+        L[rows] = exact[rows].astype(float)
+        return L
 
 
 @dataclass

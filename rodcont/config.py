@@ -77,7 +77,7 @@ SCHEMA: dict[str, Any] = {
         "ntst": ((int,), 10),
         "ncol": ((int,), 4),
         "adapt": ((bool, int), True),
-        "error_tolerance": (NUM, 1e-4),
+        "error_tolerance": (NUM, 1e-3),
     },
     "solver": {
         "corrector": ((str,), "newton"),

@@ -85,7 +85,7 @@ class Settings:
     detect_branch_points: bool = True
     theta: float = 1.0
     adapt_every: int = 3
-    error_tolerance: float = 1e-6
+    error_tolerance: float = 1e-3
     locate_tolerance: float = 1e-10
     step_growth: float = 1.5
     bp_test: str = "determinant"
@@ -321,8 +321,9 @@ class Continuer:
                         pt.error, self.set.error_tolerance, pt.step)
 
     def _adapt(self, B: Point) -> Point:
-        """Redistribute the mesh, interpolate, and re-converge there, so that the next step's
-        test functions compare points of one discretisation."""
+        """Redistribute the mesh and interpolate; the test functions of the point are
+        recomputed on the new mesh (after re-convergence for the subspace test), so that the
+        next step compares points of one discretisation."""
         new = self.coll.adapted_mesh(B.u, self.mesh)
         if np.max(np.abs(new - self.mesh)) < 1e-3 / self.coll.ntst:
             return B
@@ -333,15 +334,19 @@ class Continuer:
         self.ev.set_mesh(new)
         self._set_weights()
         t /= self.wnorm(t)
-        res = self.corr.correct(u, u, self.W * t, 0.0)
-        self.stats.newton_iterations += res.iterations
-        if not res.converged:  # keep the old mesh rather than lose the branch
-            log.debug("re-convergence on the adapted mesh failed (%s); mesh kept", res.message)
-            self.mesh = old
-            self.ev.set_mesh(old)
-            self._set_weights()
-            return B
-        pt = self._finish(res.u, t, res.factor, B.iterations, B.ds, B.step)
+        fac = None
+        if self.set.bp_test == "subspace":  # reduced matrices need converged points
+            res = self.corr.correct(u, u, self.W * t, 0.0)
+            self.stats.newton_iterations += res.iterations
+            if not res.converged:  # keep the old mesh rather than lose the branch
+                log.debug("re-convergence on the adapted mesh failed (%s); mesh kept",
+                          res.message)
+                self.mesh = old
+                self.ev.set_mesh(old)
+                self._set_weights()
+                return B
+            u, fac = res.u, res.factor
+        pt = self._finish(u, t, fac, B.iterations, B.ds, B.step)
         pt.s, pt.label, pt.type = B.s, B.label, B.type
         if float(pt.tangent @ (self.W * t)) < 0:
             pt.tangent = -pt.tangent

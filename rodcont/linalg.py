@@ -12,7 +12,7 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
-DENSE_LIMIT = 400
+DENSE_LIMIT = 150
 
 
 class SingularMatrix(ArithmeticError):
