@@ -38,10 +38,10 @@ def bratu_case(ntst, ncol, corrector):
     prob = bratu.build()
     t0 = time.perf_counter()
     coll = Collocation(prob, ntst, ncol, ["lambda"])
-    build = time.perf_counter() - t0
     cont = Continuer(coll, make_corrector(corrector, 1e-10, 8),
                      Settings("lambda", ds=0.1, ds_max=0.5, max_steps=100, adapt_every=3),
                      prob.parameters)
+    build = time.perf_counter() - t0
     t0 = time.perf_counter()
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     wall = time.perf_counter() - t0
@@ -55,10 +55,10 @@ def elastica_case(ntst, ncol, corrector):
     prob = elastica.build()
     t0 = time.perf_counter()
     coll = Collocation(prob, ntst, ncol, ["P", "Q"])
-    build = time.perf_counter() - t0
     cont = Continuer(coll, make_corrector(corrector, 1e-10, 8),
                      Settings("P", ds=4, ds_max=4, max_steps=100, bounds={"P": (-1, 100)},
                               adapt_every=0), prob.parameters)
+    build = time.perf_counter() - t0
     t0 = time.perf_counter()
     triv = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     t_triv = time.perf_counter() - t0
@@ -122,8 +122,12 @@ def main(argv=None):
                     print(f"{prob:9s} {corr:6s} NTST={ntst:3d} NCOL={ncol} err={r['error']:+.2e}"
                           f" wall={r['wall_s'] * 1e3:8.1f} ms build={r['build_s'] * 1e3:6.1f} ms"
                           f" its={r['newton_iterations']}", flush=True)
+    from rodcont.results import versions
+
     with open(args.out, "w") as fh:
-        json.dump({"results": results, "repeats": args.repeats}, fh, indent=2)
+        json.dump({"results": results, "repeats": args.repeats, "versions": versions(),
+                   "note": "wall_s: continuation only (median); build_s: model + solver build"},
+                  fh, indent=2)
     print()
     print("| problem | corrector | NTST | NCOL | error | wall ms (median) | build ms | Newton its"
           " | AUTO error | AUTO ms | ratio |")
