@@ -324,6 +324,8 @@ class Continuer:
         """Redistribute the mesh and interpolate; the test functions of the point are
         recomputed on the new mesh (after re-convergence for the subspace test), so that the
         next step compares points of one discretisation."""
+        if B.error < 1e-12:  # e.g. a trivial branch: equidistributing rounding noise is harmful
+            return B
         new = self.coll.adapted_mesh(B.u, self.mesh)
         if np.max(np.abs(new - self.mesh)) < 1e-3 / self.coll.ntst:
             return B

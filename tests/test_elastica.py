@@ -92,3 +92,21 @@ def test_correctors_agree(continuer):
         found[corr] = [p.params["P"] for p in br.special if p.type == "BP"]
     assert len(found["newton"]) == len(found["ipopt"]) == 2
     assert np.allclose(found["newton"], found["ipopt"], atol=1e-8, rtol=0)
+
+
+@pytest.mark.parametrize("ntst,adapt", [(10, 0), (20, 0), (10, 3), (20, 3)])
+def test_ncol2_coarse_mesh_does_not_drift_silently(continuer, caplog, ntst, adapt):
+    # AUTO-07p with NCOL = 2, NTST <= 20: the symmetric branch drifts off symmetry, meets a
+    # spurious fold near P = 86 and never reaches P = 100, without warning.
+    cont, start = continuer(elastica.build(), ntst, 2, ["P", "Q"], ds=5, ds_max=5,
+                            max_steps=40, bounds={"P": (-1, 100)}, adapt_every=adapt)
+    with caplog.at_level("WARNING"):
+        triv = cont.follow(start)
+        bp1 = [p for p in triv.special if p.type == "BP"][0]
+        cont.set.bounds, cont.set.ds_max = {"P": (0, 120)}, 2.0
+        buck = cont.switch(bp1)[0]
+    assert any("error estimate" in r.message for r in caplog.records)  # the user is told
+    assert max(p.params["P"] for p in buck.points) >= 120 - 1e-9
+    assert not [p for p in buck.special if p.type == "LP"]
+    if adapt == 0:  # symmetric mesh: symmetric collocation keeps Q = 0 exactly
+        assert max(abs(p.params["Q"]) for p in buck.points if p.type != "BP") < 1e-8
