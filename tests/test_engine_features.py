@@ -1,0 +1,66 @@
+"""Integral constraints, free parameters, stop events, both switching directions."""
+
+import math
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+from rodcont.bvp import BVP
+from rodcont.problems import bratu, elastica
+
+
+def bratu_by_mass() -> BVP:
+    """Bratu with λ free and the mass ∫u ds prescribed by an integral constraint."""
+    p = BVP("bratu_mass", parameters={"mass": 0.0, "lambda": 0.0}, free=["lambda"])
+    p.add_segment("s", ["u", "v"], lambda s, x, q: [x["v"], -q["lambda"] * ca.exp(x["u"])],
+                  guess=lambda s, q: np.zeros((len(s), 2)))
+    p.add_conditions("dirichlet", lambda a, b, q: [a["u"], b["u"]])
+    p.add_integral("mass", lambda s, x, q: x["u"] - q["mass"])
+    return p
+
+
+def exact_mass(lam: float) -> float:
+    th = brentq(lambda t: t - math.sqrt(2 * lam) * math.cosh(t / 4), 1e-12, bratu.fold_theta())
+    return quad(lambda x: float(bratu.exact_solution(th, x)), 0, 1, epsabs=1e-14)[0]
+
+
+def test_integral_constraint_and_free_parameter(continuer):
+    cont, start = continuer(bratu_by_mass(), 10, 4, ["mass", "lambda"], ds=0.05, ds_max=0.1,
+                            max_steps=100, bounds={"mass": (-1, 0.5)}, adapt_every=0)
+    br = cont.follow(start)
+    end = br.points[-1]
+    assert abs(end.params["mass"] - 0.5) < 1e-12  # located end point on the bound
+    checked = 0
+    for pt in br.points[2::5]:
+        lam, mass = pt.params["lambda"], pt.params["mass"]
+        assert abs(cont.solution(pt).integral(lambda s, x, q: x["u"]) - mass) < 1e-12
+        assert abs(exact_mass(lam) - mass) < 1e-9
+        checked += 1
+    assert checked >= 3
+
+
+def test_stop_event_ends_the_branch(continuer):
+    from rodcont.continuation import Event
+
+    cont, start = continuer(bratu.build(), 10, 4, ["lambda"], ds=0.1, ds_max=0.5, max_steps=100,
+                            events=[Event("u_max", 2.0, stop=True)])
+    br = cont.follow(start)
+    last = br.points[-1]
+    assert last.type == "UZ" and abs(last.monitors["u_max"] - 2.0) < 1e-9
+    assert "UZ1 reached" in br.stop_reason
+    assert any(p.type == "LP" for p in br.special)  # u_max = 2 lies past the fold
+
+
+def test_switch_both_directions(continuer):
+    cont, start = continuer(elastica.build(), 20, 4, ["P", "Q"], ds=5, ds_max=5, max_steps=30,
+                            bounds={"P": (-1, 60)}, adapt_every=0)
+    triv = cont.follow(start)
+    bp = [p for p in triv.special if p.type == "BP"][0]
+    cont.set.bounds, cont.set.max_steps = {"P": (0, 60)}, 40
+    up, down = cont.switch(bp, both=True)
+    y_up = up.points[-1].monitors["midpoint_deflection"]
+    y_dn = down.points[-1].monitors["midpoint_deflection"]
+    assert y_up * y_dn < 0 and abs(y_up + y_dn) < 1e-9  # mirror images
+    assert abs(up.points[-1].params["P"] - 60) < 1e-9
