@@ -187,10 +187,10 @@ class Continuer:
                    tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
                    bp_sign=sign, logdet=logdet)
         if self.set.bp_test == "subspace":
+            pt.fac = fac  # the subspace test needs it; released once the step is tested
             pt.nullspace = bifurcation.nullspace_bases(
                 fac, None if prev is None else prev.nullspace, self.set.nullspace_dimension,
                 self.coll.size)
-            pt.fac = fac
         return pt
 
     def _correct_from(self, A: Point, s: float) -> tuple[CorrectorResult, Point | None]:
@@ -321,9 +321,9 @@ class Continuer:
                         pt.error, self.set.error_tolerance, pt.step)
 
     def _adapt(self, B: Point) -> Point:
-        """Redistribute the mesh and interpolate; the test functions of the point are
-        recomputed on the new mesh (after re-convergence for the subspace test), so that the
-        next step compares points of one discretisation."""
+        """Redistribute the mesh and interpolate the point and its tangent. For the subspace
+        test the point is re-converged and re-tested on the new mesh, so that the next step
+        compares points of one discretisation."""
         if B.error < 1e-12:  # e.g. a trivial branch: equidistributing rounding noise is harmful
             return B
         new = self.coll.adapted_mesh(B.u, self.mesh)
@@ -336,19 +336,20 @@ class Continuer:
         self.ev.set_mesh(new)
         self._set_weights()
         t /= self.wnorm(t)
-        fac = None
-        if self.set.bp_test == "subspace":  # reduced matrices need converged points
-            res = self.corr.correct(u, u, self.W * t, 0.0)
-            self.stats.newton_iterations += res.iterations
-            if not res.converged:  # keep the old mesh rather than lose the branch
-                log.debug("re-convergence on the adapted mesh failed (%s); mesh kept",
-                          res.message)
-                self.mesh = old
-                self.ev.set_mesh(old)
-                self._set_weights()
-                return B
-            u, fac = res.u, res.factor
-        pt = self._finish(u, t, fac, B.iterations, B.ds, B.step)
+        if self.set.bp_test != "subspace":
+            # the determinant's sign is continuous in the mesh: keep the point's test values
+            # and interpolate its tangent (no refactorisation)
+            return Point(**{**B.__dict__, "u": u, "tangent": t, "mesh": new.copy(), "fac": None})
+        # the reduced matrices of the subspace test need a converged point on the new mesh
+        res = self.corr.correct(u, u, self.W * t, 0.0)
+        self.stats.newton_iterations += res.iterations
+        if not res.converged:  # keep the old mesh rather than lose the branch
+            log.debug("re-convergence on the adapted mesh failed (%s); mesh kept", res.message)
+            self.mesh = old
+            self.ev.set_mesh(old)
+            self._set_weights()
+            return B
+        pt = self._finish(res.u, t, res.factor, B.iterations, B.ds, B.step)
         pt.s, pt.label, pt.type = B.s, B.label, B.type
         if float(pt.tangent @ (self.W * t)) < 0:
             pt.tangent = -pt.tangent
