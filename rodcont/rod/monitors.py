@@ -210,9 +210,20 @@ def fuller(v: RodView):
     return fuller_writhe(v.centreline(), threshold=FULLER_THRESHOLD)
 
 
-def gauss(v: RodView) -> float:
-    """Gauss double-integral writhe of the centreline closed along ``±e_z``."""
-    return gauss_writhe(v.centreline(), closure="axis")
+def gauss(v: RodView, partner_distance: float | None = None, max_points: int = 64) -> float:
+    """Gauss double-integral writhe of the centreline closed along ``±e_z``.
+
+    The kernel peaks like ``1/d²`` where two strands come within ``d`` of each other, so the
+    number of Gauss points per piece is ``max(12, 2p + 4, 5 h / d)`` (``h`` the longest piece,
+    ``d`` the partner distance if given), at most ``max_points``. Measured on the buckled rod
+    (pieces ``h = 1/60``): 12 points give 1e-10 while ``d > 0.05``, but 1e-3 at ``d = 2e-3``,
+    where 48 points give 4e-9. Below ``d ≈ 1e-3`` the cap limits the accuracy (1e-7 … 1e-3).
+    """
+    nq = max(12, 2 * v.degree + 4)
+    if partner_distance is not None and np.isfinite(partner_distance) and partner_distance != 0:
+        h = float(np.max(np.diff(v.pp("R").x)))
+        nq = max(nq, int(np.ceil(5 * h / abs(partner_distance))))
+    return gauss_writhe(v.centreline(), closure="axis", nq=min(nq, max_points))
 
 
 def _gauss_nodes(v: RodView, extra: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -328,10 +339,12 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
         prob.add_monitor("twist_moment_residual",
                          lambda sol: twist_moment_residual(V(sol), tw(sol)))
     prob.add_monitor("mirror_distance", lambda sol: cached(sol, "mirror", mirror_distance))
-    prob.add_monitor("writhe_gauss", lambda sol: cached(sol, "gauss", gauss),
-                     at_labels_only=True)
-    prob.add_monitor("link_defect_gauss",
-                     lambda sol: sol.params["turns"] - tw(sol) - cached(sol, "gauss", gauss),
+    def wg(sol):
+        md = cached(sol, "mirror", mirror_distance)
+        return cached(sol, "gauss", lambda v: gauss(v, md))
+
+    prob.add_monitor("writhe_gauss", wg, at_labels_only=True)
+    prob.add_monitor("link_defect_gauss", lambda sol: sol.params["turns"] - tw(sol) - wg(sol),
                      at_labels_only=True)
     if scales is not None and not scales.trivial:
         suffix = {"length": "_nm", "moment": "_pN_nm"} if scales.system == "physical" else \

@@ -1,0 +1,109 @@
+"""The buckled branch of the clamped twisted rod: invariants, linking, half vs full rod."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rodcont.collocation import Collocation
+from rodcont.continuation import Continuer, Event, Settings
+from rodcont.correctors import make_corrector
+from rodcont.rod import monitors, scenes
+from rodcont.rod.stability import critical_turns
+from rodcont.runner import initial_guess
+
+F, K3 = 10.0, 1.5
+NC = critical_turns(F, 1.0, K3, 1.0)
+
+
+def buckled_run(formulation: str, ntst: int, ncol: int):
+    """Straight branch from just below the BP, switch, buckled branch to self-contact."""
+    prob = scenes.twisted_rod(rod={"formulation": formulation, "twist_stiffness": K3},
+                              load={"tension": F}, turns=NC - 0.1)
+    coll = Collocation(prob, ntst, ncol, ["turns"] + prob.free)
+    st = Settings("turns", ds=0.1, ds_max=0.5, max_steps=80, bounds={"turns": (-1, NC + 0.05)})
+    cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
+    straight = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    bp = [p for p in straight.special if p.type == "BP"]
+    cont.set.bounds = {"turns": (-5.0, 20.0)}
+    cont.set.max_steps = 400
+    cont.set.events = [Event("mirror_distance", 0.0, stop=True)]
+    buckled = cont.switch(bp[0])[0]
+    return prob, cont, bp, buckled
+
+
+@pytest.fixture(scope="module")
+def half():
+    return buckled_run("half", 30, 5)
+
+
+@pytest.fixture(scope="module")
+def full():
+    return buckled_run("full", 20, 4)
+
+
+def _special(br, kind):
+    return [p for p in br.special if p.type == kind]
+
+
+def test_buckled_branch_has_two_folds_and_ends_at_self_contact(half):
+    prob, cont, bp, br = half
+    assert len(bp) == 1 and abs(bp[0].params["turns"] - NC) < 1e-7
+    lps = _special(br, "LP")
+    assert len(lps) == 2  # subcritical: back to n < n_c, then forward again
+    assert lps[0].params["turns"] > NC > lps[1].params["turns"]
+    uz = _special(br, "UZ")
+    assert len(uz) == 1 and br.stop_reason == "UZ1 reached"
+    m = uz[0].monitors
+    # the rod passes through itself at the planar figure-eight: n = 1, no torque, no twist
+    assert uz[0].params["turns"] == pytest.approx(1.0, abs=1e-8)
+    assert abs(m["torque"]) < 1e-8 and abs(m["twist"]) < 1e-8
+    assert 0.1 < m["extension"] < 0.15
+    md = [p.monitors["mirror_distance"] for p in br.points[1:]]
+    md = [d for d in md if np.isfinite(d)]
+    assert len(md) > 50 and min(md[:-1]) > 0  # positive until the crossing
+
+
+def test_invariants_along_the_buckled_branch(half, full):
+    for _, _, _, br in (half, full):
+        for p in br.points:
+            m = p.monitors
+            assert m["quat_norm_error"] < 1e-8  # Gauss collocation keeps |q| = 1 (to Newton tol)
+            # discretisation-level: error estimates are <= 3e-10 (30 x 5) and 2e-7 (20 x 4)
+            assert m["hamiltonian_spread"] < 100 * max(p.error, 1e-10) + 1e-8
+            assert m["twist_moment_residual"] < 100 * max(p.error, 1e-10) + 1e-8
+    assert max(abs(p.params["phase_force"]) for p in full[3].points) < 1e-9
+
+
+def test_linking_twist_plus_writhe(half):
+    prob, cont, _, br = half
+    valid = [p for p in br.points if p.monitors["fuller_valid"] == 1.0]
+    invalid = [p for p in br.points if p.monitors["fuller_valid"] == 0.0]
+    assert len(valid) > 100 and invalid  # the loop-tip tangent approaches -e_z at the end
+    for p in valid:
+        assert abs(p.monitors["link_defect"]) < 1e-9  # n = Tw + Wr_Fuller
+    for p in valid[::8] + invalid:
+        md = p.monitors["mirror_distance"]
+        if abs(md) < 1.5e-3:  # quadrature of the 1/d² kernel capped there (see monitors.gauss)
+            continue
+        wg = monitors.gauss(monitors.view(cont.solution(p), prob.layout), md)
+        assert abs(p.params["turns"] - p.monitors["twist"] - wg) < 1e-6  # n = Tw + Wr_Gauss
+        if p.monitors["fuller_valid"]:
+            assert abs(wg - p.monitors["writhe"]) < 1e-6
+    # where Fuller is flagged the monitor says so: its margin is below the threshold
+    assert all(p.monitors["fuller_margin"] <= monitors.FULLER_THRESHOLD for p in invalid)
+    for p in br.special:
+        if p.type != "UZ":  # at UZ the rod crosses itself: the closed curve's writhe jumps
+            assert abs(p.monitors["link_defect_gauss"]) < 1e-6
+
+
+def test_half_and_full_rod_agree(half, full):
+    h, f = half[3], full[3]
+    assert abs(half[2][0].params["turns"] - full[2][0].params["turns"]) < 1e-7
+    pairs = list(zip(_special(h, "LP") + _special(h, "UZ"), _special(f, "LP") + _special(f, "UZ"),
+                     strict=True))
+    assert len(pairs) == 3
+    for a, b in pairs:  # 20 x 4 full rod: error estimate 2e-7
+        assert abs(a.params["turns"] - b.params["turns"]) < 1e-6
+        for k in ("extension", "torque", "twist", "writhe", "energy"):
+            assert abs(a.monitors[k] - b.monitors[k]) < 1e-6, k
