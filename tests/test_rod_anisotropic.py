@@ -1,0 +1,97 @@
+"""Anisotropic section (full rod, K2 = K0 (1 + δ)): the two close branch points of the straight
+branch are both found and told apart, even when they are closer than one continuation step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from rodcont.collocation import Collocation, Evaluator
+from rodcont.continuation import Continuer, Settings
+from rodcont.correctors import make_corrector
+from rodcont.linalg import bordered_solver
+from rodcont.rod import scenes
+from rodcont.rod.stability import critical_turns
+from rodcont.runner import initial_guess
+
+F, K3 = 10.0, 1.5  # AUTO-07p's twisted-rod figures (auto07p.md)
+NC = critical_turns(F, 1.0, K3, 1.0)
+DS = 0.5  # arclength step: about 0.05 turn, 5-10 times the distance of the two BPs
+
+
+def _problem(delta):
+    return scenes.twisted_rod(rod={"bending_stiffness_2": 1.0 + delta, "twist_stiffness": K3},
+                              load={"tension": F})
+
+
+def reference_branch_points(delta, ntst=20, ncol=4):
+    """Zeros of det [F_u; e_n] of the exact straight solution at fixed n (no continuation):
+    scan in n, then bisection on the sign (brentq) to 1e-13."""
+    prob = _problem(delta)
+    coll = Collocation(prob, ntst, ncol, ["turns"] + prob.free)
+    mesh, bm = coll.uniform_mesh(), bordered_solver(coll)
+    e = np.zeros(coll.size)
+    e[coll.n_states_total] = 1.0
+
+    def sign(n):
+        prob.parameters["turns"] = n
+        ev = Evaluator(coll, coll.param_vector(prob.parameters), mesh)
+        _, J = ev(initial_guess(coll, prob, mesh))
+        return bm.factor(J.copy(), e).slogdet()[0]
+
+    ns = np.linspace(NC - 0.02, NC + 0.05, 141)
+    sg = [sign(n) for n in ns]
+    return [brentq(sign, ns[i], ns[i + 1], xtol=1e-13) for i in range(len(ns) - 1)
+            if sg[i] != sg[i + 1]]
+
+
+def straight_branch(delta, bp_test):
+    prob = _problem(delta)
+    coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
+    st = Settings("turns", ds=DS, ds_max=DS, max_steps=60, bounds={"turns": (-1, NC + 0.1)},
+                  bp_test=bp_test)
+    cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    steps = np.diff([p.params["turns"] for p in br.points if not p.type])
+    return cont, br, [p for p in br.special if p.type == "BP"], float(np.median(steps))
+
+
+@pytest.mark.parametrize("delta", [0.01, 0.02])
+def test_reference_branch_points_split_from_the_isotropic_one(delta):
+    ref = reference_branch_points(delta)
+    assert len(ref) == 2
+    gap = ref[1] - ref[0]
+    assert 0.3 * delta < gap < 0.8 * delta  # splitting linear in δ (0.0054 and 0.011 turn)
+    assert all(abs(r - NC) < 2 * delta for r in ref)  # and → n_c(isotropic) as δ → 0
+
+
+@pytest.mark.parametrize("delta", [0.01, 0.02])
+def test_both_close_branch_points_found_with_the_subspace_test(delta):
+    ref = reference_branch_points(delta)
+    cont, br, bps, dn = straight_branch(delta, "subspace")
+    assert dn > 3 * (ref[1] - ref[0])  # the pair lies inside one step
+    assert [p.label for p in bps] == ["BP1", "BP2"]
+    for p, r in zip(bps, ref, strict=True):
+        assert abs(p.params["turns"] - r) < 1e-6
+    # the two are different bending modes: switching follows two different buckled branches
+    dirs = []
+    for bp in bps:
+        cont.set.bounds = {"turns": (-1.0, 3.0)}
+        cont.set.max_steps = 4
+        b = cont.switch(bp)[0]
+        sol = cont.solution(b.points[-1])
+        mid = np.array([sol.at(0.5, "x"), sol.at(0.5, "y")])
+        dirs.append(mid / np.linalg.norm(mid))
+    assert abs(dirs[0] @ dirs[1]) < 0.2  # midpoint deflections about 90° apart
+
+
+@pytest.mark.xfail(strict=True, reason="engine: the default BP test is the sign of the bordered "
+                   "determinant, which changes twice inside one step and so sees neither BP; "
+                   "use continuation.bp_test: subspace")
+@pytest.mark.parametrize("delta", [0.01, 0.02])
+def test_both_close_branch_points_found_with_the_determinant_test(delta):
+    ref = reference_branch_points(delta)
+    _, _, bps, dn = straight_branch(delta, "determinant")
+    assert dn > 3 * (ref[1] - ref[0])
+    assert len(bps) == 2
