@@ -367,15 +367,24 @@ class Collocation:
             new[si * (self.ntst + 1) : (si + 1) * (self.ntst + 1)] = ns
         return new
 
-    def remesh(self, u: np.ndarray, mesh: np.ndarray, new_mesh: np.ndarray) -> np.ndarray:
-        """Interpolate ``u`` (or a tangent) from ``mesh`` onto ``new_mesh``."""
-        parts = []
+    def remesh(self, vectors: list[np.ndarray], mesh: np.ndarray, new_mesh: np.ndarray
+               ) -> list[np.ndarray]:
+        """Interpolate unknown vectors (a point, its tangent) from ``mesh`` onto ``new_mesh``."""
+        parts: list[list] = [[] for _ in vectors]
+        nt = self.ntst
         for si, lay in enumerate(self.layout):
             ns = self.segment_mesh(new_mesh, si)
-            xm = self.evaluate(u, mesh, si, ns)
-            Xs = self.evaluate(u, mesh, si, self.stage_sigma(ns).ravel())
-            parts.append((xm, Xs.reshape(self.ntst, self.ncol, lay.n)))
-        return self.pack(parts, u[self.n_states_total :])
+            sig = np.concatenate([ns, self.stage_sigma(ns).ravel()])
+            sg = self.segment_mesh(mesh, si)
+            j = np.clip(np.searchsorted(sg, sig, side="right") - 1, 0, nt - 1)
+            L = self.basis.values((sig - sg[j]) / (sg[j + 1] - sg[j]))  # shared by all vectors
+            for k, v in enumerate(vectors):
+                xm, Xs = self.unpack(v, si)
+                P = np.concatenate([xm[:-1, None, :], Xs], axis=1)
+                vals = np.einsum("ai,ain->an", L, P[j])
+                parts[k].append((vals[: nt + 1], vals[nt + 1 :].reshape(nt, self.ncol, lay.n)))
+        return [self.pack(p, v[self.n_states_total :]) for p, v in zip(parts, vectors,
+                                                                        strict=True)]
 
 
 class Evaluator:

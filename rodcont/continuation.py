@@ -330,8 +330,7 @@ class Continuer:
         if np.max(np.abs(new - self.mesh)) < 1e-3 / self.coll.ntst:
             return B
         old = self.mesh
-        u = self.coll.remesh(B.u, old, new)
-        t = self.coll.remesh(B.tangent, old, new)
+        u, t = self.coll.remesh([B.u, B.tangent], old, new)
         self.mesh = new
         self.ev.set_mesh(new)
         self._set_weights()
