@@ -99,7 +99,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--ipopt-repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="NTST in {10, 20}, NCOL in {4}")
-    ap.add_argument("--out", default="bench_core.json")
+    ap.add_argument("--out", default="bench_core.json",
+                    help="JSON results; the Markdown table goes beside it (.md)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
     ntsts = [10, 20] if args.quick else [5, 10, 20, 40]
@@ -128,17 +129,32 @@ def main(argv=None):
         json.dump({"results": results, "repeats": args.repeats, "versions": versions(),
                    "note": "wall_s: continuation only (median); build_s: model + solver build"},
                   fh, indent=2)
+    table = markdown_table(results)
+    with open(str(args.out).rsplit(".", 1)[0] + ".md", "w") as fh:
+        fh.write(table + "\n")
     print()
-    print("| problem | corrector | NTST | NCOL | error | wall ms (median) | build ms | Newton its"
-          " | AUTO error | AUTO ms | ratio |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in results:
-        print(f"| {r['problem']} | {r['corrector']} | {r['ntst']} | {r['ncol']} | "
-              f"{r['error']:+.1e} | {r['wall_s'] * 1e3:.1f} | {r['build_s'] * 1e3:.0f} | "
-              f"{r['newton_iterations']} | "
-              f"{r.get('auto_error', float('nan')):+.1e} | {r.get('auto_ms', float('nan')):.0f} | "
-              f"{r.get('ratio_to_auto', float('nan')):.1f} |")
+    print(table)
     return 0
+
+
+def markdown_table(results) -> str:
+    """Newton and IPOPT side by side, one row per (problem, NTST, NCOL)."""
+    by = {(r["problem"], r["ntst"], r["ncol"], r["corrector"]): r for r in results}
+    rows = ["| problem | NTST | NCOL | error | Newton ms | IPOPT ms | build ms | Newton its "
+            "| AUTO error | AUTO ms | Newton / AUTO |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (prob, ntst, ncol, corr), r in by.items():
+        if corr != "newton":
+            continue
+        ip = by.get((prob, ntst, ncol, "ipopt"))
+        auto_err = f"{r['auto_error']:+.1e}" if "auto_error" in r else ""
+        auto_ms = f"{r['auto_ms']:.0f}" if "auto_ms" in r else ""
+        ratio = f"{r['ratio_to_auto']:.1f}" if "ratio_to_auto" in r else ""
+        rows.append(f"| {prob} | {ntst} | {ncol} | {r['error']:+.1e} | {r['wall_s'] * 1e3:.1f} | "
+                    f"{ip['wall_s'] * 1e3:.0f} | {r['build_s'] * 1e3:.0f} | "
+                    f"{r['newton_iterations']} | {auto_err} | {auto_ms} | {ratio} |"
+                    if ip else "")
+    return "\n".join(x for x in rows if x)
 
 
 if __name__ == "__main__":
