@@ -128,6 +128,13 @@ class CondensedBordered:
                                     nA + nBG + nE + self.G_dst])
         self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + r * r)
         self._g_dst = nA + (np.arange(nb * q) * (L + 1) + L)
+        # fixed sparsity of the Schur complement (G's pattern ∪ the E K scatter), CSC order
+        flat = np.unique(np.concatenate([self.G_dst, self.S_dst]))
+        rows_s, cols_s = flat // r, flat % r
+        order = np.lexsort((rows_s, cols_s))
+        self._S_flat = flat[order]
+        self._S_indices = rows_s[order].astype(np.int32)
+        self._S_indptr = np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])
         self._sparsity = (rows, colind, nr)
 
     def factor(self, jac_nz: np.ndarray, border: np.ndarray,
@@ -157,7 +164,8 @@ class CondensedBordered:
         if r <= SCHUR_DENSE_LIMIT:
             fS = DenseLU(np.asfortranarray(S))
         else:
-            fS = SparseLU(sps.csc_matrix(S))
+            fS = SparseLU(sps.csc_matrix((S.ravel()[self._S_flat], self._S_indices,
+                                          self._S_indptr), shape=(r, r)))
         f = CondensedLU(self, A, K, E, fS, v.copy())
         if rhs is not None:
             f.presolved = f._finish(rhs, KZ[:, :, L])
