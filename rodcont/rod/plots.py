@@ -1,0 +1,164 @@
+"""Pictures of a twisted-rod run folder: response curves and 3D rods at labelled points.
+
+:func:`plot_rod_run` draws
+
+* ``rod_extension_vs_turns.png``: the magnetic-tweezer response curve ``z = Z/L`` against the
+  turns, every branch, special points labelled;
+* ``rod_torque_vs_turns.png``: the axial moment against the turns;
+* ``rod_<LABEL>.png``: the rod at every labelled point (the problem is rebuilt from the config
+  stored in ``summary.json``), centreline coloured by arc length with a stripe along the
+  material vector ``d1`` so that the twist is visible, and its projection on the ``xy`` plane.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..plotting import MARKERS, read_branch  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+
+def _curve(run_dir: Path, summary: dict, y: str, ylabel: str, out: Path) -> Path | None:
+    fig, ax = plt.subplots(figsize=(7, 5))
+    drawn = False
+    for br in summary["branches"]:
+        data = read_branch(run_dir / br["file"])
+        if "turns" not in data or y not in data:
+            continue
+        ax.plot(data["turns"], data[y], "-", lw=1.4,
+                label=f"branch {br['id']}" + (f" (from {br['parent']})" if br["parent"] else ""))
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    for sp in summary["special_points"]:
+        vals = {**sp["parameters"], **sp["monitors"]}
+        if "turns" not in vals or y not in vals:
+            continue
+        mk, col = MARKERS.get(sp["type"], ("d", "gray"))
+        ax.plot(vals["turns"], vals[y], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
+        ax.annotate(sp["label"], (vals["turns"], vals[y]), textcoords="offset points",
+                    xytext=(5, 5), fontsize=8)
+    ax.set_xlabel("turns n")
+    ax.set_ylabel(ylabel)
+    tension = summary.get("config", {}).get("load", {}).get("tension")
+    ax.set_title(f"{summary['problem']}" + (f", f = {tension}" if tension is not None else ""))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def rod_views(run_dir: str | Path) -> dict[str, object]:
+    """:class:`~rodcont.rod.monitors.RodView` of every labelled solution of a run folder."""
+    from ..collocation import Collocation
+    from ..results import load_point
+    from ..runner import build_problem
+    from ..solution import Solution
+    from .monitors import view
+
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    cfg = summary["config"]
+    prob = build_problem(cfg)
+    if not hasattr(prob, "layout"):
+        raise ValueError(f"{summary['problem']!r} is not a 3D rod scene")
+    d = cfg["discretization"]
+    colls: dict[tuple, Collocation] = {}
+    out = {}
+    for f in sorted((run_dir / "solutions").glob("*.npz")):
+        pt = load_point(f)
+        with np.load(f) as z:
+            free = [str(x) for x in z["free"]]
+        key = tuple(free)
+        if key not in colls:
+            colls[key] = Collocation(prob, d["ntst"], d["ncol"], free)
+        coll = colls[key]
+        p_fixed = np.array([pt["params"][n] for n in coll.param_names])
+        out[f.stem] = view(Solution(coll, pt["u"], p_fixed, pt["mesh"]), prob.layout)
+    return out
+
+
+def _draw_rod(v, label: str, out: Path) -> Path:
+    from .monitors import fast_field
+
+    s = np.linspace(v.s[0], v.s[-1], 600)
+    R = fast_field(v.s, v.R, v.degree)(s)
+    q = fast_field(v.s, v.q, v.degree)(s)
+    from .model import directors_np
+
+    d1 = directors_np(q / np.linalg.norm(q, axis=1)[:, None])[:, :, 0]
+    width = 0.015 * v.length
+    stripe = R + width * d1
+    fig = plt.figure(figsize=(9, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.scatter(R[:, 0], R[:, 1], R[:, 2], c=s, cmap="viridis", s=6, depthshade=False)
+    ax.plot(R[:, 0], R[:, 1], R[:, 2], color="0.3", lw=3, alpha=0.35)
+    ax.plot(stripe[:, 0], stripe[:, 1], stripe[:, 2], color="tab:red", lw=0.9)
+    span = max(np.ptp(R[:, 2]), np.ptp(R[:, 0]), np.ptp(R[:, 1]), 1e-3)
+    c = R.mean(axis=0)
+    for setlim, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
+        setlim(c[k] - span / 2, c[k] + span / 2)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.set_title(f"{label}: n = {v.turns:.4g}")
+    ax2 = fig.add_subplot(1, 2, 2)
+    ax2.plot(R[:, 0], R[:, 1], color="0.3")
+    ax2.plot(stripe[:, 0], stripe[:, 1], color="tab:red", lw=0.7)
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.set_xlabel("x")
+    ax2.set_ylabel("y")
+    ax2.set_title("top view (red: material stripe d1)")
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_rod_run(run_dir: str | Path) -> list[Path]:
+    """Response curves and 3D rods of a twisted-rod run folder.
+
+    Parameters
+    ----------
+    run_dir
+        A folder written by ``rodcont run`` (summary.json, branch CSVs, solutions/*.npz).
+
+    Returns
+    -------
+    list of Path
+        The PNG files written.
+    """
+    run_dir = Path(run_dir)
+    summary_file = run_dir / "summary.json"
+    if not summary_file.is_file():
+        raise FileNotFoundError(f"no summary.json in {run_dir}: not a rodcont run folder")
+    summary = json.loads(summary_file.read_text())
+    files: list[Path] = []
+    for y, ylabel, name in (("extension", "extension z = Z/L", "rod_extension_vs_turns.png"),
+                            ("torque", "torque M·e_z  [K0/L]", "rod_torque_vs_turns.png")):
+        p = _curve(run_dir, summary, y, ylabel, run_dir / name)
+        if p is not None:
+            files.append(p)
+    try:
+        views = rod_views(run_dir)
+    except ValueError as e:
+        log.info("no 3D pictures: %s", e)
+        views = {}
+    for label, v in views.items():
+        files.append(_draw_rod(v, label, run_dir / f"rod_{label}.png"))
+    for f in files:
+        log.info("wrote %s", f)
+    return files
