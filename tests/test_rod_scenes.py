@@ -124,3 +124,16 @@ def test_first_branch_point_matches_linear_stability(F, K3, ntst, ncol):
     # 20 turns; with 1e-12: see docs/rod.md. The mesh only matters when it does not resolve
     # the frame's turns (K3 = 0.5 case).
     assert abs(bps[0].params["turns"] - nc) <= 1e-7
+
+
+def test_planar_elastica_scene_reproduces_the_core_branch_points():
+    from rodcont.problems import elastica
+
+    prob = scenes.planar_elastica()
+    coll = Collocation(prob, 20, 6, ["P", "Q"])
+    st = Settings("P", ds=5.0, ds_max=5.0, max_steps=40, bounds={"P": (-1.0, 100.0)},
+                  adapt_every=0)
+    cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    bps = [p.params["P"] for p in br.special if p.type == "BP"]
+    assert np.allclose(bps, elastica.branch_points(), atol=1e-8, rtol=0)
