@@ -128,9 +128,11 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
            max_iterations: int = 60) -> tuple[float, Point | None]:
     """Zero of ``fn`` between A (s = 0) and B (s = ds) by the Illinois method.
 
-    Returns the arclength and the trial point with the smallest |fn|. At a branch point the
-    corrector cannot converge arbitrarily close to the singular point: once the bracket is
-    tiny a failed trial ends the search with the best point so far.
+    Returns the arclength and the trial point with the smallest |fn|. Trial points are tested
+    on a factorisation at the converged point itself (not at the last Newton iterate, whose
+    error ~ the tolerance would blur the determinant's zero). At a branch point the corrector
+    cannot converge arbitrarily close to the singular point: once the bracket is tiny a
+    failed trial ends the search with the best point so far.
     """
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
     if fhi == 0:
@@ -141,10 +143,10 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
             s = 0.5 * (lo + hi)
-        res, P = cont._correct_from(A, s)
+        res, P = cont._correct_from(A, s, refactor=True)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
-            res, P = cont._correct_from(A, s)
+            res, P = cont._correct_from(A, s, refactor=True)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "

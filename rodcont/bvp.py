@@ -132,6 +132,7 @@ class BVP:
     conditions: list[Condition] = field(default_factory=list)
     integrals: list[Integral] = field(default_factory=list)
     monitors: list[Monitor] = field(default_factory=list)
+    metadata: dict[str, Any] = field(default_factory=dict)  # copied into summary.json
 
     # -- growing the problem -------------------------------------------------------------
     def add_parameter(self, name: str, value: float = 0.0, free: bool = False) -> BVP:

@@ -49,9 +49,12 @@ def main(argv: list[str] | None = None) -> int:
                   + ", ".join(f"{p['label']}" for p in summary["special_points"]))
             return 0
         if args.command == "plot":
-            from .plotting import plot_run
+            from .plotting import plot_all, plot_run
 
-            print(plot_run(args.run_dir, args.x, args.y, args.out))
+            if args.out:
+                print(plot_run(args.run_dir, args.x, args.y, args.out))
+            else:
+                print("\n".join(str(p) for p in plot_all(args.run_dir, args.x, args.y)))
             return 0
         if args.command == "extract":
             from .dna.cli import run_extract

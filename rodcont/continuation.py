@@ -193,15 +193,18 @@ class Continuer:
                 self.coll.size)
         return pt
 
-    def _correct_from(self, A: Point, s: float) -> tuple[CorrectorResult, Point | None]:
-        """Predictor A + s t_A, corrector on the hyperplane <u − u_A, t_A>_W = s."""
+    def _correct_from(self, A: Point, s: float, refactor: bool = False
+                      ) -> tuple[CorrectorResult, Point | None]:
+        """Predictor A + s t_A, corrector on the hyperplane <u − u_A, t_A>_W = s; with
+        ``refactor`` the tests use a factorisation at the converged point itself."""
         wt = self.W * A.tangent
         res = self.corr.correct(A.u + s * A.tangent, A.u, wt, s)
         self.stats.newton_iterations += res.iterations
         if not res.converged:
             return res, None
         try:
-            pt = self._finish(res.u, A.tangent, res.factor, res.iterations, s, A.step + 1, A)
+            fac = None if refactor else res.factor
+            pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1, A)
         except SingularMatrix as e:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
@@ -307,8 +310,12 @@ class Continuer:
         return float(A.tangent @ (self.W * B.tangent)) > 0.15
 
     def _next_ds(self, ds: float, iterations: int) -> float:
+        """Grow after easy corrections, shrink after hard ones (3 iterations is the norm for a
+        quadratically converging Newton at tolerance 1e-10, so it still grows a little)."""
         if iterations <= 2:
             ds *= self.set.step_growth
+        elif iterations == 3:
+            ds *= 1.0 + 0.5 * (self.set.step_growth - 1.0)
         elif iterations >= 5:
             ds *= 0.5
         return float(np.clip(ds, self.set.ds_min, self.set.ds_max))

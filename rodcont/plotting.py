@@ -73,3 +73,15 @@ def plot_run(run_dir: str | Path, x: str | None = None, y: str | None = None,
     plt.close(fig)
     log.info("wrote %s", out)
     return out
+
+
+def plot_all(run_dir: str | Path, x: str | None = None, y: str | None = None) -> list[Path]:
+    """The bifurcation diagram, plus the rod pictures for rod runs (response curves, 3D rods
+    at labelled points)."""
+    out = [plot_run(run_dir, x, y)]
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    if "turns" in summary.get("parameters", []) and "extension" in summary.get("monitors", []):
+        from .rod.plots import plot_rod_run
+
+        out += plot_rod_run(run_dir)
+    return out

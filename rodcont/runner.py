@@ -103,7 +103,7 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     meta = {"problem": prob.name, "config": {k: v for k, v in cfg.items() if k != "_source"},
             "source": cfg.get("_source"), "versions": versions(),
             "parameters": list(prob.parameters), "monitors": [m.name for m in prob.monitors],
-            "continuation_parameter": st.parameter}
+            "continuation_parameter": st.parameter, "problem_metadata": prob.metadata}
     writer = ResultWriter(out, meta)
     t0 = time.perf_counter()
     coll = Collocation(prob, d["ntst"], d["ncol"], free)
@@ -129,8 +129,8 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     summary = {"out": str(out), "special_points": writer.special, "timing": writer.timing,
                "branches": writer.branches}
     if cfg["output"]["plot"]:
-        from .plotting import plot_run
-        plot_run(out, x=cfg["output"]["plot_x"], y=cfg["output"]["plot_y"])
+        from .plotting import plot_all
+        plot_all(out, x=cfg["output"]["plot_x"], y=cfg["output"]["plot_y"])
     return summary
 
 

@@ -113,16 +113,16 @@ def test_first_branch_point_matches_linear_stability(F, K3, ntst, ncol):
     nc = critical_turns(F, 1.0, K3, 1.0)
     prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F})
     cont, start = straight_continuer(prob, nc - 0.1, 0.01, ntst=ntst, ncol=ncol,
-                                     tol=1e-12, max_steps=40,
+                                     tol=1e-10, max_steps=40,
                                      bounds={"turns": (0.0, nc + 0.05)})
     br = cont.follow(start)
     bps = [p for p in br.special if p.type == "BP"]
     assert len(bps) == 1
     # tolerance 1e-7 (the issue). The location error is set by the Newton tolerance (relative,
     # times 1 + max|u| ~ M): a residual left along the near-null direction shifts the zero of
-    # the determinant. Measured with 1e-10: 1e-11 .. 2e-8 (f <= 250), 2.3e-7 at f = 1000 with
-    # 20 turns; with 1e-12: see docs/rod.md. The mesh only matters when it does not resolve
-    # the frame's turns (K3 = 0.5 case).
+    # the determinant; the engine therefore tightens the tolerance 100x while locating (with
+    # the default 1e-10 everywhere the error was 2.3e-7 at f = 1000 with 20 turns). The mesh
+    # only matters when it does not resolve the frame's turns (K3 = 0.5 case).
     assert abs(bps[0].params["turns"] - nc) <= 1e-7
 
 

@@ -139,6 +139,7 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         prob.add_monitor(f"tension_{unit}", lambda sol: sol.params["tension"] * sc.force)
     prob.layout = lay
     prob.units = sc.block({k: v for k, v in val.items() if v is not None})
+    prob.metadata["units"] = prob.units
     prob.radius = val["radius"]
     return prob
 
