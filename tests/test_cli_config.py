@@ -150,3 +150,31 @@ def test_step_failure_keeps_results(tmp_path):
     assert summary["branches"][0]["points"] >= 1
     assert (out / "branch_1.csv").stat().st_size > 0
     assert np.isfinite(summary["timing"]["continuation_s"])
+
+
+def test_every_shipped_config_is_valid():
+    from pathlib import Path
+
+    from rodcont import config, runner
+
+    for path in sorted(Path(__file__).parent.parent.glob("configs/*.yaml")):
+        cfg = config.load(path)
+        prob = runner.build_problem(cfg)
+        runner.settings_from(cfg, prob)  # parameter, bounds and events resolve
+
+
+def test_extract_through_the_main_cli(tmp_path, capsys):
+    from rodcont.dna.synthetic import CurveSpec, generate_curves, write_response_csv
+
+    specs = [CurveSpec(force_pN=f, theta_rad=th, K3_over_K0=k)
+             for f, th, k in [(0.5, 0.44, 1.8), (1.0, 0.47, 1.7)]]
+    data = generate_curves(specs, A_nm=50.0, kT=4.1, length_nm=16000.0)
+    csv_path = tmp_path / "d.csv"
+    write_response_csv(data, csv_path)
+    rc = main(["extract", str(csv_path), "--contour-length-nm", "16000",
+               "--persistence-length", "50", "--kT", "4.1", "--out", str(tmp_path / "x"),
+               "--no-plot"])
+    assert rc == 0
+    rows = list(csv.DictReader(open(tmp_path / "x" / "extraction.csv")))
+    assert [round(float(r["theta_rad"]), 6) for r in rows] == [0.44, 0.47]
+    assert [round(float(r["K3_over_K0"]), 6) for r in rows] == [1.8, 1.7]

@@ -113,6 +113,7 @@ def _draw_rod(v, label: str, out: Path) -> Path:
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")
+    ax.set_box_aspect((1, 1, 1))
     ax.set_title(f"{label}: n = {v.turns:.4g}")
     ax2 = fig.add_subplot(1, 2, 2)
     ax2.plot(R[:, 0], R[:, 1], color="0.3")
