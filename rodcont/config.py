@@ -81,7 +81,7 @@ SCHEMA: dict[str, Any] = {
     },
     "solver": {
         "corrector": ((str,), "newton"),
-        "tolerance": (NUM, 1e-10),
+        "tolerance": (NUM, 1e-8),
         "max_iterations": ((int,), 8),
     },
     "output": {

@@ -311,7 +311,7 @@ class Continuer:
 
     def _next_ds(self, ds: float, iterations: int) -> float:
         """Grow after easy corrections, shrink after hard ones (3 iterations is the norm for a
-        quadratically converging Newton at tolerance 1e-10, so it still grows a little)."""
+        quadratically converging Newton from a tangent predictor, so it still grows a little)."""
         if iterations <= 2:
             ds *= self.set.step_growth
         elif iterations == 3:

@@ -32,12 +32,14 @@ class CorrectorResult:
 class NewtonCorrector:
     """Damped Newton with a direct solve of the bordered system.
 
-    Converged when ``max|Δu| ≤ tol (1 + max|u|)`` (AUTO's EPSU/EPSL in one number).
+    Converged when ``max|Δu| ≤ tol (1 + max|u|)`` (AUTO's EPSU/EPSL in one number; 1e-8 by
+    default: convergence is quadratic, so the point itself is accurate to ~tol², and located
+    points are re-tested on a factorisation at the converged point).
     """
 
     name = "newton"
 
-    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 8, max_halvings: int = 4):
+    def __init__(self, tolerance: float = 1e-8, max_iterations: int = 8, max_halvings: int = 4):
         self.tol, self.max_it, self.max_halvings = tolerance, max_iterations, max_halvings
 
     def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedMatrix) -> None:
@@ -133,6 +135,6 @@ class IpoptCorrector:
 def make_corrector(name: str, tolerance: float, max_iterations: int):
     if name == "newton":
         return NewtonCorrector(tolerance, max_iterations)
-    if name == "ipopt":
-        return IpoptCorrector(tolerance, max(max_iterations, 30))
+    if name == "ipopt":  # IPOPT's tol bounds the residual: 100x below the Newton step tolerance
+        return IpoptCorrector(tolerance * 1e-2, max(max_iterations, 30))
     raise ValueError(f"solver.corrector must be 'newton' or 'ipopt', got {name!r}")

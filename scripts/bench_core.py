@@ -38,7 +38,7 @@ def bratu_case(ntst, ncol, corrector):
     prob = bratu.build()
     t0 = time.perf_counter()
     coll = Collocation(prob, ntst, ncol, ["lambda"])
-    cont = Continuer(coll, make_corrector(corrector, 1e-10, 8),
+    cont = Continuer(coll, make_corrector(corrector, 1e-8, 8),
                      Settings("lambda", ds=0.1, ds_max=0.5, max_steps=100, adapt_every=3),
                      prob.parameters)
     build = time.perf_counter() - t0
@@ -55,7 +55,7 @@ def elastica_case(ntst, ncol, corrector):
     prob = elastica.build()
     t0 = time.perf_counter()
     coll = Collocation(prob, ntst, ncol, ["P", "Q"])
-    cont = Continuer(coll, make_corrector(corrector, 1e-10, 8),
+    cont = Continuer(coll, make_corrector(corrector, 1e-8, 8),
                      Settings("P", ds=4, ds_max=4, max_steps=100, bounds={"P": (-1, 100)},
                               adapt_every=0), prob.parameters)
     build = time.perf_counter() - t0
