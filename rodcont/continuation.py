@@ -150,11 +150,13 @@ class Continuer:
     def solution(self, pt: Point) -> Solution:
         return Solution(self.coll, pt.u, self.p_fixed, pt.mesh)
 
-    def _monitors(self, u: np.ndarray, labelled: bool = False) -> dict[str, float]:
-        sol = Solution(self.coll, u, self.p_fixed, self.mesh)
+    def _monitors(self, u: np.ndarray, mesh: np.ndarray, labels_only: bool = False
+                  ) -> dict[str, float]:
+        """Monitors evaluated at every point, or (``labels_only``) those kept for labels."""
+        sol = Solution(self.coll, u, self.p_fixed, mesh)
         out = {}
         for m in self.coll.bvp.monitors:
-            if m.at_labels_only and not labelled:
+            if m.at_labels_only != labels_only:
                 continue
             try:
                 out[m.name] = float(m.fn(sol))
@@ -170,7 +172,7 @@ class Continuer:
     def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
                 step: int, prev: Point | None = None) -> Point:
         """Tangent, test functions, monitors of a converged point (``prev``: warm start of
-        the eigenvalue test)."""
+        the subspace test)."""
         wt = self.W * t_border
         if fac is None:
             _, Jnz = self.ev(u)
@@ -183,7 +185,7 @@ class Continuer:
         params = self.coll.all_params(u, self.p_fixed)
         err = self.coll.error_estimate(u, self.mesh)
         pt = Point(step=step, u=u.copy(), tangent=t, mesh=self.mesh.copy(), params=params,
-                   monitors=self._monitors(u), ds=ds, iterations=iterations, error=err,
+                   monitors=self._monitors(u, self.mesh), ds=ds, iterations=iterations, error=err,
                    tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
                    bp_sign=sign, logdet=logdet)
         if self.set.bp_test == "subspace":
@@ -232,7 +234,7 @@ class Continuer:
     def _label(self, br: Branch, pt: Point, kind: str) -> None:
         pt.type = kind
         pt.label = self.writer.new_label(kind)
-        pt.monitors.update(self._monitors(pt.u, labelled=True))
+        pt.monitors.update(self._monitors(pt.u, pt.mesh, labels_only=True))
         br.special.append(pt)
         self.writer.add_special(br, pt)
         log.info("%s at %s = %.12g (branch %d, step %d)", pt.label, self.set.parameter,
@@ -248,6 +250,7 @@ class Continuer:
                progress: Callable[[Point], None] | None = None) -> Branch:
         """Follow a branch from ``start`` (whose tangent gives the direction)."""
         self._branch_count += 1
+        self._warned_error = False  # warn once per branch
         br = Branch(self._branch_count, self.coll.free, self.set.parameter, parent)
         self.writer.open_branch(br, self._columns())
         t0 = time.perf_counter()

@@ -124,10 +124,11 @@ class ResultWriter:
         fh.close()
         if br.points:
             np.savez(self.out / f"branch_{br.id}.npz",
-                     u=np.array([p.u for p in br.points], dtype=object),
-                     mesh=np.array([p.mesh for p in br.points], dtype=object),
+                     u=np.array([p.u for p in br.points]),
+                     tangent=np.array([p.tangent for p in br.points]),
+                     mesh=np.array([p.mesh for p in br.points]),
                      step=np.array([p.step for p in br.points]),
-                     label=np.array([p.label for p in br.points]), allow_pickle=True)
+                     label=np.array([p.label for p in br.points]))
         self.write_summary()
 
     def write_summary(self) -> None:

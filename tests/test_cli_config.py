@@ -52,6 +52,8 @@ def test_run_writes_results(tmp_path):
     lam = [float(r["lambda"]) for r in rows if r["label"] == "LP1"][0]
     assert lam == lp["parameters"]["lambda"]
     assert (out / "solutions" / "LP1.npz").is_file()
+    with np.load(out / "branch_1.npz", allow_pickle=False) as z:  # plain arrays, no pickle
+        assert z["u"].shape[0] == len(rows) and z["mesh"].shape[0] == len(rows)
     assert list(out.glob("bifurcation_*.png"))
 
 
