@@ -154,3 +154,26 @@ def test_detection_options_are_used():
     r0 = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51)
     assert all(a.window_npoints < b.window_npoints for a, b in zip(r.forces, r0.forces,
                                                                    strict=True))
+
+
+def test_uniform_ply_closed_form_as_phi3():
+    """The rod model's closed-form ply law can replace the paper's fit: round trip exact, and
+    on the paper's own Table 1 it gives angles a few percent smaller (docs/rod_theory.md)."""
+    import numpy as np
+
+    from rodcont.dna.extract import solve_theta
+    from rodcont.dna.ply import load_phi3
+    from rodcont.rod.ply import ply_force
+
+    phi = load_phi3("uniform-ply")
+    th = np.linspace(0.1, 0.7, 7)
+    assert np.allclose(phi(th), ply_force(th), rtol=1e-15)
+    paper = load_phi3("paper")
+    # the same measured slope read with both laws: theta from the closed form is smaller
+    # wherever the closed form exceeds the fit (theta > 0.344)
+    kw = dict(z0=0.8, force_pN=1.0, K0=50 * 4.1, pitch_nm=3.57)
+    alpha = -4 * np.pi * 0.8 / (3.57 * np.sin(2 * 0.47)) * np.sqrt(50 * 4.1 * paper(0.47) / 1.0)
+    t_paper = solve_theta(alpha, phi3=paper, **kw)
+    t_ply = solve_theta(alpha, phi3=phi, **kw)
+    assert abs(t_paper - 0.47) < 1e-9
+    assert 0.94 * t_paper < t_ply < t_paper

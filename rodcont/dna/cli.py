@@ -69,9 +69,10 @@ def add_extract_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--temperature-K", type=float, metavar="T", help="temperature (K), kT = kB T")
     p.add_argument("--wlc", choices=WLC_MODELS, default="marko-siggia",
                    help="WLC relation for --fit-persistence (default marko-siggia)")
-    p.add_argument("--phi", default="paper", metavar="paper|FILE",
-                   help="ply relation phi3(theta): the paper's 1.65805 theta^4 or a CSV table "
-                        "theta,phi (default paper)")
+    p.add_argument("--phi", default="paper", metavar="paper|uniform-ply|FILE",
+                   help="ply relation phi3(theta): the paper's 1.65805 theta^4, the closed "
+                        "form of the uniform ply (uniform-ply), or a CSV table theta,phi "
+                        "(default paper)")
     p.add_argument("--window", type=_window, action="append", default=[],
                    metavar="F:NMIN:NMAX", help="manual linear-regime window in turns for force F "
                                                "(repeatable); other forces are automatic")

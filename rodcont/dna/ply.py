@@ -143,11 +143,19 @@ class TablePhi3(Phi3):
 def load_phi3(spec=None) -> Phi3:
     """Turn ``spec`` into a :class:`Phi3`.
 
-    ``None`` or ``"paper"`` gives the paper's ``1.65805 theta^4``; a :class:`Phi3` is
-    returned as is; a callable is wrapped; anything else is read as a CSV table path.
+    ``None`` or ``"paper"`` gives the paper's ``1.65805 theta^4``; ``"uniform-ply"`` the
+    closed form of the uniform ply from the conservation of the Kirchhoff Hamiltonian,
+    ``sin^4 theta (1/2 + 1/cos 2 theta)`` (:func:`rodcont.rod.ply.ply_force`); a :class:`Phi3`
+    is returned as is; a callable is wrapped; anything else is read as a CSV table path.
     """
     if spec is None or (isinstance(spec, str) and spec.strip().lower() == "paper"):
         return PowerLawPhi3()
+    if isinstance(spec, str) and spec.strip().lower() == "uniform-ply":
+        from ..rod.ply import ply_force
+
+        eps = 1e-9  # the closed form is defined on the open interval (0, pi/4)
+        return CallablePhi3(ply_force, domain=(eps, QUARTER_PI - eps),
+                            name="uniform ply sin^4(1/2 + 1/cos 2theta)")
     if isinstance(spec, Phi3):
         return spec
     if callable(spec):
