@@ -5,7 +5,7 @@ Writes ``bench_core.json`` (machine-readable) and prints a Markdown table beside
 AUTO-07p figures of ../shared/anchors/auto07p.md. Timings are medians of ``--repeats`` runs of
 the continuation alone; the model build (CasADi graph + expansion) is reported separately.
 
-    python scripts/bench_core.py [--repeats 5] [--quick] [--out bench_core.json]
+    python scripts/bench_core.py [--repeats 5] [--quick] [--out benchmarks/bench_core.json]
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import json
 import logging
 import statistics
 import time
+from pathlib import Path
 
 from rodcont.collocation import Collocation
 from rodcont.continuation import Continuer, Settings
@@ -99,7 +100,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--ipopt-repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="NTST in {10, 20}, NCOL in {4}")
-    ap.add_argument("--out", default="bench_core.json",
+    ap.add_argument("--out", default="benchmarks/bench_core.json",
                     help="JSON results; the Markdown table goes beside it (.md)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
@@ -125,6 +126,7 @@ def main(argv=None):
                           f" its={r['newton_iterations']}", flush=True)
     from rodcont.results import versions
 
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump({"results": results, "repeats": args.repeats, "versions": versions(),
                    "note": "wall_s: continuation only (median); build_s: model + solver build"},

@@ -15,6 +15,7 @@ import argparse
 import json
 import statistics
 import time
+from pathlib import Path
 
 from rodcont.collocation import Collocation
 from rodcont.continuation import Continuer, Event, Settings
@@ -64,7 +65,7 @@ def one_run(case: str, monitors: bool) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--json", default=None)
+    ap.add_argument("--json", default="benchmarks/bench_rod.json")
     args = ap.parse_args()
     rows = []
     for case in ("anisotropic", "isotropic_half"):
@@ -99,6 +100,7 @@ def main() -> None:
               f"{r['build_s'] + r['straight_s'] + r['buckled_s']:>7.2f} "
               f"{r['ratio_per_point_vs_auto']:>10.2f}")
     if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w") as fh:
             json.dump({"auto07p": AUTO, "rows": rows, "versions": versions(),
                        "repeat": args.repeat}, fh, indent=2)
