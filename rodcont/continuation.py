@@ -283,6 +283,9 @@ class Continuer:
                 self.writer.add_point(br, B)
                 if progress:
                     progress(B)
+                if B.step % 50 == 0:
+                    log.info("branch %d: step %d, %s = %.8g, ds = %.3g", br.id, B.step,
+                             self.set.parameter, B.params[self.set.parameter], ds_used)
                 self._check_error(B)
                 ds = self._next_ds(ds_used, B.iterations)
                 if self.set.adapt_every and B.step % self.set.adapt_every == 0:
