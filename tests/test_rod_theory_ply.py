@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from nodes import piece_nodes
 from scipy.optimize import minimize_scalar
 
 from rodcont.rod.ply import (
@@ -19,12 +20,6 @@ from rodcont.rod.writhe import Centreline, gauss_writhe
 EZ = np.array([0.0, 0.0, 1.0])
 
 
-def piece_nodes(breaks, p):
-    u = 0.5 * (1 - np.cos(np.pi * np.arange(p + 1) / p))
-    s = [breaks[0]]
-    for a, b in zip(breaks[:-1], breaks[1:], strict=True):
-        s.extend(a + (b - a) * u[1:])
-    return np.array(s)
 
 
 def _strand_fields(s, theta, rho, K0, K3, eps):

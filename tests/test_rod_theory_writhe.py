@@ -4,6 +4,7 @@ import time
 
 import numpy as np
 import pytest
+from nodes import piece_nodes
 from scipy.integrate import quad, solve_ivp
 from scipy.spatial.transform import Rotation
 
@@ -17,15 +18,6 @@ from rodcont.rod.writhe import (
     twist_from_frame,
     twist_from_quaternion,
 )
-
-
-def piece_nodes(breaks, p):
-    """Chebyshev--Lobatto nodes on each piece (shared end nodes): a collocation-like mesh."""
-    u = 0.5 * (1 - np.cos(np.pi * np.arange(p + 1) / p))
-    s = [breaks[0]]
-    for a, b in zip(breaks[:-1], breaks[1:], strict=True):
-        s.extend(a + (b - a) * u[1:])
-    return np.array(s)
 
 
 def trefoil(u):
