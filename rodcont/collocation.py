@@ -410,9 +410,6 @@ class Evaluator:
     def set_mesh(self, mesh: np.ndarray) -> None:
         self._mesh[:] = mesh
 
-    def set_params(self, p_fixed: np.ndarray) -> None:
-        self._p[:] = p_fixed
-
     @property
     def mesh(self) -> np.ndarray:
         return self._mesh

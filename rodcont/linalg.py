@@ -95,7 +95,6 @@ class BorderedMatrix:
         new_rows[self._pos_border] = nr
         self._mask, self._rows, self._colind = mask, new_rows, new_colind
         self._jrows, self._jcols = rows, np.repeat(np.arange(nc), counts)
-        self._jcolind = colind
         self._data = np.empty(new_colind[-1])
 
     def factor(self, jac_nz: np.ndarray, border: np.ndarray, rhs: np.ndarray | None = None):
@@ -112,9 +111,6 @@ class BorderedMatrix:
         self._data[self._pos_border] = border
         A = sps.csc_matrix((self._data.copy(), self._rows, self._colind), shape=(self.n, self.n))
         return SparseLU(A)
-
-    def jacobian(self, jac_nz: np.ndarray) -> sps.csc_matrix:
-        return sps.csc_matrix((jac_nz, self._jrows, self._jcolind), shape=(self.n - 1, self.n))
 
 
 def bordered_solver(coll):

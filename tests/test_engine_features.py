@@ -64,3 +64,17 @@ def test_switch_both_directions(continuer):
     y_dn = down.points[-1].monitors["midpoint_deflection"]
     assert y_up * y_dn < 0 and abs(y_up + y_dn) < 1e-9  # mirror images
     assert abs(up.points[-1].params["P"] - 60) < 1e-9
+
+
+def test_grow_a_problem_with_add_parameter(continuer):
+    """The library path of the README: parameters added one by one, a free one included."""
+    p = BVP("grown")
+    p.add_parameter("lam", 0.0).add_parameter("shift", 0.0, free=True)
+    p.add_segment("s", ["u", "v"], lambda s, x, q: [x["v"], -q["lam"] * ca.exp(x["u"])],
+                  guess=lambda s, q: np.zeros((len(s), 2)))
+    # u(0) = shift, u(1) = 0, and u'(0) + u'(1) = 0 (symmetry) fixes shift = 0
+    p.add_conditions("bc", lambda a, b, q: [a["u"] - q["shift"], b["u"], a["v"] + b["v"]])
+    cont, start = continuer(p, 10, 4, ["lam", "shift"], ds=0.1, ds_max=0.5, max_steps=60)
+    lp = [pt for pt in cont.follow(start).special if pt.type == "LP"][0]
+    assert abs(lp.params["lam"] - bratu.fold_lambda()) < 1e-9
+    assert abs(lp.params["shift"]) < 1e-12
