@@ -294,6 +294,9 @@ class Continuer:
             else:
                 br.stop_reason = f"max_steps={self.set.max_steps} reached"
                 self._label(br, A, "EP")
+        except BaseException as e:  # solver error or Ctrl-C: say so, keep what was computed
+            br.stop_reason = f"interrupted: {type(e).__name__}: {e}"
+            raise
         finally:
             self.stats.continuation_s += time.perf_counter() - t0
             self.writer.close_branch(br)

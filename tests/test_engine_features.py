@@ -78,3 +78,36 @@ def test_grow_a_problem_with_add_parameter(continuer):
     lp = [pt for pt in cont.follow(start).special if pt.type == "LP"][0]
     assert abs(lp.params["lam"] - bratu.fold_lambda()) < 1e-9
     assert abs(lp.params["shift"]) < 1e-12
+
+
+def test_failure_mid_run_keeps_results_and_says_why(tmp_path):
+    import json
+
+    from rodcont.collocation import Collocation
+    from rodcont.continuation import Continuer, Settings
+    from rodcont.correctors import NewtonCorrector
+    from rodcont.results import ResultWriter
+    from rodcont.runner import initial_guess
+
+    prob = bratu.build()
+    calls = {"n": 0}
+
+    def broken(sol):  # a monitor whose evaluation aborts the run at the 6th point
+        calls["n"] += 1
+        if calls["n"] > 6:
+            raise KeyboardInterrupt
+        return 0.0
+
+    prob.add_monitor("fragile", broken)
+    coll = Collocation(prob, 10, 4, ["lambda"])
+    writer = ResultWriter(tmp_path, {"problem": "bratu", "monitors": [], "parameters": []})
+    cont = Continuer(coll, NewtonCorrector(), Settings("lambda", ds=0.1), prob.parameters, writer)
+    start = cont.start(initial_guess(coll, prob, cont.mesh))
+    try:
+        cont.follow(start)
+    except KeyboardInterrupt:
+        pass
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["branches"][0]["stop_reason"].startswith("interrupted: KeyboardInterrupt")
+    rows = (tmp_path / "branch_1.csv").read_text().splitlines()
+    assert len(rows) >= 5  # header + the points computed before the interruption
