@@ -28,7 +28,7 @@ from scipy.interpolate import PPoly
 from ..bvp import BVP
 from .model import STATES, body_moment, directors_np
 from .symmetry import mirror_half_rod
-from .writhe import Centreline, fuller_writhe, gauss_writhe
+from .writhe import Centreline, fuller_writhe, gauss_legendre, gauss_writhe
 
 log = logging.getLogger(__name__)
 
@@ -227,7 +227,7 @@ def gauss(v: RodView, partner_distance: float | None = None, max_points: int = 6
 
 
 def _gauss_nodes(v: RodView, extra: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    xg, wg = np.polynomial.legendre.leggauss(v.degree + extra)
+    xg, wg = gauss_legendre(v.degree + extra)
     br = v.pp("q").x
     a, b = br[:-1], br[1:]
     x = (0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * xg[None, :]).ravel()

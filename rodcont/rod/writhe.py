@@ -24,6 +24,7 @@ quaternion ``q = (q0, q1, q2, q3)`` acts as ``d_i = q e_i q*``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from math import factorial
 
 import numpy as np
@@ -44,6 +45,16 @@ __all__ = [
 # ----------------------------------------------------------------------------------------------
 # Piecewise-polynomial representation and quadrature
 # ----------------------------------------------------------------------------------------------
+@lru_cache(maxsize=64)
+def gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre nodes and weights on [-1, 1] (cached: monitors need them at every
+    point, and numpy recomputes them by an eigenvalue problem on each call)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
+
+
 def piecewise_field(s: np.ndarray, values: np.ndarray, degree: int | None = None) -> PPoly:
     """Piecewise-polynomial interpolant of nodal data.
 
@@ -98,7 +109,7 @@ def piecewise_field(s: np.ndarray, values: np.ndarray, degree: int | None = None
 
 def _gauss_on_pieces(breaks: np.ndarray, nq: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Gauss--Legendre nodes/weights on each piece; also returns the piece index of each node."""
-    xg, wg = np.polynomial.legendre.leggauss(nq)
+    xg, wg = gauss_legendre(nq)
     a, b = breaks[:-1], breaks[1:]
     h = b - a
     x = (a[:, None] + 0.5 * h[:, None] * (xg[None, :] + 1.0)).ravel()
@@ -359,7 +370,7 @@ def gauss_writhe(
         total += 2.0 * float(np.einsum("pi,pij,pj->", wk[ka], Kab, wk[kb]))
     # same-piece pairs: split the inner integral at the outer node
     nqi = nq
-    xg, wg = np.polynomial.legendre.leggauss(nqi)
+    xg, wg = gauss_legendre(nqi)
     a = curve.breaks[piece]
     b = curve.breaks[piece + 1]
     hl = (x - a)[:, None]
