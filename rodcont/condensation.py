@@ -92,26 +92,14 @@ class CondensedBordered:
         self.A_src, self.A_dst = k, (rb[k] * q + row_pos[all_r[k]]) * q + col_pos[all_c[k]]
         # B: per block, the R columns it touches (padded to L)
         k = np.flatnonzero(kinds["B"])
-        cols_per_block = [np.unique(r_index[all_c[k[rb[k] == b]]]) for b in range(nb)]
-        L = max(1, max(len(c) for c in cols_per_block))
-        self.B_cols = np.zeros((nb, L), int)
-        local = np.full((nb, r), -1)
-        for b, cols in enumerate(cols_per_block):
-            self.B_cols[b, : len(cols)] = cols
-            local[b, cols] = np.arange(len(cols))
-        self.L = L
+        self.B_cols, local = _padded_sets(rb[k], r_index[all_c[k]], nb, r)
+        self.L = L = self.B_cols.shape[1]
         self.B_src = k
         self.B_dst = (rb[k] * q + row_pos[all_r[k]]) * L + local[rb[k], r_index[all_c[k]]]
         # E: per block, the O rows touching it (padded to Rm)
         k = np.flatnonzero(kinds["E"])
-        rows_per_block = [np.unique(o_index[all_r[k[cb[k] == b]]]) for b in range(nb)]
-        Rm = max(1, max(len(rw) for rw in rows_per_block))
-        self.E_rows = np.zeros((nb, Rm), int)
-        local_r = np.full((nb, r), -1)
-        for b, rw in enumerate(rows_per_block):
-            self.E_rows[b, : len(rw)] = rw
-            local_r[b, rw] = np.arange(len(rw))
-        self.Rm = Rm
+        self.E_rows, local_r = _padded_sets(cb[k], o_index[all_r[k]], nb, r)
+        self.Rm = Rm = self.E_rows.shape[1]
         self.E_src = k
         self.E_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
         # G: dense r × r
@@ -218,6 +206,21 @@ class CondensedLU:
         y[st.O_rows] = yO
         y[st.C_rows] = yC.ravel()
         return y
+
+
+def _padded_sets(block: np.ndarray, index: np.ndarray, nb: int, r: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """For each block, the sorted distinct indices (in 0..r) it touches, padded with 0 to one
+    width (padding pairs with zero entries, so it contributes nothing), and the map
+    ``local[block, index]`` to the position within that list."""
+    sets = [np.unique(index[block == b]) for b in range(nb)]
+    width = max(1, max(len(x) for x in sets))
+    table = np.zeros((nb, width), int)
+    local = np.full((nb, r), -1)
+    for b, x in enumerate(sets):
+        table[b, : len(x)] = x
+        local[b, x] = np.arange(len(x))
+    return table, local
 
 
 def collocation_blocks(coll) -> list[tuple[int, int, int]]:

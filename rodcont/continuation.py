@@ -144,6 +144,12 @@ class Continuer:
     def _set_weights(self) -> None:
         self.W = self.coll.norm_weights(self.mesh, self.set.theta)
 
+    def use_mesh(self, mesh: np.ndarray) -> None:
+        """Make ``mesh`` the current one (evaluator input and arclength weights)."""
+        self.mesh = np.array(mesh, float)
+        self.ev.set_mesh(self.mesh)
+        self._set_weights()
+
     def wnorm(self, v: np.ndarray) -> float:
         return float(np.sqrt(v @ (self.W * v)))
 
@@ -254,9 +260,7 @@ class Continuer:
         br = Branch(self._branch_count, self.coll.free, self.set.parameter, parent)
         self.writer.open_branch(br, self._columns())
         t0 = time.perf_counter()
-        self.mesh = start.mesh.copy()
-        self.ev.set_mesh(self.mesh)
-        self._set_weights()
+        self.use_mesh(start.mesh)
         A = start
         if label_start:
             self._label(br, A, "EP")
@@ -347,9 +351,7 @@ class Continuer:
             return B
         old = self.mesh
         u, t = self.coll.remesh([B.u, B.tangent], old, new)
-        self.mesh = new
-        self.ev.set_mesh(new)
-        self._set_weights()
+        self.use_mesh(new)
         t /= self.wnorm(t)
         if self.set.bp_test != "subspace":
             # the determinant's sign is continuous in the mesh: keep the point's test values
@@ -360,9 +362,7 @@ class Continuer:
         self.stats.newton_iterations += res.iterations
         if not res.converged:  # keep the old mesh rather than lose the branch
             log.debug("re-convergence on the adapted mesh failed (%s); mesh kept", res.message)
-            self.mesh = old
-            self.ev.set_mesh(old)
-            self._set_weights()
+            self.use_mesh(old)
             return B
         pt = self._finish(res.u, t, res.factor, B.iterations, B.ds, B.step)
         pt.s, pt.label, pt.type = B.s, B.label, B.type
@@ -380,8 +380,7 @@ class Continuer:
             s, pt = bifurcation.locate(self, A, B, ds, fn)
             if pt is not None:
                 found.append((s, kind, pt, stop))
-        found.sort(key=lambda f: f[0])
-        found = bifurcation.merge_coincident(found, abs(ds))
+        found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
         for s, kind, pt, stop in found:
             pt.ds = s
             self._label(br, pt, kind)
@@ -393,9 +392,7 @@ class Continuer:
 
     def switch(self, bp: Point, both: bool = False) -> list[Branch]:
         """Follow the branch(es) crossing at the located branch point ``bp``."""
-        self.mesh = bp.mesh.copy()
-        self.ev.set_mesh(self.mesh)
-        self._set_weights()
+        self.use_mesh(bp.mesh)
         branches = []
         for d in bifurcation.switching_directions(self, bp, both):
             d = d.copy()

@@ -158,8 +158,6 @@ def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
 
 
 def _restart_point(cont: Continuer, path: str):
-    from .results import Point
-
     try:
         d = load_point(path)
     except (OSError, KeyError, ValueError) as e:
@@ -167,10 +165,8 @@ def _restart_point(cont: Continuer, path: str):
     if len(d["u"]) != cont.coll.size:
         raise ConfigError(f"continuation.restart: {path} has {len(d['u'])} unknowns, this "
                           f"discretisation {cont.coll.size} (same ntst/ncol/free needed)")
-    cont.mesh = np.array(d["mesh"])
-    cont.ev.set_mesh(cont.mesh)
-    cont._set_weights()
+    cont.use_mesh(d["mesh"])
     t = np.array(d["tangent"]) * (1 if cont.set.ds > 0 else -1)
     pt = cont._finish(np.array(d["u"]), t, None, 0, 0.0, 0)
     pt.tangent = t / cont.wnorm(t)
-    return Point(**{**pt.__dict__})
+    return pt
