@@ -10,21 +10,25 @@ The bordered Newton matrix, rows and columns regrouped, is::
     O │ E            │ G                       │   continuity, conditions, integrals, border
       └──────────────┴─────────────────────────┘
 
-A has one small dense block (n·m × n·m) per interval: all of them are inverted in one batched
-call, K = A⁻¹B is formed block by block, and only the Schur complement S = G − E K (the size of
-the mesh values plus parameters, block-bidiagonal plus borders) is factorised. One factorisation
-gives the Newton step, the tangent and sign / log|det| = det A · det S (times the constant sign
-of the regrouping permutation).
+A has one small dense block (n·m × n·m) per interval: each is LU-factorised once (numpy's
+batched LAPACK for small blocks, a loop of LAPACK calls keeping the factors for larger ones),
+K = A⁻¹B is formed block by block, and only the Schur complement
+S = G − E K (the size of the mesh values plus parameters, block-bidiagonal plus borders) is
+factorised. One factorisation gives the Newton step, the tangent and sign / log|det| =
+det A · det S (times the constant sign of the regrouping permutation).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sps
+from scipy.linalg import lapack
 
 from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity
 
 SCHUR_DENSE_LIMIT = 120
+BATCHED_BLOCK_LIMIT = 16  # rows of an interval block up to which numpy's batched solve wins
+_getrf, _getrs = lapack.dgetrf, lapack.dgetrs
 
 
 class CondensedBordered:
@@ -124,6 +128,9 @@ class CondensedBordered:
         self._S_indices = rows_s[order].astype(np.int32)
         self._S_indptr = np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])
         self._sparsity = (rows, colind, nr)
+        self._S_csc = sps.csc_matrix((np.zeros(len(flat)), self._S_indices, self._S_indptr),
+                                     shape=(r, r))
+        self._S_csc.has_canonical_format = True  # sorted, no duplicates by construction
 
     def factor(self, jac_nz: np.ndarray, border: np.ndarray,
                rhs: np.ndarray | None = None) -> CondensedLU:
@@ -142,27 +149,76 @@ class CondensedBordered:
         BG = buf[i1:i2].reshape(nb, q, L + 1)
         E = buf[i2:i3].reshape(nb, Rm, q)
         G = buf[i3:]
-        try:
-            KZ = np.linalg.solve(A, BG)  # one LU per interval for K = A⁻¹B and z = A⁻¹ g_C
-        except np.linalg.LinAlgError as e:
-            raise SingularMatrix(f"singular collocation block ({e})") from None
+        blocks = (BatchedBlocks if q <= BATCHED_BLOCK_LIMIT else LapackBlocks)(A)
+        KZ = blocks.solve(BG)  # K = A⁻¹B and z = A⁻¹g_C in one solve
         K = KZ[:, :, :L]
         EK = E @ K  # (nb, Rm, L)
         S = (G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=r * r)).reshape(r, r)
         if r <= SCHUR_DENSE_LIMIT:
             fS = DenseLU(np.asfortranarray(S))
         else:
-            fS = SparseLU(sps.csc_matrix((S.ravel()[self._S_flat], self._S_indices,
-                                          self._S_indptr), shape=(r, r)))
-        f = CondensedLU(self, A, K, E, fS, v.copy())
+            # one CSC object per sparsity, its values overwritten (SuperLU copies them)
+            self._S_csc.data[:] = S.ravel()[self._S_flat]
+            fS = SparseLU(self._S_csc)
+        f = CondensedLU(self, blocks, K, E, fS, v.copy())
         if rhs is not None:
             f.presolved = f._finish(rhs, KZ[:, :, L])
         return f
 
 
+class LapackBlocks:
+    """The interval blocks A_j, each LU-factorised once by LAPACK (for blocks of ~20 rows and
+    more: a loop of LAPACK calls beats numpy's batched solvers there, and det A_j is free)."""
+
+    def __init__(self, A: np.ndarray):
+        nb, q, _ = A.shape
+        self.LU = np.empty((nb, q, q))
+        self.piv = np.empty((nb, q), np.int32)
+        for b in range(nb):
+            lu, self.piv[b], info = _getrf(A[b])
+            if info > 0:
+                raise SingularMatrix(f"singular collocation block {b} (zero pivot {info})")
+            self.LU[b] = lu
+
+    def solve(self, g: np.ndarray, transpose: bool = False) -> np.ndarray:
+        """A_j⁻¹ g_j (or A_j⁻ᵀ g_j) for every interval; g of shape (nb, q[, k])."""
+        out = np.empty_like(g)
+        for b in range(len(self.LU)):
+            out[b] = _getrs(self.LU[b], self.piv[b], g[b], trans=int(transpose))[0]
+        return out
+
+    def slogdet(self) -> tuple[float, float]:
+        d = np.diagonal(self.LU, axis1=1, axis2=2)
+        flips = np.count_nonzero(self.piv != np.arange(self.LU.shape[1], dtype=np.int32))
+        sign = -1.0 if (flips + np.count_nonzero(d < 0)) % 2 else 1.0
+        return sign, float(np.sum(np.log(np.abs(d))))
+
+
+class BatchedBlocks:
+    """Small interval blocks, solved by numpy's batched LAPACK calls (whose per-matrix cost
+    is lowest for blocks of a few rows); det A_j only when asked."""
+
+    def __init__(self, A: np.ndarray):
+        self.A = A
+
+    def solve(self, g: np.ndarray, transpose: bool = False) -> np.ndarray:
+        A = np.swapaxes(self.A, 1, 2) if transpose else self.A
+        try:
+            return np.linalg.solve(A, g if g.ndim == 3 else g[:, :, None]).reshape(g.shape)
+        except np.linalg.LinAlgError as e:
+            raise SingularMatrix(f"singular collocation block ({e})") from None
+
+    def slogdet(self) -> tuple[float, float]:
+        sa, la = np.linalg.slogdet(self.A)
+        return float(np.prod(sa)), float(np.sum(la))
+
+
 class CondensedLU:
-    def __init__(self, st: CondensedBordered, A, K, E, fS, vals):
-        self.st, self.A, self.K, self.E, self.fS = st, A, K, E, fS
+    """The factorised condensed system: the factorised interval blocks, K = A⁻¹B, E and the
+    factorised Schur complement. ``solve`` takes one right-hand side or a matrix of them."""
+
+    def __init__(self, st: CondensedBordered, blocks, K, E, fS, vals):
+        self.st, self.blocks, self.K, self.E, self.fS = st, blocks, K, E, fS
         self._vals = vals
         self.presolved: np.ndarray | None = None
 
@@ -170,42 +226,50 @@ class CondensedLU:
         if transpose:
             return self._solve_transposed(b)
         st = self.st
-        gC = b[st.C_rows].reshape(st.nb, st.q)
-        z = np.linalg.solve(self.A, gC[:, :, None])[:, :, 0] if np.any(gC) else gC
+        gC = b[st.C_rows].reshape(st.nb, st.q, *b.shape[1:])
+        z = self.blocks.solve(gC) if np.any(gC) else gC
         return self._finish(b, z)
 
     def _finish(self, b: np.ndarray, z: np.ndarray) -> np.ndarray:
         st = self.st
-        Ez = np.einsum("bij,bj->bi", self.E, z)
-        rhs = b[st.O_rows] - np.bincount(st.E_rows.ravel(), weights=Ez.ravel(), minlength=st.r)
+        Ez = np.einsum("bij,bj...->bi...", self.E, z)
+        rhs = b[st.O_rows] - _scatter_add(st.E_rows, Ez, st.r)
         yR = self.fS.solve(rhs)
-        yI = z - np.einsum("bij,bj->bi", self.K, yR[st.B_cols])
-        y = np.empty(st.n)
+        yI = z - np.einsum("bij,bj...->bi...", self.K, yR[st.B_cols])
+        y = np.empty((st.n, *b.shape[1:]))
         y[st.R_cols] = yR
-        y[st.I_cols] = yI.ravel()
+        y[st.I_cols] = yI.reshape(st.nb * st.q, *b.shape[1:])
         return y
 
     def slogdet(self) -> tuple[float, float]:
-        """det = perm sign · Π det A_j · det S (the block determinants only when asked)."""
-        sa, la = np.linalg.slogdet(self.A)
+        """det = perm sign · Π det A_j · det S."""
+        sa, la = self.blocks.slogdet()
         s, l = self.fS.slogdet()
-        return float(s * np.prod(sa) * self.st.perm_sign), float(l + np.sum(la))
+        return float(s * sa * self.st.perm_sign), float(l + la)
 
     def _solve_transposed(self, g: np.ndarray) -> np.ndarray:
         """``M^T y = g``: [Aᵀ Eᵀ; Bᵀ Gᵀ] [y_C; y_O] = [g_I; g_R] with the same blocks,
         Sᵀ y_O = g_R − Kᵀ g_I, then y_C = A⁻ᵀ (g_I − Eᵀ y_O)."""
         st = self.st
-        gI = g[st.I_cols].reshape(st.nb, st.q)
-        KTg = np.einsum("bij,bi->bj", self.K, gI)
-        rhs = g[st.R_cols] - np.bincount(st.B_cols.ravel(), weights=KTg.ravel(),
-                                         minlength=st.r)
+        gI = g[st.I_cols].reshape(st.nb, st.q, *g.shape[1:])
+        KTg = np.einsum("bij,bi...->bj...", self.K, gI)
+        rhs = g[st.R_cols] - _scatter_add(st.B_cols, KTg, st.r)
         yO = self.fS.solve(rhs, transpose=True)
-        w = gI - np.einsum("bij,bi->bj", self.E, yO[st.E_rows])
-        yC = np.linalg.solve(np.swapaxes(self.A, 1, 2), w[:, :, None])[:, :, 0]
-        y = np.empty(st.n)
+        w = gI - np.einsum("bij,bi...->bj...", self.E, yO[st.E_rows])
+        yC = self.blocks.solve(w, transpose=True)
+        y = np.empty((st.n, *g.shape[1:]))
         y[st.O_rows] = yO
-        y[st.C_rows] = yC.ravel()
+        y[st.C_rows] = yC.reshape(st.nb * st.q, *g.shape[1:])
         return y
+
+
+def _scatter_add(index: np.ndarray, values: np.ndarray, r: int) -> np.ndarray:
+    """``out[index[b, i]] += values[b, i(, k)]`` over all b, i (one or k right-hand sides)."""
+    if values.ndim == 2:
+        return np.bincount(index.ravel(), weights=values.ravel(), minlength=r)
+    out = np.zeros((r, values.shape[2]))
+    np.add.at(out, index.ravel(), values.reshape(-1, values.shape[2]))
+    return out
 
 
 def _padded_sets(block: np.ndarray, index: np.ndarray, nb: int, r: int

@@ -20,20 +20,15 @@ class SingularMatrix(ArithmeticError):
 
 
 def _perm_parity(p: np.ndarray) -> int:
-    """+1 for an even permutation, −1 for an odd one (cycle count)."""
+    """+1 for an even permutation, −1 for an odd one: n minus the number of cycles, the
+    cycles counted by pointer jumping (each index learns the smallest index on its cycle)."""
     p = np.asarray(p)
-    seen = np.zeros(len(p), bool)
-    swaps = 0
-    for i in range(len(p)):
-        if seen[i]:
-            continue
-        j, length = i, 0
-        while not seen[j]:
-            seen[j] = True
-            j = p[j]
-            length += 1
-        swaps += length - 1
-    return -1 if swaps % 2 else 1
+    low, jump = np.arange(len(p)), p
+    for _ in range(max(1, int(len(p)).bit_length())):
+        low = np.minimum(low, low[jump])
+        jump = jump[jump]
+    cycles = int(np.count_nonzero(low == np.arange(len(p))))
+    return -1 if (len(p) - cycles) % 2 else 1
 
 
 class DenseLU:
