@@ -66,9 +66,8 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int = 2
     else:
         V = warm[0]
     for _ in range(rounds):
-        U, _ = np.linalg.qr(np.column_stack([fac.solve(V[:, j], transpose=True)
-                                             for j in range(k)]))
-        V, _ = np.linalg.qr(np.column_stack([fac.solve(U[:, j]) for j in range(k)]))
+        U, _ = np.linalg.qr(fac.solve(V, transpose=True))
+        V, _ = np.linalg.qr(fac.solve(U))
     return V, U
 
 
@@ -76,7 +75,7 @@ def reduced_matrix(fac, bases: tuple) -> np.ndarray:
     """``G = (Vᵀ M⁻¹ U)⁻¹`` (k × k) for fixed bases: a smooth Lyapunov–Schmidt-like reduction
     of M whose eigenvalues pass through zero, one per branch point, where M is singular."""
     V, U = bases
-    H = V.T @ np.column_stack([fac.solve(U[:, j]) for j in range(U.shape[1])])
+    H = V.T @ fac.solve(U)
     return np.linalg.inv(H)
 
 
@@ -121,12 +120,15 @@ def merge_coincident(found: list, ds: float) -> list:
 
 
 def _minus(cont: Continuer, name: str, value: float) -> TestFn:
-    return lambda p: cont._value(p, name) - value
+    fn = lambda p: cont._value(p, name) - value  # noqa: E731
+    fn.needs_monitors = name not in cont.coll.param_names  # trial points then need them
+    return fn
 
 
 def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
            max_iterations: int = 60) -> tuple[float, Point | None]:
-    """Zero of ``fn`` between A (s = 0) and B (s = ds) by the Illinois method.
+    """Zero of ``fn`` between A (s = 0) and B (s = ds) by regula falsi with the
+    Anderson–Björck weighting (superlinear, the bracket kept).
 
     Returns the arclength and the trial point with the smallest |fn|. Trial points are tested
     on a factorisation at the converged point itself (not at the last Newton iterate, whose
@@ -134,19 +136,21 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
     cannot converge arbitrarily close to the singular point: once the bracket is tiny a
     failed trial ends the search with the best point so far.
     """
+    monitors = getattr(fn, "needs_monitors", False)
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
     if fhi == 0:
         return hi, B
     best, best_s, best_f, side = B, hi, abs(fhi), 0
+    s_prev, stalled = hi, 0
     scale = max(abs(flo), abs(fhi))
     for _ in range(max_iterations):
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
             s = 0.5 * (lo + hi)
-        res, P = cont._correct_from(A, s, refactor=True)
+        res, P = cont._correct_from(A, s, refactor=True, monitors=monitors)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
-            res, P = cont._correct_from(A, s, refactor=True)
+            res, P = cont._correct_from(A, s, refactor=True, monitors=monitors)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "
@@ -155,22 +159,30 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
             break
         fs = fn(P)
         P.fac = None  # trial points are tested once: release their factorisation
+        best_f_before = best_f
         if abs(fs) < best_f:
             best, best_s, best_f = P, s, abs(fs)
-        if fs * fhi > 0:
+        if fs * fhi > 0:  # the end kept twice in a row gets its value scaled down
+            m = 1.0 - fs / fhi
             hi, fhi = s, fs
             if side == -1:
-                flo *= 0.5
+                flo *= m if m > 0 else 0.5
             side = -1
         elif fs * flo > 0:
+            m = 1.0 - fs / flo
             lo, flo = s, fs
             if side == 1:
-                fhi *= 0.5
+                fhi *= m if m > 0 else 0.5
             side = 1
         else:
             break
-        if hi - lo <= cont.set.locate_tolerance or abs(fs) <= 1e-15 * scale:
-            break
+        stalled = stalled + 1 if abs(fs) > 0.5 * best_f_before else 0
+        if (hi - lo <= cont.set.locate_tolerance or abs(fs) <= 1e-15 * scale
+                or abs(s - s_prev) <= cont.set.locate_tolerance or stalled >= 3):
+            break  # bracket or step below tolerance, or the test at its noise level
+        s_prev = s
+    if not best.monitors:
+        best.monitors = cont._monitors(best.u, best.mesh)
     return best_s, best
 
 

@@ -176,9 +176,9 @@ class Continuer:
 
     # ------------------------------------------------------------------------------------
     def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
-                step: int, prev: Point | None = None) -> Point:
-        """Tangent, test functions, monitors of a converged point (``prev``: warm start of
-        the subspace test)."""
+                step: int, prev: Point | None = None, monitors: bool = True) -> Point:
+        """Tangent, test functions and monitors of a converged point (``prev``: warm start of
+        the subspace test; no monitors for trial points of a location that needs none)."""
         wt = self.W * t_border
         if fac is None:
             _, Jnz = self.ev(u)
@@ -191,7 +191,8 @@ class Continuer:
         params = self.coll.all_params(u, self.p_fixed)
         err = self.coll.error_estimate(u, self.mesh)
         pt = Point(step=step, u=u.copy(), tangent=t, mesh=self.mesh.copy(), params=params,
-                   monitors=self._monitors(u, self.mesh), ds=ds, iterations=iterations, error=err,
+                   monitors=self._monitors(u, self.mesh) if monitors else {}, ds=ds,
+                   iterations=iterations, error=err,
                    tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
                    bp_sign=sign, logdet=logdet)
         if self.set.bp_test == "subspace":
@@ -201,7 +202,7 @@ class Continuer:
                 self.coll.size)
         return pt
 
-    def _correct_from(self, A: Point, s: float, refactor: bool = False
+    def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True
                       ) -> tuple[CorrectorResult, Point | None]:
         """Predictor A + s t_A, corrector on the hyperplane <u − u_A, t_A>_W = s; with
         ``refactor`` the tests use a factorisation at the converged point itself."""
@@ -212,7 +213,8 @@ class Continuer:
             return res, None
         try:
             fac = None if refactor else res.factor
-            pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1, A)
+            pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1, A,
+                              monitors)
         except SingularMatrix as e:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
