@@ -26,7 +26,7 @@ from scipy.linalg import lapack
 
 from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity
 
-SCHUR_DENSE_LIMIT = 120
+SCHUR_DENSE_LIMIT = 300
 BATCHED_BLOCK_LIMIT = 16  # rows of an interval block up to which numpy's batched solve wins
 _getrf, _getrs = lapack.dgetrf, lapack.dgetrs
 
@@ -106,11 +106,16 @@ class CondensedBordered:
         self.Rm = Rm = self.E_rows.shape[1]
         self.E_src = k
         self.E_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
-        # G: dense r × r
+        # G and the E K scatter: positions in the fixed sparsity of the Schur complement S
+        # (G's pattern ∪ the E K pattern), numbered in CSC order, which is also the order of
+        # a Fortran-ordered dense S
         k = np.flatnonzero(kinds["G"])
-        self.G_src, self.G_dst = k, o_index[all_r[k]] * r + r_index[all_c[k]]
-        # scatter targets of E_b K_b into S: (nb, Rm, L) flat indices
-        self.S_dst = (self.E_rows[:, :, None] * r + self.B_cols[:, None, :]).ravel()
+        g_flat = o_index[all_r[k]] + r * r_index[all_c[k]]  # column-major
+        ek_flat = (self.E_rows[:, :, None] + r * self.B_cols[:, None, :]).ravel()
+        self._S_flat = np.unique(np.concatenate([g_flat, ek_flat]))
+        self.G_src, self.G_dst = k, np.searchsorted(self._S_flat, g_flat)
+        self.S_dst = np.searchsorted(self._S_flat, ek_flat)  # (nb, Rm, L) raveled
+        nS = len(self._S_flat)
         self._vals = np.empty(len(all_r))
         # one buffer holding A | [B g] | E | G, filled by a single scatter per factorisation
         nA, nBG, nE = nb * q * q, nb * q * (L + 1), nb * Rm * q
@@ -118,18 +123,13 @@ class CondensedBordered:
         self._src = np.concatenate([self.A_src, self.B_src, self.E_src, self.G_src])
         self._dst = np.concatenate([self.A_dst, nA + bg_dst, nA + nBG + self.E_dst,
                                     nA + nBG + nE + self.G_dst])
-        self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + r * r)
+        self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + nS)
         self._g_dst = nA + (np.arange(nb * q) * (L + 1) + L)
-        # fixed sparsity of the Schur complement (G's pattern ∪ the E K scatter), CSC order
-        flat = np.unique(np.concatenate([self.G_dst, self.S_dst]))
-        rows_s, cols_s = flat // r, flat % r
-        order = np.lexsort((rows_s, cols_s))
-        self._S_flat = flat[order]
-        self._S_indices = rows_s[order].astype(np.int32)
-        self._S_indptr = np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])
         self._sparsity = (rows, colind, nr)
-        self._S_csc = sps.csc_matrix((np.zeros(len(flat)), self._S_indices, self._S_indptr),
-                                     shape=(r, r))
+        cols_s = self._S_flat // r
+        self._S_csc = sps.csc_matrix(
+            (np.zeros(nS), (self._S_flat % r).astype(np.int32),
+             np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])), shape=(r, r))
         self._S_csc.has_canonical_format = True  # sorted, no duplicates by construction
 
     def factor(self, jac_nz: np.ndarray, border: np.ndarray,
@@ -153,12 +153,14 @@ class CondensedBordered:
         KZ = blocks.solve(BG)  # K = A⁻¹B and z = A⁻¹g_C in one solve
         K = KZ[:, :, :L]
         EK = E @ K  # (nb, Rm, L)
-        S = (G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=r * r)).reshape(r, r)
+        S = G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=len(G))
         if r <= SCHUR_DENSE_LIMIT:
-            fS = DenseLU(np.asfortranarray(S))
+            dense = np.zeros((r, r), order="F")
+            dense.ravel(order="F")[self._S_flat] = S
+            fS = DenseLU(dense)
         else:
             # one CSC object per sparsity, its values overwritten (SuperLU copies them)
-            self._S_csc.data[:] = S.ravel()[self._S_flat]
+            self._S_csc.data[:] = S
             fS = SparseLU(self._S_csc)
         f = CondensedLU(self, blocks, K, E, fS, v.copy())
         if rhs is not None:

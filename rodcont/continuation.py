@@ -16,7 +16,7 @@ import numpy as np
 from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import CorrectorResult
-from .linalg import SingularMatrix, bordered_solver
+from .linalg import SingularMatrix, bordered_solver, single_threaded_blas
 from .results import Branch, Point, ResultWriter
 from .solution import Solution
 
@@ -256,7 +256,15 @@ class Continuer:
     # ------------------------------------------------------------------------------------
     def follow(self, start: Point, parent: str | None = None, label_start: bool = True,
                progress: Callable[[Point], None] | None = None) -> Branch:
-        """Follow a branch from ``start`` (whose tangent gives the direction)."""
+        """Follow a branch from ``start`` (whose tangent gives the direction).
+
+        ``progress`` is called with every accepted point. BLAS runs single-threaded meanwhile
+        (see :func:`~rodcont.linalg.single_threaded_blas`)."""
+        with single_threaded_blas():
+            return self._follow(start, parent, label_start, progress)
+
+    def _follow(self, start: Point, parent: str | None, label_start: bool,
+                progress: Callable[[Point], None] | None) -> Branch:
         self._branch_count += 1
         self._warned_error = False  # warn once per branch
         br = Branch(self._branch_count, self.coll.free, self.set.parameter, parent)

@@ -11,8 +11,16 @@ import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
+from threadpoolctl import threadpool_limits
 
 DENSE_LIMIT = 150
+
+
+def single_threaded_blas() -> threadpool_limits:
+    """Context in which BLAS/LAPACK use one thread. Every matrix factorised here is small
+    (blocks of tens of rows, a Schur complement of a few hundred): OpenBLAS threads add only
+    synchronisation, and on a busy 2-core machine a 40 × 40 solve took 8× longer with them."""
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 class SingularMatrix(ArithmeticError):
