@@ -82,11 +82,14 @@ class Basis:
         tau = np.asarray(tau, float)
         d = tau[:, None] - self.nodes[None, :]
         exact = d == 0
-        d[exact] = 1.0
+        hit = bool(exact.any())  # usually False off the nodes: skip the fix-up's calls
+        if hit:
+            d[exact] = 1.0
         t = self.w[None, :] / d
-        L = t / np.sum(t, axis=1, keepdims=True)
-        rows = np.any(exact, axis=1)
-        L[rows] = exact[rows].astype(float)
+        L = t / t.sum(axis=1, keepdims=True)
+        if hit:
+            rows = np.flatnonzero(exact.any(axis=1))  # few: integer indexing beats a mask
+            L[rows] = exact[rows]
         return L
 
 
@@ -96,6 +99,45 @@ class SegmentLayout:
     n: int
     mesh_slice: slice
     stage_slice: slice
+
+
+@dataclass(frozen=True, eq=False)
+class _SizeGroup:
+    """Segments with the same number of states, whose per-interval arithmetic is batched.
+
+    Attributes
+    ----------
+    segments
+        Segment indices, increasing.
+    rows
+        Their rows in arrays stacked over all segments (a slice when they are consecutive,
+        so that selecting them is a view).
+    coeffs
+        ``(S, NTST, m + 1, n)`` positions in ``u`` of the coefficients ``P_ji`` (``x_j``, then
+        ``X_j0 … X_j(m-1)``) of every interval: ``u[coeffs]`` is the ``np.concatenate`` of
+        mesh and stage values without building it.
+    """
+
+    segments: tuple[int, ...]
+    rows: slice | np.ndarray
+    coeffs: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)  # compared by identity (a cache key)
+class _MeshData:
+    """Quantities of one mesh shared by the numeric helpers, stacked over segments.
+
+    Computed once per mesh (the mesh changes only when adapted) with the same expressions,
+    hence the same rounding, as the per-call code they replace. Read-only.
+    """
+
+    sg: np.ndarray  # (S, NTST+1) mesh per segment
+    h: np.ndarray  # (S, NTST) interval lengths
+    h_m: np.ndarray  # (S, NTST, 1) h^m, scales ℓ^{(m)} to σ
+    h_pair: np.ndarray  # (S, NTST-1, 1) h_j + h_{j+1}, spacing of the m-th derivative jumps
+    err_scale: np.ndarray  # (S, NTST, 1) C_m h^{m+1}
+    nodes: np.ndarray  # (S, NTST+1 + NTST m) σ at mesh then stage nodes, in ``u`` order
+    weights: np.ndarray  # (size,) norm weights of the states (free parameters zero)
 
 
 class Collocation:
@@ -138,6 +180,11 @@ class Collocation:
             off += nm + ns
         self.n_states_total = off
         self.size = off + len(self.free)
+        self._coeffs = [self._segment_coeffs(lay) for lay in self.layout]
+        self._groups = self._size_groups()
+        # small caches keyed on array contents (see _mesh_data, _jumps_all)
+        self._mesh_cache: dict[tuple, _MeshData] = {}
+        self._jump_cache: tuple[tuple, list[np.ndarray]] | None = None
         t0 = time.perf_counter()
         self._build()
         self.build_time = time.perf_counter() - t0
@@ -257,7 +304,7 @@ class Collocation:
 
     def stage_sigma(self, sg: np.ndarray) -> np.ndarray:
         """σ at the stage nodes, shape (NTST, m)."""
-        h = np.diff(sg)
+        h = sg[1:] - sg[:-1]  # np.diff, without its Python overhead
         return sg[:-1, None] + h[:, None] * self.basis.c[None, :]
 
     def param_vector(self, params: dict[str, float]) -> np.ndarray:
@@ -267,7 +314,8 @@ class Collocation:
         return {n: float(u[self.n_states_total + k]) for k, n in enumerate(self.free)}
 
     def all_params(self, u: np.ndarray, p_fixed: np.ndarray) -> dict[str, float]:
-        d = dict(zip(self.param_names, map(float, p_fixed), strict=True))
+        # tolist: the Python floats of float(x), in one call
+        d = dict(zip(self.param_names, np.asarray(p_fixed, dtype=float).tolist(), strict=True))
         d.update(self.free_values(u))
         return d
 
@@ -299,41 +347,26 @@ class Collocation:
         """States of segment ``si`` at arbitrary ``sigma`` (array (len, n))."""
         sigma = np.atleast_1d(np.asarray(sigma, float))
         sg = self.segment_mesh(mesh, si)
-        xm, Xs = self.unpack(u, si)
-        j = np.clip(np.searchsorted(sg, sigma, side="right") - 1, 0, self.ntst - 1)
+        j = self._interval_of(sg, sigma)
         tau = (sigma - sg[j]) / (sg[j + 1] - sg[j])
         L = self.basis.values(tau)  # (len, m+1)
-        P = np.concatenate([xm[:-1, None, :], Xs], axis=1)  # (NTST, m+1, n)
-        return np.einsum("ai,ain->an", L, P[j])
+        return np.einsum("ai,ain->an", L, u[self._coeffs[si][j]])
 
     def norm_weights(self, mesh: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """Diagonal of the AUTO-like inner product: ∫ x·y dσ by Gauss quadrature + θ_p p q."""
-        w = np.zeros(self.size)
-        for si, lay in enumerate(self.layout):
-            h = np.diff(self.segment_mesh(mesh, si))
-            ws = (h[:, None] * self.basis.b[None, :])[:, :, None] * np.ones(lay.n)
-            w[lay.stage_slice] = ws.ravel()
+        w = self._mesh_data(mesh).weights.copy()
         w[self.n_states_total :] = theta
         return w
 
     def derivative_m(self, u: np.ndarray, mesh: np.ndarray, si: int) -> np.ndarray:
         """The (constant) m-th σ-derivative of the polynomial on each interval, (NTST, n)."""
-        xm, Xs = self.unpack(u, si)
-        P = np.concatenate([xm[:-1, None, :], Xs], axis=1)
-        h = np.diff(self.segment_mesh(mesh, si))
-        return np.einsum("i,jin->jn", self.basis.Dm, P) / h[:, None] ** self.ncol
+        return self._derivative_m(u, self._coeffs[si], self._mesh_data(mesh).h_m[si])
 
     def _higher_derivative(self, u, mesh, si) -> tuple[np.ndarray, np.ndarray]:
         """Estimate of |x^{(m+1)}| per interval (NTST, n) by differencing the m-th derivative."""
-        dm = self.derivative_m(u, mesh, si)
-        h = np.diff(self.segment_mesh(mesh, si))
-        if self.ntst == 1:
-            return np.zeros_like(dm), h
-        dd = 2 * np.abs(dm[1:] - dm[:-1]) / (h[:-1] + h[1:])[:, None]  # at interior nodes
-        out = np.empty_like(dm)
-        out[1:-1] = 0.5 * (dd[:-1] + dd[1:])
-        out[0], out[-1] = dd[0], dd[-1]
-        return out, h
+        md = self._mesh_data(mesh)
+        d = self._jumps(u, md, self._coeffs[si], si)
+        return d, md.h[si].copy()
 
     def error_estimate(self, u: np.ndarray, mesh: np.ndarray) -> float:
         """Estimated max-norm error of the piecewise polynomial inside intervals.
@@ -342,49 +375,154 @@ class Collocation:
         m-th derivative (as in AUTO); in arc length units of σ (scale by the segment length
         for physical units). Mesh values are more accurate (O(h^{2m})).
         """
+        md = self._mesh_data(mesh)
         e = 0.0
-        for si in range(len(self.layout)):
-            d, h = self._higher_derivative(u, mesh, si)
-            e = max(e, float(np.max(self.basis.err_const * h[:, None] ** (self.ncol + 1) * d)))
+        for g, d in zip(self._groups, self._jumps_all(u, md), strict=True):
+            # one maximum per segment, folded in by max(), which skips NaN: a segment with a
+            # NaN is ignored, not the whole group
+            for v in (md.err_scale[g.rows] * d).reshape(len(g.segments), -1).max(1).tolist():
+                e = max(e, v)
         return e
 
     def adapted_mesh(self, u: np.ndarray, mesh: np.ndarray) -> np.ndarray:
         """Mesh equidistributing ∫ |x^{(m+1)}|^{1/(m+1)} dσ (AUTO's criterion), per segment."""
+        md = self._mesh_data(mesh)
+        nt = self.ntst
         new = np.empty_like(mesh)
-        for si in range(len(self.layout)):
-            sg = self.segment_mesh(mesh, si)
-            d, h = self._higher_derivative(u, mesh, si)
-            phi = np.max(d, axis=1) ** (1.0 / (self.ncol + 1))
-            mean = float(np.sum(phi * h))
-            if not np.isfinite(mean) or mean <= 0:
-                new[si * (self.ntst + 1) : (si + 1) * (self.ntst + 1)] = sg
-                continue
-            phi = np.maximum(phi, 0.1 * mean)  # keep a floor: no interval grows without limit
-            cum = np.concatenate([[0.0], np.cumsum(phi * h)])
-            target = np.linspace(0, cum[-1], self.ntst + 1)
-            ns = np.interp(target, cum, sg)
-            ns[0], ns[-1] = 0.0, 1.0
-            new[si * (self.ntst + 1) : (si + 1) * (self.ntst + 1)] = ns
+        for g, d in zip(self._groups, self._jumps_all(u, md), strict=True):
+            phis = d.max(axis=2) ** (1.0 / (self.ncol + 1))
+            for phi, si in zip(phis, g.segments, strict=True):
+                sg, h = md.sg[si], md.h[si]
+                block = slice(si * (nt + 1), (si + 1) * (nt + 1))
+                mean = float((phi * h).sum())
+                if not math.isfinite(mean) or mean <= 0:
+                    new[block] = sg
+                    continue
+                phi = np.maximum(phi, 0.1 * mean)  # keep a floor: no interval grows without limit
+                cum = np.empty(nt + 1)
+                cum[0] = 0.0
+                np.cumsum(phi * h, out=cum[1:])
+                ns = np.interp(np.linspace(0.0, cum[-1], nt + 1), cum, sg)
+                ns[0], ns[-1] = 0.0, 1.0
+                new[block] = ns
         return new
 
     def remesh(self, vectors: list[np.ndarray], mesh: np.ndarray, new_mesh: np.ndarray
                ) -> list[np.ndarray]:
         """Interpolate unknown vectors (a point, its tangent) from ``mesh`` onto ``new_mesh``."""
-        parts: list[list] = [[] for _ in vectors]
-        nt = self.ntst
+        old, new = self._mesh_data(mesh), self._mesh_data(new_mesh)
+        out = np.empty((len(vectors), self.size))
         for si, lay in enumerate(self.layout):
-            ns = self.segment_mesh(new_mesh, si)
-            sig = np.concatenate([ns, self.stage_sigma(ns).ravel()])
-            sg = self.segment_mesh(mesh, si)
-            j = np.clip(np.searchsorted(sg, sig, side="right") - 1, 0, nt - 1)
-            L = self.basis.values((sig - sg[j]) / (sg[j + 1] - sg[j]))  # shared by all vectors
+            sig, sg = new.nodes[si], old.sg[si]
+            j = self._interval_of(sg, sig)
+            L = self.basis.values((sig - sg[j]) / old.h[si][j])  # shared by all vectors
+            idx = self._coeffs[si][j]
+            block = slice(lay.mesh_slice.start, lay.stage_slice.stop)  # u order = sig order
             for k, v in enumerate(vectors):
-                xm, Xs = self.unpack(v, si)
-                P = np.concatenate([xm[:-1, None, :], Xs], axis=1)
-                vals = np.einsum("ai,ain->an", L, P[j])
-                parts[k].append((vals[: nt + 1], vals[nt + 1 :].reshape(nt, self.ncol, lay.n)))
-        return [self.pack(p, v[self.n_states_total :]) for p, v in zip(parts, vectors,
-                                                                        strict=True)]
+                # one einsum per vector, each on its own (C-ordered) gather: a strided batch
+                # V[:, idx] makes einsum sum in another order (last bits differ for n = 1)
+                out[k, block] = np.einsum("ai,ain->an", L, v[idx]).ravel()
+        for k, v in enumerate(vectors):
+            out[k, self.n_states_total :] = v[self.n_states_total :]
+        return list(out)
+
+    # ------------------------------------------------------------------------------------
+    # precomputed indices and per-mesh caches of the numeric helpers
+    def _segment_coeffs(self, lay: SegmentLayout) -> np.ndarray:
+        """``(NTST, m + 1, n)`` positions in ``u`` of the interval coefficients of a segment."""
+        nt, m = self.ntst, self.ncol
+        xm = np.arange(lay.mesh_slice.start, lay.mesh_slice.stop).reshape(nt + 1, lay.n)
+        Xs = np.arange(lay.stage_slice.start, lay.stage_slice.stop).reshape(nt, m, lay.n)
+        return np.concatenate([xm[:-1, None, :], Xs], axis=1)
+
+    def _size_groups(self) -> list[_SizeGroup]:
+        """Group the segments by state count (the order of first appearance)."""
+        groups = []
+        for n in dict.fromkeys(lay.n for lay in self.layout):
+            segs = tuple(si for si, lay in enumerate(self.layout) if lay.n == n)
+            consecutive = segs == tuple(range(segs[0], segs[-1] + 1))
+            rows = slice(segs[0], segs[-1] + 1) if consecutive else np.array(segs)
+            groups.append(_SizeGroup(segs, rows, np.stack([self._coeffs[si] for si in segs])))
+        return groups
+
+    @staticmethod
+    def _interval_of(sg: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """Index of the interval of the (sorted) mesh ``sg`` holding each σ, the end intervals
+        extended: ``clip(searchsorted(sg, σ, "right") − 1, 0, NTST − 1)`` in one call."""
+        return np.searchsorted(sg[1:-1], sigma, side="right")
+
+    def _mesh_data(self, mesh: np.ndarray) -> _MeshData:
+        """The cached :class:`_MeshData` of ``mesh`` (keyed on its exact contents).
+
+        Two entries: the helpers alternate between the current mesh and its adapted
+        successor (adapted_mesh, remesh, then norm_weights on the new one).
+        """
+        mesh = np.asarray(mesh)
+        key = (mesh.dtype.str, mesh.shape, mesh.tobytes())
+        md = self._mesh_cache.get(key)
+        if md is None:
+            if len(self._mesh_cache) >= 2:
+                del self._mesh_cache[next(iter(self._mesh_cache))]
+            md = self._mesh_cache[key] = self._new_mesh_data(mesh)
+        return md
+
+    def _new_mesh_data(self, mesh: np.ndarray) -> _MeshData:
+        nseg, nt, m, B = len(self.layout), self.ntst, self.ncol, self.basis
+        sg = np.array(mesh[: nseg * (nt + 1)]).reshape(nseg, nt + 1)
+        h = sg[:, 1:] - sg[:, :-1]
+        hc = h[:, :, None]
+        stage = sg[:, :-1, None] + hc * B.c
+        weights = np.zeros(self.size)
+        hb = hc * B.b
+        for si, lay in enumerate(self.layout):  # h_j b_k for every state
+            weights[lay.stage_slice].reshape(nt, m, lay.n)[...] = hb[si, :, :, None]
+        md = _MeshData(
+            sg=sg, h=h, h_m=hc**m, h_pair=(h[:, :-1] + h[:, 1:])[:, :, None],
+            err_scale=B.err_const * hc ** (m + 1),
+            nodes=np.concatenate([sg, stage.reshape(nseg, -1)], axis=1), weights=weights,
+        )
+        for a in vars(md).values():
+            a.flags.writeable = False
+        return md
+
+    def _derivative_m(self, u: np.ndarray, coeffs: np.ndarray, h_m: np.ndarray) -> np.ndarray:
+        """m-th derivatives ``(…, NTST, n)`` from coefficient positions ``(…, NTST, m+1, n)``."""
+        dm = np.einsum("i,...in->...n", self.basis.Dm, u[coeffs])
+        dm /= h_m
+        return dm
+
+    def _jumps(self, u: np.ndarray, md: _MeshData, coeffs: np.ndarray, rows) -> np.ndarray:
+        """Estimate of |x^{(m+1)}| per interval, ``(…, NTST, n)``, for the segments ``rows``
+        (an index or slice into the per-segment arrays of ``md``) with coefficients ``coeffs``.
+
+        The arithmetic of ``2 |Δ dm| / (h_j + h_{j+1})`` averaged to the intervals, done in
+        place (``x + x`` is ``2 x`` exactly) to save calls.
+        """
+        dm = self._derivative_m(u, coeffs, md.h_m[rows])
+        if self.ntst == 1:
+            return np.zeros_like(dm)
+        dd = dm[..., 1:, :] - dm[..., :-1, :]  # at interior nodes
+        np.abs(dd, out=dd)
+        dd += dd
+        dd /= md.h_pair[rows]
+        out = np.empty_like(dm)
+        mid = out[..., 1:-1, :]
+        np.add(dd[..., :-1, :], dd[..., 1:, :], out=mid)
+        mid *= 0.5
+        out[..., 0, :], out[..., -1, :] = dd[..., 0, :], dd[..., -1, :]
+        return out
+
+    def _jumps_all(self, u: np.ndarray, md: _MeshData) -> list[np.ndarray]:
+        """:meth:`_jumps` of every size group, ``(S, NTST, n)`` each. One cached entry: the
+        continuation estimates the error of a point, then may adapt the mesh to it."""
+        u = np.asarray(u)
+        key = (u.dtype.str, u[: self.n_states_total].tobytes(), md)
+        if self._jump_cache is None or self._jump_cache[0] != key:
+            jumps = [self._jumps(u, md, g.coeffs, g.rows) for g in self._groups]
+            for d in jumps:
+                d.flags.writeable = False
+            self._jump_cache = (key, jumps)
+        return self._jump_cache[1]
 
 
 class Evaluator:

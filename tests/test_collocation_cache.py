@@ -1,0 +1,80 @@
+"""The cached, batched numeric helpers of Collocation: independent of the call history, right
+for segments of different sizes (a size group that is not consecutive)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from rodcont.bvp import BVP
+from rodcont.collocation import Collocation
+
+
+def _sizes_2_1_2() -> BVP:
+    p = BVP("sizes", parameters={"lambda": 0.5})
+
+    def bratu(s, x, q):
+        return [x["v"], -q["lambda"] * ca.exp(x["u"])]
+
+    p.add_segment("a", ["u", "v"], bratu, length=0.4)
+    p.add_segment("b", ["w"], lambda s, x, q: [x["w"] * 0 + 1.0], length=0.5)
+    p.add_segment("c", ["u", "v"], bratu, length=0.6)
+    p.add_conditions("bc", lambda a, b, q: [a["a", "u"], b["c", "u"], a["b", "w"],
+                                            b["a", "u"] - a["c", "u"], b["a", "v"] - a["c", "v"]])
+    return p
+
+
+@pytest.fixture(scope="module")
+def prob():
+    return _sizes_2_1_2()
+
+
+@pytest.fixture(scope="module")
+def coll(prob):
+    return Collocation(prob, 6, 3, ["lambda"])
+
+
+def _mesh(rng, ntst, nseg):
+    return np.concatenate([np.r_[0.0, np.sort(rng.uniform(size=ntst - 1)), 1.0]
+                           for _ in range(nseg)])
+
+
+def test_results_do_not_depend_on_the_call_history(prob):
+    used, fresh = (Collocation(prob, 6, 3, ["lambda"]) for _ in range(2))
+    rng = np.random.default_rng(0)
+    u, v = rng.normal(size=(2, used.size))
+    mesh = _mesh(rng, 6, 3)
+    used.error_estimate(u, mesh)
+    used.adapted_mesh(u, mesh)
+    mesh[3] = 0.5 * (mesh[2] + mesh[3])  # in place: the caches must see the change
+    u[1] += 1.0
+    assert used.error_estimate(u, mesh) == fresh.error_estimate(u, mesh)
+    assert np.array_equal(used.adapted_mesh(u, mesh), fresh.adapted_mesh(u, mesh))
+    assert used.error_estimate(v, mesh) == fresh.error_estimate(v, mesh)
+
+
+def test_error_estimate_is_the_largest_over_segments(coll):
+    rng = np.random.default_rng(1)
+    u, mesh = rng.normal(size=coll.size), _mesh(rng, 6, 3)
+    per_segment = []
+    for si in range(3):
+        d, h = coll._higher_derivative(u, mesh, si)
+        per_segment.append(np.max(coll.basis.err_const * h[:, None] ** 4 * d))
+    assert coll.error_estimate(u, mesh) == max(per_segment)
+
+
+def test_weights_and_remesh(coll):
+    rng = np.random.default_rng(2)
+    mesh, other = _mesh(rng, 6, 3), _mesh(rng, 6, 3)
+    w = coll.norm_weights(mesh, np.array([2.0]))
+    for lay in coll.layout:  # Gauss weights of each state integrate dσ over [0, 1]
+        ws = w[lay.stage_slice].reshape(-1, lay.n)
+        assert np.allclose(ws.sum(axis=0), 1.0, rtol=1e-14)
+    assert w[-1] == 2.0
+
+    def cubic(s, n):  # degree NCOL: represented exactly on any mesh
+        return np.outer(s**3 - 2 * s + 1, np.arange(1, n + 1))
+
+    fns = [lambda s, n=lay.n: cubic(s, n) for lay in coll.layout]
+    u = coll.from_function(mesh, fns, [0.3])
+    (moved,) = coll.remesh([u], mesh, other)
+    assert np.allclose(moved, coll.from_function(other, fns, [0.3]), rtol=0, atol=1e-12)
