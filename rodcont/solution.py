@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
 from .collocation import Collocation
+
+_SAMPLE_BASIS: WeakKeyDictionary[Collocation, dict[int, np.ndarray]] = WeakKeyDictionary()
+"""Basis values at the equispaced sample points, per discretisation and points per interval."""
 
 
 class Solution:
@@ -80,9 +84,23 @@ class Solution:
             st = self.coll.stage_sigma(sg)
             sig = np.concatenate([np.column_stack([sg[:-1], st]).ravel(), sg[-1:]])
         else:
-            t = np.linspace(0, 1, per_interval, endpoint=False)
+            t = np.arange(per_interval) * (1.0 / per_interval)  # linspace(0, 1, n, False)
             sig = np.concatenate([(sg[:-1, None] + np.diff(sg)[:, None] * t).ravel(), [1.0]])
+            return sig, self._sample_equispaced(si, per_interval)
         return sig, self.coll.evaluate(self.u, self.mesh, si, sig)
+
+    def _sample_equispaced(self, si: int, per_interval: int) -> np.ndarray:
+        """:meth:`Collocation.evaluate` at ``per_interval`` equispaced points of every interval
+        and at σ = 1: the points sit at the same τ in every interval, so one basis matrix
+        (cached per discretisation) serves all and no interval search is needed."""
+        cache = _SAMPLE_BASIS.setdefault(self.coll, {})
+        if per_interval not in cache:
+            tau = np.append(np.arange(per_interval) * (1.0 / per_interval), 1.0)
+            cache[per_interval] = self.coll.basis.values(tau)
+        L = cache[per_interval]
+        xm, Xs = self.coll.unpack(self.u, si)
+        P = np.concatenate([xm[:-1, None, :], Xs], axis=1)  # (NTST, m+1, n)
+        return np.concatenate([(L[:-1] @ P).reshape(-1, P.shape[2]), L[-1:] @ P[-1]])
 
     def integral(self, fn: Callable, segment: str | None = None) -> float:
         """``Σ ∫ fn(s, x, p) ds`` over the segment(s) by the collocation's Gauss quadrature;

@@ -153,3 +153,19 @@ def test_symmetric_localized_helix_midpoint_and_clamp_angle(m, k3):
     # a wrong n (n + 1: axis -a) violates the quaternion conditions
     bad = midpoint_residuals(n + 1, Z, R[mid], q=q[mid])
     assert np.max(np.abs(bad["q"])) > 1e-2
+
+
+def test_mirror_quaternion_matches_products():
+    """The written-out mirror map of ``q`` equals ``-q_a q i`` by :func:`qmul`, and the fast
+    numeric frames equal the generic formula."""
+    from rodcont.rod.model import directors, directors_np
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(7, 4))
+    for n in (0.3, 1.7, -2.2):
+        _, mir = mirror_half_rod(n, 0.8, 1.0, np.linspace(0, 0.5, 7), {"q": q})
+        qa = np.concatenate([[0.0], symmetry_axis(n)])
+        assert np.allclose(mir["q"], -qmul(qmul(qa, q), [0.0, 1.0, 0.0, 0.0]), atol=1e-15)
+    d1, d2, d3 = directors(*q.T)
+    assert np.allclose(directors_np(q), np.stack([np.stack(d, -1) for d in (d1, d2, d3)], -1),
+                       atol=1e-14)

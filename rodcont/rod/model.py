@@ -29,6 +29,7 @@ All symbolic helpers work for CasADi ``SX`` and for numpy arrays (they only use 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -123,14 +124,33 @@ def planar_rhs(s, x, p):
 def directors_np(q: np.ndarray) -> np.ndarray:
     """Frames of an ``(N, 4)`` quaternion array as ``(N, 3, 3)`` (columns d1, d2, d3)."""
     q = np.asarray(q, float)
-    d1, d2, d3 = directors(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
-    return np.stack([np.stack(d1, -1), np.stack(d2, -1), np.stack(d3, -1)], axis=-1)
+    # the homogeneous frame is a quadratic form in q: one product with the 16 q_k q_l beats
+    # ~30 ufunc calls on columns (the rod monitors need frames at every continuation point)
+    qq = (q[:, :, None] * q[:, None, :]).reshape(len(q), 16)
+    return (qq @ _directors_form()).reshape(len(q), 3, 3)
+
+
+@lru_cache(maxsize=1)
+def _directors_form() -> np.ndarray:
+    """``C`` with ``directors_np(q) = (q_k q_l)_{kl} @ C`` (``(16, 9)``), read off
+    :func:`directors` by polarisation (its coefficients are 0, ±1, ±2: the halves are exact)."""
+
+    def frame(x: np.ndarray) -> np.ndarray:
+        return np.array(directors(*x), float).T.ravel()  # rows of [d1 d2 d3]
+
+    E = np.eye(4)
+    C = np.empty((4, 4, 9))
+    for k in range(4):
+        for m in range(4):
+            C[k, m] = 0.5 * (frame(E[k] + E[m]) - frame(E[k]) - frame(E[m])) if k != m \
+                else frame(E[k])
+    return C.reshape(16, 9)
 
 
 def body_moment(q: np.ndarray, M: np.ndarray) -> np.ndarray:
     """Body components ``m_i = M·d_i`` (``(N, 3)``)."""
     D = directors_np(q)
-    return np.einsum("nij,ni->nj", D, np.asarray(M, float))
+    return (np.asarray(M, float)[:, None, :] @ D)[:, 0]
 
 
 def straight_states(s: np.ndarray, turns: float, K3: float, length: float) -> np.ndarray:

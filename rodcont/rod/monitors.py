@@ -20,15 +20,17 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cache, cached_property, lru_cache
 from typing import Any
 
 import numpy as np
 from scipy.interpolate import PPoly
+from scipy.sparse import csr_array
 
 from ..bvp import BVP
 from .model import STATES, body_moment, directors_np
 from .symmetry import mirror_half_rod
-from .writhe import Centreline, fuller_writhe, gauss_legendre, gauss_writhe
+from .writhe import Centreline, fuller_writhe_sampled, gauss_legendre, gauss_writhe
 
 log = logging.getLogger(__name__)
 
@@ -53,17 +55,107 @@ def fast_field(s: np.ndarray, values: np.ndarray, degree: int) -> PPoly:
     K = (len(s) - 1) // p
     if K * p != len(s) - 1:
         raise ValueError(f"{len(s)} nodes do not form pieces of degree {p}")
-    Vinv = _VINV.get(p)
-    if Vinv is None:
-        Vinv = _VINV[p] = np.linalg.inv(np.vander(np.linspace(0, 1, p + 1), p + 1))
     idx = np.arange(K)[:, None] * p + np.arange(p + 1)[None, :]  # (K, p+1)
     h = s[idx[:, -1]] - s[idx[:, 0]]
-    coef = np.einsum("ij,kjd->ikd", Vinv, Y[idx])  # (p+1, K, d), highest power first
+    coef = np.einsum("ij,kjd->ikd", _node_weights(p)[0], Y[idx])  # (p+1, K, d), highest first
     coef /= h[None, :, None] ** np.arange(p, -1, -1)[:, None, None]
     return PPoly(coef, s[::p].copy(), extrapolate=True)
 
 
-_VINV: dict[int, np.ndarray] = {}
+@cache
+def _node_weights(p: int) -> np.ndarray:
+    """``W[r]`` maps the values at ``p + 1`` equispaced nodes on ``[0, 1]`` to the monomial
+    coefficients (highest power first) of the ``r``-th derivative of their interpolant,
+    ``r = 0, 1, 2``; ``W[0]`` is the inverse Vandermonde matrix."""
+    Vinv = np.linalg.inv(np.vander(np.linspace(0, 1, p + 1), p + 1))
+    D = np.diag(np.arange(p, 0, -1, dtype=float), -1)  # d/dτ on highest-first coefficients
+    W = np.stack([Vinv, D @ Vinv, D @ D @ Vinv])
+    W.setflags(write=False)
+    return W
+
+
+class PieceGrid:
+    """Per-mesh quantities of the pieces of a :class:`RodView`: breaks, evaluation weights.
+
+    Shared by every solution on the same mesh (see :func:`piece_grid`), so the piece lookup and
+    the interpolation weights at the fixed evaluation points (Gauss rules, the samples of
+    :func:`mirror_distance`) are computed once per mesh, not at every continuation point.
+    Weights ``B`` of shape ``(r + 1, n, p + 1)`` with piece indices ``j`` (``(n,)``) give the
+    values and first ``r`` derivatives at ``n`` points: ``B[k, a] @ (nodal values of piece
+    j[a])`` (:meth:`RodView.at`); for the fixed point sets they are assembled once into a
+    sparse operator on all nodal values (:meth:`RodView.apply`).
+
+    Parameters
+    ----------
+    s
+        Arc-length nodes ``(K p + 1,)``: ``K`` pieces of ``p + 1`` equispaced nodes, shared ends.
+    degree
+        ``p``.
+    """
+
+    def __init__(self, s: np.ndarray, degree: int):
+        self.degree = p = int(degree)
+        K = (len(s) - 1) // p
+        if K * p != len(s) - 1:
+            raise ValueError(f"{len(s)} nodes do not form pieces of degree {p}")
+        self.nodes = len(s)
+        self.breaks = np.array(s[::p], float)
+        self.h = np.diff(self.breaks)
+        self.index = np.arange(K)[:, None] * p + np.arange(p + 1)[None, :]  # nodes of each piece
+        self.scale = self.h[None, :] ** -np.arange(3.0)[:, None]  # d/ds = h⁻¹ d/dτ, (3, K)
+        self._powers = np.arange(p, -1, -1)
+        self._memo: dict[tuple, Any] = {}
+
+    def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Piece indices ``j`` and powers ``(τ^p, …, τ, 1)`` of the local coordinates at
+        arbitrary points ``x`` (as ``PPoly``: a break belongs to the piece on its right, the
+        end pieces extrapolate): the argument of :meth:`RodView.at`."""
+        # np.minimum/np.maximum: np.clip costs ~10 us a call, as much as the rest together
+        j = np.minimum(np.maximum(np.searchsorted(self.breaks, x, side="right") - 1, 0),
+                       self.h.size - 1)
+        return j, ((x - self.breaks[j]) / self.h[j])[:, None] ** self._powers
+
+    def operator(self, x: np.ndarray, nu: int = 0) -> csr_array:
+        """Values and first ``nu`` arc-length derivatives at ``x`` as one sparse matrix
+        ``((nu + 1) n, nodes)`` on the nodal values: for hundreds of points a sparse product
+        beats gathering the nodal values of every point's piece."""
+        j, V = self.locate(x)
+        B = (V[None] @ _node_weights(self.degree)[: nu + 1]) * self.scale[: nu + 1, j, None]
+        cols = np.broadcast_to(self.index[j], B.shape).ravel()
+        rows = np.arange(0, B.size + 1, B.shape[-1])
+        return csr_array((B.ravel(), cols, rows), shape=(B.size // B.shape[-1], self.nodes))
+
+    def gauss(self, nq: int) -> tuple[np.ndarray, np.ndarray, csr_array]:
+        """Gauss–Legendre rule with ``nq`` nodes on every piece: nodes, weights and the
+        :meth:`operator` of values and first derivatives there (cached)."""
+        key = ("gauss", nq)
+        if key not in self._memo:
+            xg, wg = gauss_legendre(nq)
+            a, b = self.breaks[:-1], self.breaks[1:]
+            x = (0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * xg[None, :]).ravel()
+            w = (0.5 * (b - a)[:, None] * wg[None, :]).ravel()
+            self._memo[key] = x, w, self.operator(x, 1)
+        return self._memo[key]
+
+    def mirror_samples(self, length: float, samples: int) -> tuple[np.ndarray, csr_array]:
+        """``sg = linspace(0, L/2, samples + 1)[:-1]`` and the :meth:`operator` of values at
+        ``[sg, L − sg]`` (cached)."""
+        key = ("mirror", length, samples)
+        if key not in self._memo:
+            sg = np.linspace(0.0, 0.5 * length, samples + 1)[:-1]
+            self._memo[key] = sg, self.operator(np.concatenate([sg, length - sg]))
+        return self._memo[key]
+
+
+@lru_cache(maxsize=16)
+def _grid_from_bytes(s: bytes, degree: int) -> PieceGrid:
+    return PieceGrid(np.frombuffer(s), degree)
+
+
+def piece_grid(s: np.ndarray, degree: int) -> PieceGrid:
+    """The :class:`PieceGrid` of the nodes ``s``, cached on their values (the mesh changes only
+    when it is adapted, so consecutive continuation points share one)."""
+    return _grid_from_bytes(np.ascontiguousarray(s, float).tobytes(), int(degree))
 
 
 @dataclass
@@ -99,12 +191,47 @@ class RodView:
 
     def __post_init__(self) -> None:
         self._pp: dict[str, PPoly] = {}
+        self._coef: dict[str, np.ndarray] = {}
+        self._gauss: dict[tuple[str, int], np.ndarray] = {}
 
     def pp(self, name: str) -> PPoly:
         """Piecewise polynomial of a nodal field (cached)."""
         if name not in self._pp:
             self._pp[name] = fast_field(self.s, getattr(self, name), self.degree)
         return self._pp[name]
+
+    @cached_property
+    def grid(self) -> PieceGrid:
+        """Breaks and evaluation weights of the pieces (shared by the solutions on one mesh)."""
+        return piece_grid(self.s, self.degree)
+
+    def at(self, name: str, loc: tuple[np.ndarray, np.ndarray], nu: int = 0) -> np.ndarray:
+        """A nodal field and its first ``nu`` derivatives at the points of ``loc`` from
+        :meth:`PieceGrid.locate`: ``(nu + 1, n, d)``.
+
+        The same polynomials as :meth:`pp`, evaluated without building a ``PPoly`` (whose
+        construction and calls cost more than the arithmetic at every continuation point).
+        """
+        if name not in self._coef:  # (3, K, p+1, d): τ-monomials of the field, d/ds, d²/ds²
+            Y = getattr(self, name)[self.grid.index]
+            self._coef[name] = (_node_weights(self.degree)[:, None] @ Y) \
+                * self.grid.scale[:, :, None, None]
+        j, V = loc
+        return np.einsum("nk,rnkd->rnd", V, self._coef[name][: nu + 1, j])
+
+    def apply(self, name: str, op: csr_array, nu: int) -> np.ndarray:
+        """A nodal field and its first ``nu`` derivatives by an operator of
+        :meth:`PieceGrid.operator`: ``(nu + 1, n, d)``."""
+        Y = getattr(self, name)
+        return (op @ Y).reshape(nu + 1, -1, Y.shape[1])
+
+    def at_gauss(self, name: str, nq: int) -> np.ndarray:
+        """A field and its first derivative at the ``nq``-point Gauss nodes of every piece
+        (``(2, K nq, d)``, cached: twist and energy share ``q``)."""
+        key = (name, nq)
+        if key not in self._gauss:
+            self._gauss[key] = self.apply(name, self.grid.gauss(nq)[2], 1)
+        return self._gauss[key]
 
     def body_moment(self) -> np.ndarray:
         return body_moment(self.q, self.M)
@@ -155,7 +282,7 @@ def view(sol, lay: Layout) -> RodView:
         sm, mir = mirror_half_rod(n, Z, L, s, f)
         s_all = np.concatenate([s, sm[::-1][1:]])
         f_all = {k: np.concatenate([f[k], mir[k][::-1][1:]]) for k in f}
-        F_all = np.tile(Fh, (len(s_all), 1))
+        F_all = np.repeat(Fh[None, :], len(s_all), axis=0)
     elif lay.formulation in ("full", "full2"):
         parts_s, parts_f, parts_F = [], [], []
         for si in range(len(sol.coll.bvp.segments)):
@@ -163,7 +290,7 @@ def view(sol, lay: Layout) -> RodView:
             if si > 0:
                 s = s + parts_s[-1][-1]
             f = fields(X)
-            F = np.tile(np.asarray(lay.force(p, si), float), (len(s), 1))
+            F = np.repeat(np.asarray(lay.force(p, si), float)[None, :], len(s), axis=0)
             if si > 0:  # shared junction node
                 s, f, F = s[1:], {k: v[1:] for k, v in f.items()}, F[1:]
             parts_s.append(s)
@@ -197,17 +324,24 @@ def twist(v: RodView) -> float:
     """``Tw = (1/2π) ∫ u3 ds`` from the frame quaternion, ``u3 = 2 (q0 q3' − q3 q0' + q2 q1' −
     q1 q2') / |q|²`` (the formula of :func:`rodcont.rod.writhe.twist_from_quaternion`, on the
     collocation polynomials)."""
-    qp = v.pp("q")
-    x, w = _gauss_nodes(v)
-    Q, dQ = qp(x), qp(x, 1)
+    Q, dQ = v.at_gauss("q", v.degree + 2)
+    w = v.grid.gauss(v.degree + 2)[1]
     u3 = 2.0 * (Q[:, 0] * dQ[:, 3] - Q[:, 3] * dQ[:, 0] + Q[:, 2] * dQ[:, 1]
                 - Q[:, 1] * dQ[:, 2]) / np.sum(Q * Q, axis=1)
     return float(w @ u3) / (2.0 * np.pi)
 
 
 def fuller(v: RodView):
-    """Fuller's writhe w.r.t. ``e_z`` with its validity diagnostic (``FullerWrithe``)."""
-    return fuller_writhe(v.centreline(), threshold=FULLER_THRESHOLD)
+    """Fuller's writhe w.r.t. ``e_z`` with its validity diagnostic (``FullerWrithe``).
+
+    As :func:`rodcont.rod.writhe.fuller_writhe` on :meth:`RodView.centreline` (its default
+    ``max(8, p + 3)`` Gauss points per piece; the tangent at the breaks is the nodal one).
+    """
+    nq = max(8, v.degree + 3)
+    x, w, _ = v.grid.gauss(nq)
+    t, dt = v.at_gauss("t", nq)
+    return fuller_writhe_sampled(x, w, t, dt, v.grid.breaks, v.t[::v.degree],
+                                 threshold=FULLER_THRESHOLD)
 
 
 def gauss(v: RodView, partner_distance: float | None = None, max_points: int = 64) -> float:
@@ -226,18 +360,10 @@ def gauss(v: RodView, partner_distance: float | None = None, max_points: int = 6
     return gauss_writhe(v.centreline(), closure="axis", nq=min(nq, max_points))
 
 
-def _gauss_nodes(v: RodView, extra: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    xg, wg = gauss_legendre(v.degree + extra)
-    br = v.pp("q").x
-    a, b = br[:-1], br[1:]
-    x = (0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * xg[None, :]).ravel()
-    return x, (0.5 * (b - a)[:, None] * wg[None, :]).ravel()
-
-
 def energy(v: RodView) -> float:
     """Elastic energy ``½ ∫ m·K⁻¹m ds`` (Gauss rule of order 2(p+2) on every piece)."""
-    x, w = _gauss_nodes(v)
-    m = body_moment(v.pp("q")(x), v.pp("M")(x))
+    w = v.grid.gauss(v.degree + 2)[1]
+    m = body_moment(v.at_gauss("q", v.degree + 2)[0], v.at_gauss("M", v.degree + 2)[0])
     return float(w @ (0.5 * np.sum(m * m / np.asarray(v.K)[None, :], axis=1)))
 
 
@@ -263,31 +389,36 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     signed distance of the two strands, which changes sign when the rod passes through itself
     (positive before, for the overwound rod). NaN when there is no interior minimum (no neck).
     """
-    Rp, tp = v.pp("R"), v.pp("t")
-    L = v.length
-    sg = np.linspace(0.0, 0.5 * L, samples + 1)[:-1]
-    w = Rp(sg) - Rp(L - sg)
-    dd = np.sum(w * w, axis=1)
+    L, grid = v.length, v.grid
+    sg, op = grid.mirror_samples(L, samples)
+    R = v.apply("R", op, 0)[0]
+    w = R[:samples] - R[samples:]
+    dd = np.einsum("ij,ij->i", w, w)
     i = np.flatnonzero((dd[1:-1] < dd[:-2]) & (dd[1:-1] <= dd[2:])) + 1
     if i.size == 0:
         return float("nan")
     s = sg[i].copy()
     lo, hi = sg[i - 1], sg[i + 1]
+    m = s.size
+    sign = np.array([-1.0, 1.0, -1.0])[:, None, None]
     for _ in range(30):  # Newton on g = w.w' (w' = R'(s) + R'(L - s)), kept in the bracket
-        w, dw = Rp(s) - Rp(L - s), Rp(s, 1) + Rp(L - s, 1)
-        ddw = Rp(s, 2) - Rp(L - s, 2)
-        g = np.sum(w * dw, axis=1)
-        dg = np.sum(dw * dw, axis=1) + np.sum(w * ddw, axis=1)
-        step = np.where(dg > 0, g / np.where(dg > 0, dg, 1.0), 0.0)
-        s_new = np.clip(s - step, lo, hi)
+        E = v.at("R", grid.locate(np.concatenate([s, L - s])), 2)  # at s, then at L - s
+        w, dw, ddw = E[:, :m] + sign * E[:, m:]
+        g = np.einsum("ij,ij->i", w, dw)
+        dg = np.einsum("ij,ij->i", dw, dw) + np.einsum("ij,ij->i", w, ddw)
+        step = np.divide(g, dg, out=np.zeros(m), where=dg > 0)
+        s_new = np.minimum(np.maximum(s - step, lo), hi)
         if np.max(np.abs(s_new - s)) < 1e-14 * L:
             s = s_new
             break
         s = s_new
-    w = Rp(s) - Rp(L - s)
-    d = np.sqrt(np.sum(w * w, axis=1))
+    loc = grid.locate(np.concatenate([s, L - s]))
+    R, t = v.at("R", loc)[0], v.at("t", loc)[0]
+    w = R[:m] - R[m:]
+    d = np.sqrt(np.einsum("ij,ij->i", w, w))
     k = int(np.argmin(d))
-    chi = float(np.dot(w[k], np.cross(tp(s[k]), tp(L - s[k]))))
+    (a0, a1, a2), (b0, b1, b2) = t[k], t[m + k]  # np.cross costs ~20 us on two 3-vectors
+    chi = float(np.dot(w[k], [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]))
     return float(d[k]) * (1.0 if chi >= 0 else -1.0)
 
 
@@ -331,8 +462,11 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
     prob.add_monitor("link_defect",
                      lambda sol: sol.params["turns"] - tw(sol) - fw(sol).writhe)
     prob.add_monitor("energy", lambda sol: energy(V(sol)))
-    prob.add_monitor("hamiltonian", lambda sol: float(hamiltonian(V(sol))[0]))
-    prob.add_monitor("hamiltonian_spread", lambda sol: float(np.ptp(hamiltonian(V(sol)))))
+    def ham(sol):
+        return cached(sol, "hamiltonian", hamiltonian)
+
+    prob.add_monitor("hamiltonian", lambda sol: float(ham(sol)[0]))
+    prob.add_monitor("hamiltonian_spread", lambda sol: float(np.ptp(ham(sol))))
     prob.add_monitor("quat_norm_error",
                      lambda sol: float(np.max(np.abs(np.linalg.norm(V(sol).q, axis=1) - 1))))
     if isotropic:

@@ -33,11 +33,14 @@ def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product of quaternions (scalar first), broadcasting over leading axes."""
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
-    p0, pv = p[..., :1], p[..., 1:]
-    q0, qv = q[..., :1], q[..., 1:]
-    s = p0 * q0 - np.sum(pv * qv, axis=-1, keepdims=True)
-    v = p0 * qv + q0 * pv + np.cross(pv, qv)
-    return np.concatenate([s, v], axis=-1)
+    # written out by components: np.cross costs ~20 us a call, more than the whole product;
+    # every component mixes p and q, so all four have the broadcast shape
+    p0, p1, p2, p3 = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    q0, q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+                     p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+                     p0 * q2 + p2 * q0 + p3 * q1 - p1 * q3,
+                     p0 * q3 + p3 * q0 + p1 * q2 - p2 * q1], axis=-1)
 
 
 def symmetry_axis(n: float) -> np.ndarray:
@@ -137,8 +140,20 @@ def mirror_half_rod(
         elif key in ("t", "F", "M"):
             out[key] = -v @ Ra.T
         elif key == "q":
-            qa = np.concatenate([[0.0], a])
-            out[key] = -qmul(qmul(qa, v), np.array([0.0, 1.0, 0.0, 0.0]))
+            out[key] = v @ _mirror_quaternion_matrix(a).T
         else:
             raise KeyError(key)
     return L - np.asarray(s, dtype=float), out
+
+
+def _mirror_quaternion_matrix(a: np.ndarray) -> np.ndarray:
+    """Matrix of the linear map ``q -> -q_a q i`` (``q_a = (0, a)``, ``i = (0, 1, 0, 0)``).
+
+    Written out (``q i = (-q1, q0, q3, -q2)``, then ``-q_a`` from the left) because two
+    :func:`qmul` calls cost more than mirroring a whole half rod.
+    """
+    a0, a1, a2 = a
+    return np.array([[a0, 0.0, -a2, a1],
+                     [0.0, a0, a1, a2],
+                     [-a2, a1, -a0, 0.0],
+                     [a1, a2, 0.0, -a0]])

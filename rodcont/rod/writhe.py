@@ -34,6 +34,7 @@ __all__ = [
     "Centreline",
     "FullerWrithe",
     "fuller_writhe",
+    "fuller_writhe_sampled",
     "gauss_writhe",
     "linking_number",
     "piecewise_field",
@@ -168,13 +169,12 @@ class Centreline:
         return _gauss_on_pieces(self.breaks, nq)
 
 
-def _unit_tangent_and_derivative(tp: PPoly, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit tangent and its parameter derivative from a (not necessarily unit) tangent field."""
-    t = tp(x)
-    dt = tp(x, 1)
-    nrm = np.linalg.norm(t, axis=1)
+def _unit_tangent_and_derivative(t: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangent and its parameter derivative from samples of a (not necessarily unit)
+    tangent field and of its derivative."""
+    nrm = np.sqrt(np.einsum("ij,ij->i", t, t))
     th = t / nrm[:, None]
-    dth = (dt - th * np.sum(th * dt, axis=1)[:, None]) / nrm[:, None]
+    dth = (dt - th * np.einsum("ij,ij->i", th, dt)[:, None]) / nrm[:, None]
     return th, dth
 
 
@@ -233,17 +233,56 @@ def fuller_writhe(
     FullerWrithe
         Writhe and validity diagnostic.
     """
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
     x, w, _ = curve.quadrature(nq)
     tp = curve.tangent_field()
-    th, dth = _unit_tangent_and_derivative(tp, x)
-    den = 1.0 + th @ a
-    integrand = np.sum(np.cross(a, th) * dth, axis=1) / den
-    wr = float(w @ integrand) / (2.0 * np.pi)
     xb = curve.breaks
-    tb = tp(xb)
-    denb = 1.0 + (tb / np.linalg.norm(tb, axis=1)[:, None]) @ a
+    return fuller_writhe_sampled(x, w, tp(x), tp(x, 1), xb, tp(xb), axis, threshold=threshold)
+
+
+def fuller_writhe_sampled(
+    x: np.ndarray,
+    w: np.ndarray,
+    t: np.ndarray,
+    dt: np.ndarray,
+    xb: np.ndarray,
+    tb: np.ndarray,
+    axis: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 1.0),
+    *,
+    threshold: float = 1e-6,
+) -> FullerWrithe:
+    """:func:`fuller_writhe` from samples of the tangent field at the quadrature nodes.
+
+    For callers that evaluate the tangent field themselves (the rod monitors use precomputed
+    interpolation weights instead of building a ``PPoly`` at every continuation point).
+
+    Parameters
+    ----------
+    x, w : (Q,) arrays
+        Quadrature nodes and weights.
+    t, dt : (Q, 3) arrays
+        Tangent field (not necessarily unit) and its parameter derivative at ``x``.
+    xb : (B,) array
+        Piece ends (extra points for the validity diagnostic).
+    tb : (B, 3) array
+        Tangent field at ``xb``.
+    axis, threshold
+        As for :func:`fuller_writhe`.
+
+    Returns
+    -------
+    FullerWrithe
+        As :func:`fuller_writhe`.
+    """
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    th, dth = _unit_tangent_and_derivative(t, dt)
+    den = 1.0 + th @ a
+    # a x t as a product with the cross-product matrix of a (np.cross is slow on small arrays:
+    # the rod monitors call this at every continuation point)
+    ax = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    integrand = np.einsum("ij,ij->i", th @ ax.T, dth) / den
+    wr = float(w @ integrand) / (2.0 * np.pi)
+    denb = 1.0 + (tb / np.sqrt(np.einsum("ij,ij->i", tb, tb))[:, None]) @ a
     allx = np.concatenate([x, xb])
     alld = np.concatenate([den, denb])
     i = int(np.argmin(alld))
@@ -477,7 +516,7 @@ def twist_from_frame(
     if nq is None:
         nq = max(8, tp.c.shape[0] + 2)
     x, w, _ = _gauss_on_pieces(tp.x, nq)
-    th, dth = _unit_tangent_and_derivative(tp, x)
+    th, dth = _unit_tangent_and_derivative(tp(x), tp(x, 1))
     d = dp(x)
     dd = dp(x, 1)
     e = d - th * np.sum(d * th, axis=1)[:, None]
