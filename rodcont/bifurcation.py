@@ -126,15 +126,16 @@ def _minus(cont: Continuer, name: str, value: float) -> TestFn:
 
 
 def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
-           max_iterations: int = 60) -> tuple[float, Point | None]:
+           max_iterations: int = 60, refactor: bool = True) -> tuple[float, Point | None]:
     """Zero of ``fn`` between A (s = 0) and B (s = ds) by regula falsi with the
     Anderson–Björck weighting (superlinear, the bracket kept).
 
-    Returns the arclength and the trial point with the smallest |fn|. Trial points are tested
-    on a factorisation at the converged point itself (not at the last Newton iterate, whose
-    error ~ the tolerance would blur the determinant's zero). At a branch point the corrector
-    cannot converge arbitrarily close to the singular point: once the bracket is tiny a
-    failed trial ends the search with the best point so far.
+    Returns the arclength and the trial point with the smallest |fn|. With ``refactor``
+    (folds and branch points) trial points are tested on a factorisation at the converged
+    point itself (not at the last Newton iterate, whose error ~ the tolerance would blur the
+    zeros of the determinant and of the tangent); a monitor's zero does not need it. At a
+    branch point the corrector cannot converge arbitrarily close to the singular point: once
+    the bracket is tiny a failed trial ends the search with the best point so far.
     """
     monitors = getattr(fn, "needs_monitors", False)
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
@@ -147,10 +148,10 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
             s = 0.5 * (lo + hi)
-        res, P = cont._correct_from(A, s, refactor=True, monitors=monitors)
+        res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
-            res, P = cont._correct_from(A, s, refactor=True, monitors=monitors)
+            res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "

@@ -387,7 +387,7 @@ class Continuer:
         tests = bifurcation.crossing_tests(self, A, B, skip_bp)
         for kind, fn, stop in tests:
             log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
-            s, pt = bifurcation.locate(self, A, B, ds, fn)
+            s, pt = bifurcation.locate(self, A, B, ds, fn, refactor=kind in ("BP", "LP"))
             if pt is not None:
                 found.append((s, kind, pt, stop))
         found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
