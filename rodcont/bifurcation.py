@@ -6,7 +6,7 @@
   apart.
 * Events (UZ) and bounds (EP): a monitor or parameter minus a value changes sign.
 
-All are located by the Illinois variant of regula falsi in the arclength ``s`` from the last
+All are located by regula falsi (Anderson–Björck) in the arclength ``s`` from the last
 point before the crossing, each trial point computed by the corrector on the hyperplane
 ``<u − u_A, t_A>_W = s``.
 """

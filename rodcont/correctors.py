@@ -8,6 +8,7 @@ and the branch-point test function.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,7 +33,7 @@ class CorrectorResult:
 class NewtonCorrector:
     """Damped Newton with a direct solve of the bordered system.
 
-    Converged when ``max|Δu| ≤ tol (1 + max|u|)`` (AUTO's EPSU/EPSL in one number; 1e-8 by
+    Converged when ``max|Δu| ≤ tol (1 + max|u_pred|)`` (AUTO's EPSU/EPSL in one number; 1e-8 by
     default: convergence is quadratic, so the point itself is accurate to ~tol², and located
     points are re-tested on a factorisation at the converged point).
     """
@@ -49,12 +50,13 @@ class NewtonCorrector:
         u = u_pred.copy()
         G = np.empty(self.coll.size)
         fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
+        scale = 1.0 + float(np.max(np.abs(u_pred)))  # size of u for the relative step test
         for it in range(1, self.max_it + 1):
             F, Jnz = self.ev(u)
             G[:-1] = F
             G[-1] = wt @ (u - u_prev) - ds
             gnorm = float(np.max(np.abs(G)))
-            if not np.isfinite(gnorm):
+            if not math.isfinite(gnorm):
                 return CorrectorResult(u, False, it, "residual not finite")
             if it > 2 and fac is not None and gnorm <= 100 * self.tol and (
                     gnorm > 0.25 * gnorm_old or it == self.max_it):
@@ -79,9 +81,9 @@ class NewtonCorrector:
             du = -(fac.solve(G) if fac.presolved is None else fac.presolved)
             u += du
             gnorm_old = gnorm
-            if not np.all(np.isfinite(du)):
+            step = float(np.max(np.abs(du)))
+            if not math.isfinite(step):  # max|du| is NaN or inf if any component is
                 return CorrectorResult(u, False, it, "Newton step not finite")
-            step, scale = float(np.max(np.abs(du))), 1.0 + float(np.max(np.abs(u)))
             # converged when this step, or the next one predicted by quadratic convergence
             # (|Δu_k|² / |Δu_{k−1}|), is below the tolerance
             if step <= self.tol * scale or (it > 1 and step * step <= self.tol * scale

@@ -84,6 +84,9 @@ def main() -> None:
                 / (r0["straight_points"] + r0["buckled_points"])
                 / ((AUTO["straight_ms"] + AUTO["buckled_ms"])
                    / (AUTO["straight_steps"] + AUTO["buckled_steps"])))
+            row["ratio_whole_run_vs_auto"] = (
+                (med["straight_s"] + med["buckled_s"]) * 1e3
+                / (AUTO["straight_ms"] + AUTO["buckled_ms"]))
             rows.append(row)
     auto_pp = (AUTO["straight_ms"] / AUTO["straight_steps"], AUTO["buckled_ms"]
                / AUTO["buckled_steps"])
@@ -91,14 +94,14 @@ def main() -> None:
           f"whole run {AUTO['straight_ms'] + AUTO['buckled_ms']:.0f} ms for "
           f"{AUTO['straight_steps'] + AUTO['buckled_steps']} steps")
     hdr = (f"{'case':16} {'monitors':8} {'pts':>9} {'BP':>3} {'LP':>3} {'straight ms/pt':>15} "
-           f"{'buckled ms/pt':>14} {'run s':>7} {'x AUTO/pt':>10}")
+           f"{'buckled ms/pt':>14} {'run s':>7} {'x AUTO/pt':>10} {'x AUTO run':>10}")
     print(hdr)
     for r in rows:
         print(f"{r['case']:16} {str(r['monitors']):8} "
               f"{r['straight_points']:>4}+{r['buckled_points']:<4} {r['bps']:>3} {r['folds']:>3} "
               f"{r['straight_ms_per_point']:>15.2f} {r['buckled_ms_per_point']:>14.2f} "
               f"{r['build_s'] + r['straight_s'] + r['buckled_s']:>7.2f} "
-              f"{r['ratio_per_point_vs_auto']:>10.2f}")
+              f"{r['ratio_per_point_vs_auto']:>10.2f} {r['ratio_whole_run_vs_auto']:>10.2f}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w") as fh:
