@@ -296,6 +296,19 @@ class Collocation:
 
     # ------------------------------------------------------------------------------------
     # numeric helpers
+    def chain_blocks(self) -> np.ndarray:
+        """Block of every unknown along the mesh chain (for banded factorisations): mesh value
+        j and the stage values of interval j form block j, segments follow one another; the
+        free parameters are global (−1). Collocation rows then touch one block, continuity
+        rows two neighbours."""
+        out = np.full(self.size, -1)
+        nt = self.ntst
+        for si, lay in enumerate(self.layout):
+            base = si * (nt + 1)
+            out[lay.mesh_slice] = base + np.repeat(np.arange(nt + 1), lay.n)
+            out[lay.stage_slice] = base + np.repeat(np.arange(nt), self.ncol * lay.n)
+        return out
+
     def uniform_mesh(self) -> np.ndarray:
         return np.tile(np.linspace(0.0, 1.0, self.ntst + 1), len(self.bvp.segments))
 

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.sparse as sps
 from scipy.linalg import lapack
 
+from .banded import BandedChain
 from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity
 
 SCHUR_DENSE_LIMIT = 300
@@ -41,9 +42,13 @@ class CondensedBordered:
     blocks
         For every mesh interval of every segment: ``(row0, col0, size)`` — its collocation rows
         ``row0 … row0+size`` and stage unknowns ``col0 … col0+size``. All blocks have one size.
+    chain
+        Chain block of every unknown (:meth:`~rodcont.collocation.Collocation.chain_blocks`):
+        the Schur complement is then factorised by a banded LU (:mod:`rodcont.banded`).
     """
 
-    def __init__(self, sparsity, blocks: list[tuple[int, int, int]]):
+    def __init__(self, sparsity, blocks: list[tuple[int, int, int]],
+                 chain: np.ndarray | None = None):
         rows, colind, (nr, nc) = sparsity
         rows, colind = np.asarray(rows), np.asarray(colind)
         self.n = nc
@@ -131,6 +136,15 @@ class CondensedBordered:
             (np.zeros(nS), (self._S_flat % r).astype(np.int32),
              np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])), shape=(r, r))
         self._S_csc.has_canonical_format = True  # sorted, no duplicates by construction
+        self._S_band = None
+        if chain is not None:
+            ids = chain[self.R_cols]
+            cb = np.full(r, -1)
+            cb[ids >= 0] = np.unique(ids[ids >= 0], return_inverse=True)[1]  # nodes 0, 1, …
+            try:
+                self._S_band = BandedChain(self._S_flat % r, self._S_flat // r, r, cb)
+            except ValueError:  # band too wide: dense or sparse LU
+                pass
 
     def factor(self, jac_nz: np.ndarray, border: np.ndarray,
                rhs: np.ndarray | None = None) -> CondensedLU:
@@ -154,7 +168,9 @@ class CondensedBordered:
         K = KZ[:, :, :L]
         EK = E @ K  # (nb, Rm, L)
         S = G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=len(G))
-        if r <= SCHUR_DENSE_LIMIT:
+        if self._S_band is not None:
+            fS = self._S_band.factor(S)
+        elif r <= SCHUR_DENSE_LIMIT:
             dense = np.zeros((r, r), order="F")
             dense.ravel(order="F")[self._S_flat] = S
             fS = DenseLU(dense)

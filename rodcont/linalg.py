@@ -14,6 +14,10 @@ from scipy.linalg import lapack
 from threadpoolctl import threadpool_limits
 
 DENSE_LIMIT = 150
+# a banded LU of the whole matrix up to this cost (N kl (kl + ku)); condensation above, where
+# the interval blocks are large (measured equal at 6e5 on the elastica 20 × 4, 2× slower at
+# 4e6 on the rod 10 × 4)
+BANDED_FLOPS_LIMIT = 1e6
 
 
 def single_threaded_blas() -> threadpool_limits:
@@ -117,13 +121,21 @@ class BorderedMatrix:
 
 
 def bordered_solver(coll):
-    """The bordered-matrix factoriser for a discretisation: dense LU for small systems,
-    condensation of the collocation unknowns (AUTO-style) for larger ones."""
-    if coll.size <= DENSE_LIMIT:
-        return BorderedMatrix(coll.jac_sparsity)
+    """The bordered-matrix factoriser for a discretisation: a banded LU of the whole matrix
+    when the interval blocks are small (Bratu, the elastica), else condensation of the
+    collocation unknowns (AUTO-style) with a banded LU of the Schur complement; dense or
+    sparse LU where neither applies."""
+    from .banded import BandedBordered
     from .condensation import CondensedBordered, collocation_blocks
 
+    chain = coll.chain_blocks()
     try:
-        return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll))
-    except ValueError:  # mixed block sizes: plain sparse LU
+        banded = BandedBordered(coll.jac_sparsity, chain)
+        if banded.flops <= BANDED_FLOPS_LIMIT:
+            return banded
+    except ValueError:  # band too wide
+        pass
+    try:
+        return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll), chain)
+    except ValueError:  # mixed block sizes: plain LU
         return BorderedMatrix(coll.jac_sparsity)

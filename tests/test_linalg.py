@@ -1,14 +1,18 @@
-"""The condensed factorisation against the assembled dense matrix (numpy as the reference)."""
+"""The factorisations of the bordered matrix against the assembled dense matrix (numpy as the
+reference)."""
 
 import itertools
 
+import casadi as ca
 import numpy as np
 import pytest
 
+from rodcont.banded import BandedBordered
+from rodcont.bvp import BVP
 from rodcont.collocation import Collocation, Evaluator
-from rodcont.condensation import BatchedBlocks, CondensedBordered, LapackBlocks
+from rodcont.condensation import BatchedBlocks, CondensedBordered, LapackBlocks, collocation_blocks
 from rodcont.linalg import _perm_parity, bordered_solver
-from rodcont.problems import elastica
+from rodcont.problems import bratu, elastica
 from rodcont.rod import scenes
 
 
@@ -40,27 +44,57 @@ def _system(prob, free, ntst, ncol):
     return coll, jnz.copy(), border, M
 
 
-@pytest.mark.parametrize("case, blocks", [("rod", LapackBlocks), ("elastica", BatchedBlocks)])
-def test_condensed_solves_and_determinant_match_dense(case, blocks):
-    if case == "rod":  # interval blocks of 40 rows: LAPACK loop
-        prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0})
-        coll, jnz, border, M = _system(prob, ["turns"] + prob.free, 20, 4)
-    else:  # blocks of 16 rows: numpy batched
-        prob = elastica.build()
-        coll, jnz, border, M = _system(prob, ["P", "Q"], 20, 4)
-    bm = bordered_solver(coll)
-    assert isinstance(bm, CondensedBordered)
+def _periodic():
+    """u'' = −λ e^u with u, u' periodic and ∫ u = c (c free): conditions coupling the two
+    ends and an integral, i.e. global rows of the banded chain."""
+    prob = BVP("periodic", parameters={"lambda": 1.0, "c": 0.1})
+    prob.add_segment("x", ["u", "v"], lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])])
+    prob.add_conditions("periodic", lambda a, b, p: [a["u"] - b["u"], a["v"] - b["v"]])
+    prob.add_integral("mean", lambda s, x, p: x["u"] - p["c"])
+    return prob
+
+
+def _rod():
+    return scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0})
+
+
+CASES = {  # name: (problem, free parameters, NTST, NCOL)
+    "bratu": (lambda: bratu.build(), ["lambda"], 10, 4),
+    "bratu2": (lambda: bratu.build(segments=2), ["lambda"], 5, 3),
+    "periodic": (_periodic, ["lambda", "c"], 8, 3),
+    "elastica": (lambda: elastica.build(), ["P", "Q"], 20, 4),
+    "rod": (_rod, None, 20, 4),
+}
+
+
+def _solver(kind, coll):
+    if kind == "banded":
+        return BandedBordered(coll.jac_sparsity, coll.chain_blocks())
+    chain = coll.chain_blocks() if kind == "condensed+band" else None
+    return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll), chain)
+
+
+@pytest.mark.parametrize("case, kind", [
+    ("bratu", "banded"), ("bratu2", "banded"), ("periodic", "banded"), ("elastica", "banded"),
+    ("elastica", "condensed+band"), ("rod", "condensed+band"), ("rod", "condensed"),
+    ("periodic", "condensed+band"),
+])
+def test_factorisations_match_the_dense_matrix(case, kind):
+    """Solves, transposed solves, several right-hand sides and sign/log|det| of every
+    factorisation against numpy on the assembled matrix (random point: a generic matrix)."""
+    build, free, ntst, ncol = CASES[case]
+    prob = build()
+    coll, jnz, border, M = _system(prob, free or ["turns"] + prob.free, ntst, ncol)
+    f = _solver(kind, coll).factor(jnz, border, None)
+    if kind != "banded":
+        assert isinstance(f.blocks, LapackBlocks if coll.ncol * max(
+            s.n for s in prob.segments) > 16 else BatchedBlocks)
     rng = np.random.default_rng(8)
     b = rng.standard_normal(coll.size)
-    f = bm.factor(jnz, border, b)
-    assert isinstance(f.blocks, blocks)
-    scale = np.linalg.cond(M)
-    tol = 1e-14 * scale
-    x = np.linalg.solve(M, b)
-    assert np.max(np.abs(f.presolved - x)) <= tol * np.max(np.abs(x))
-    assert np.max(np.abs(f.solve(b) - x)) <= tol * np.max(np.abs(x))
-    xt = np.linalg.solve(M.T, b)
-    assert np.max(np.abs(f.solve(b, transpose=True) - xt)) <= tol * np.max(np.abs(xt))
+    tol = 1e-14 * np.linalg.cond(M)  # backward-stable solvers: error ≲ cond · eps
+    for tr in (False, True):
+        x = np.linalg.solve(M.T if tr else M, b)
+        assert np.max(np.abs(f.solve(b, transpose=tr) - x)) <= tol * np.max(np.abs(x))
     B = rng.standard_normal((coll.size, 3))
     for tr in (False, True):
         X = f.solve(B, transpose=tr)
@@ -71,3 +105,13 @@ def test_condensed_solves_and_determinant_match_dense(case, blocks):
     ref_sign, ref_logdet = np.linalg.slogdet(M)
     assert sign == ref_sign
     assert abs(logdet - ref_logdet) <= 1e-9 * max(1.0, abs(ref_logdet))
+
+
+def test_solver_choice():
+    """Small blocks: one banded LU; the rod's 40-row blocks: condensation."""
+    for case, expect in (("bratu", BandedBordered), ("elastica", BandedBordered),
+                         ("rod", CondensedBordered)):
+        build, free, ntst, ncol = CASES[case]
+        prob = build()
+        coll = Collocation(prob, ntst, ncol, free or ["turns"] + prob.free)
+        assert isinstance(bordered_solver(coll), expect)
