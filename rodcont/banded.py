@@ -150,6 +150,7 @@ class BandedChain:
         self._val_idx, self._val_sign = flat[: len(rows)], vs
         self._const_idx, self._const_val = flat[len(rows) :], np.asarray(const_v)
         self.row_of, self.aug_col = row_of, aug_col
+        self._iota = np.arange(N, dtype=np.int32)  # unpivoted rows, for the determinant sign
         self.sign = 1.0
         rng = np.random.default_rng(0)  # the constant sign of det(aug) / det(original)
         vals = rng.standard_normal(len(rows))
@@ -195,7 +196,7 @@ class BandedLU:
     def slogdet(self) -> tuple[float, float]:
         c = self.c
         d = self.lu[c.kl + c.ku]
-        flips = np.count_nonzero(self.piv != np.arange(len(self.piv), dtype=self.piv.dtype))
+        flips = np.count_nonzero(self.piv != c._iota)
         sign = -1.0 if (flips + np.count_nonzero(d < 0)) % 2 else 1.0
         return sign * c.sign, float(np.sum(np.log(np.abs(d))))
 

@@ -1,8 +1,9 @@
 """Factorisations of the bordered Newton matrix that also give sign and log|det|.
 
 One factorisation serves the Newton step, the tangent and the branch-point test function.
-Dense LAPACK LU for small systems (the Python call overhead of a sparse LU dominates there),
-SuperLU for large ones.
+:func:`bordered_solver` picks it: a banded LU of the whole matrix (:mod:`rodcont.banded`) for
+small interval blocks, the condensation (:mod:`rodcont.condensation`) for large ones; the dense
+LAPACK LU and SuperLU here are the fallbacks for layouts neither handles.
 """
 
 from __future__ import annotations
