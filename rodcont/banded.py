@@ -151,14 +151,23 @@ class BandedChain:
         self._const_idx, self._const_val = flat[len(rows) :], np.asarray(const_v)
         self.row_of, self.aug_col = row_of, aug_col
         self._iota = np.arange(N, dtype=np.int32)  # unpivoted rows, for the determinant sign
-        self.sign = 1.0
-        rng = np.random.default_rng(0)  # the constant sign of det(aug) / det(original)
-        vals = rng.standard_normal(len(rows))
-        dense = np.zeros((r, r))
-        np.add.at(dense, (rows, cols), vals)
-        s_ref, _ = np.linalg.slogdet(dense)
-        s_aug, _ = self.factor(vals).slogdet()
-        self.sign = float(s_ref * s_aug) if s_ref != 0 and s_aug != 0 else 1.0
+        self._pattern = (rows, cols)
+        self._sign: float | None = None
+
+    @property
+    def sign(self) -> float:
+        """sign det(augmented) · sign det(original), the same for every matrix of the pattern:
+        found once, on random values (computed when first needed: it costs a dense LU)."""
+        if self._sign is None:
+            rows, cols = self._pattern
+            vals = np.random.default_rng(0).standard_normal(len(rows))
+            dense = np.zeros((self.r, self.r))
+            np.add.at(dense, (rows, cols), vals)
+            s_ref, _ = np.linalg.slogdet(dense)
+            self._sign = 1.0  # factor() and slogdet() below use the raw sign
+            s_aug, _ = self.factor(vals).slogdet()
+            self._sign = float(s_ref * s_aug) if s_ref != 0 and s_aug != 0 else 1.0
+        return self._sign
 
     @property
     def flops(self) -> float:

@@ -14,6 +14,7 @@ point before the crossing, each trial point computed by the corrector on the hyp
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -42,7 +43,8 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
         cands += [("BP", fn, False) for fn in sub]
     if st.detect_branch_points and not skip_bp and not sub:
         ref = A.logdet
-        cands.append(("BP", lambda p: p.bp_sign * float(np.exp(p.logdet - ref)), False))
+        # relative |det| (capped: only its sign and the secant through it matter)
+        cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), False))
     for ev in st.events:
         cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), ev.stop))
     for name, (lo, hi) in st.bounds.items():
@@ -51,7 +53,7 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
     out = []
     for kind, fn, stop in cands:
         fa, fb = fn(A), fn(B)
-        if np.isfinite(fa) and np.isfinite(fb) and fa != 0 and fa * fb <= 0:
+        if math.isfinite(fa) and math.isfinite(fb) and fa != 0 and fa * fb <= 0:
             out.append((kind, fn, stop))
     return out
 
