@@ -128,7 +128,8 @@ def _minus(cont: Continuer, name: str, value: float) -> TestFn:
 
 
 def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
-           max_iterations: int = 60, refactor: bool = True) -> tuple[float, Point | None]:
+           max_iterations: int = 60, refactor: bool = True, warm: bool = True
+           ) -> tuple[float, Point | None]:
     """Zero of ``fn`` between A (s = 0) and B (s = ds) by regula falsi with the
     Anderson–Björck weighting (superlinear, the bracket kept).
 
@@ -138,6 +139,10 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
     zeros of the determinant and of the tangent); a monitor's zero does not need it. At a
     branch point the corrector cannot converge arbitrarily close to the singular point: once
     the bracket is tiny a failed trial ends the search with the best point so far.
+
+    With ``warm``, each trial starts from the converged point nearest in s (the last trials then
+    converge in one iteration); not at branch points, where a hyperplane near the crossing cuts
+    both branches and a start off the arriving tangent may converge onto the other one.
     """
     monitors = getattr(fn, "needs_monitors", False)
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
@@ -145,12 +150,15 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
         return hi, B
     best, best_s, best_f, side = B, hi, abs(fhi), 0
     s_prev, stalled = hi, 0
+    known = [(0.0, A), (ds, B)]  # converged points on the hyperplanes of A
     scale = max(abs(flo), abs(fhi))
     for _ in range(max_iterations):
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
             s = 0.5 * (lo + hi)
-        res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors)
+        # start from the converged point nearest in s: late trials then converge at once
+        near = min(known, key=lambda k: abs(k[0] - s)) if warm else None
+        res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors, near=near)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
             res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors)
@@ -162,6 +170,7 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
             break
         fs = fn(P)
         P.fac = None  # trial points are tested once: release their factorisation
+        known.append((s, P))
         best_f_before = best_f
         if abs(fs) < best_f:
             best, best_s, best_f = P, s, abs(fs)

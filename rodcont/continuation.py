@@ -202,12 +202,15 @@ class Continuer:
                 self.coll.size)
         return pt
 
-    def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True
+    def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
+                      near: tuple[float, Point] | None = None
                       ) -> tuple[CorrectorResult, Point | None]:
-        """Predictor A + s t_A, corrector on the hyperplane <u − u_A, t_A>_W = s; with
-        ``refactor`` the tests use a factorisation at the converged point itself."""
+        """Predictor A + s t_A (or, given ``near = (s_P, P)``, a converged point P of the
+        hyperplane s_P: P + (s − s_P) t_A), corrector on the hyperplane <u − u_A, t_A>_W = s;
+        with ``refactor`` the tests use a factorisation at the converged point itself."""
         wt = self.W * A.tangent
-        res = self.corr.correct(A.u + s * A.tangent, A.u, wt, s)
+        s0, P0 = near if near is not None else (0.0, A)
+        res = self.corr.correct(P0.u + (s - s0) * A.tangent, A.u, wt, s)
         self.stats.newton_iterations += res.iterations
         if not res.converged:
             return res, None
@@ -387,7 +390,8 @@ class Continuer:
         tests = bifurcation.crossing_tests(self, A, B, skip_bp)
         for kind, fn, stop in tests:
             log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
-            s, pt = bifurcation.locate(self, A, B, ds, fn, refactor=kind in ("BP", "LP"))
+            s, pt = bifurcation.locate(self, A, B, ds, fn, refactor=kind in ("BP", "LP"),
+                                       warm=kind != "BP")
             if pt is not None:
                 found.append((s, kind, pt, stop))
         found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
