@@ -250,10 +250,10 @@ class CondensedLU:
 
     def _finish(self, b: np.ndarray, z: np.ndarray) -> np.ndarray:
         st = self.st
-        Ez = np.einsum("bij,bj...->bi...", self.E, z)
+        Ez = _bmv(self.E, z)
         rhs = b[st.O_rows] - _scatter_add(st.E_rows, Ez, st.r)
         yR = self.fS.solve(rhs)
-        yI = z - np.einsum("bij,bj...->bi...", self.K, yR[st.B_cols])
+        yI = z - _bmv(self.K, yR[st.B_cols])
         y = np.empty((st.n, *b.shape[1:]))
         y[st.R_cols] = yR
         y[st.I_cols] = yI.reshape(st.nb * st.q, *b.shape[1:])
@@ -270,15 +270,21 @@ class CondensedLU:
         Sᵀ y_O = g_R − Kᵀ g_I, then y_C = A⁻ᵀ (g_I − Eᵀ y_O)."""
         st = self.st
         gI = g[st.I_cols].reshape(st.nb, st.q, *g.shape[1:])
-        KTg = np.einsum("bij,bi...->bj...", self.K, gI)
+        KTg = _bmv(np.swapaxes(self.K, 1, 2), gI)
         rhs = g[st.R_cols] - _scatter_add(st.B_cols, KTg, st.r)
         yO = self.fS.solve(rhs, transpose=True)
-        w = gI - np.einsum("bij,bi...->bj...", self.E, yO[st.E_rows])
+        w = gI - _bmv(np.swapaxes(self.E, 1, 2), yO[st.E_rows])
         yC = self.blocks.solve(w, transpose=True)
         y = np.empty((st.n, *g.shape[1:]))
         y[st.O_rows] = yO
         y[st.C_rows] = yC.reshape(st.nb * st.q, *g.shape[1:])
         return y
+
+
+def _bmv(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``M[b] @ x[b]`` for every block b, x of shape (nb, q) or (nb, q, k) (batched BLAS: an
+    einsum with an ellipsis is ~15× slower for several right-hand sides)."""
+    return (M @ x[:, :, None])[:, :, 0] if x.ndim == 2 else M @ x
 
 
 def _scatter_add(index: np.ndarray, values: np.ndarray, r: int) -> np.ndarray:
