@@ -43,116 +43,122 @@ class BandedChain:
     def __init__(self, rows: np.ndarray, cols: np.ndarray, r: int, col_block: np.ndarray,
                  max_band: int = 200):
         rows, cols, col_block = (np.asarray(a, np.int64) for a in (rows, cols, col_block))
-        nb = int(col_block.max()) + 1
+        self.r = r
+        self.nb = int(col_block.max()) + 1
         gcols = np.flatnonzero(col_block < 0)
-        npg = len(gcols)
-        gindex = np.full(r, -1)
-        gindex[gcols] = np.arange(npg)
-        # rows: local (touching blocks b, b+1 at most) or global
-        blk = col_block[cols]
-        lo = np.full(r, nb, np.int64)
-        hi = np.full(r, -1, np.int64)
-        on_chain = blk >= 0
-        np.minimum.at(lo, rows[on_chain], blk[on_chain])
-        np.maximum.at(hi, rows[on_chain], blk[on_chain])
-        local = (hi >= 0) & (hi - lo <= 1)
-        grows = np.flatnonzero(~local)
-        ng = len(grows)
-        gr_index = np.full(r, -1)
-        gr_index[grows] = np.arange(ng)
-        # augmented columns, block by block: [its columns, p_b, σ_b]
-        sizes = np.bincount(col_block[col_block >= 0], minlength=nb) + npg + ng
-        start = np.concatenate([[0], np.cumsum(sizes)])
-        N = int(start[-1])
-        aug_col = np.full(r, -1, np.int64)
-        chain_cols = np.flatnonzero(col_block >= 0)
-        order = np.lexsort((chain_cols, col_block[chain_cols]))
-        cc = chain_cols[order]
-        pos_in_block = np.arange(len(cc)) - np.searchsorted(col_block[cc], col_block[cc])
-        aug_col[cc] = start[col_block[cc]] + pos_in_block
-        nbc = np.bincount(col_block[col_block >= 0], minlength=nb)
-
-        def pcopy(b, k):
-            return start[b] + nbc[b] + k
-
-        def sigma(b, g):
-            return start[b] + nbc[b] + npg + g
-
-        aug_col[gcols] = pcopy(nb - 1, np.arange(npg))  # the copy that stands for p
-        # augmented rows, block by block: [σ init (b = 0)], local rows of b, p and σ links
-        # (b < last), final global rows (last block)
-        row_of = np.full(r, -1, np.int64)
-        ri = 0
-        const_r, const_c, const_v = [], [], []
-        lrows = np.flatnonzero(local)
-        lrows = lrows[np.argsort(lo[lrows], kind="stable")]
-        lstart = np.searchsorted(lo[lrows], np.arange(nb + 1))
-        link_row = np.zeros(nb, np.int64)  # first p-link row of each block
-        for b in range(nb):
-            if b == 0:
-                for g in range(ng):
-                    const_r.append(ri), const_c.append(sigma(0, g)), const_v.append(1.0)
-                    ri += 1
-            mine = lrows[lstart[b] : lstart[b + 1]]
-            row_of[mine] = ri + np.arange(len(mine))
-            ri += len(mine)
-            if b < nb - 1:
-                link_row[b] = ri
-                for k in range(npg):
-                    const_r += [ri, ri]
-                    const_c += [pcopy(b + 1, k), pcopy(b, k)]
-                    const_v += [1.0, -1.0]
-                    ri += 1
-                for g in range(ng):
-                    const_r += [ri, ri]
-                    const_c += [sigma(b + 1, g), sigma(b, g)]
-                    const_v += [1.0, -1.0]
-                    ri += 1
-            else:
-                row_of[grows] = ri + np.arange(ng)
-                for g in range(ng):
-                    const_r.append(ri), const_c.append(sigma(b, g)), const_v.append(1.0)
-                    ri += 1
-        if ri != N:
-            raise ValueError(f"augmented system not square: {ri} rows, {N} columns")
-        # where every nonzero goes
-        is_g = gr_index[rows] >= 0
-        vr = np.empty(len(rows), np.int64)
-        vc = np.empty(len(rows), np.int64)
-        vs = np.ones(len(rows))
-        # local rows: own row; global columns on the row's block copy
-        lr = ~is_g
-        vr[lr] = row_of[rows[lr]]
-        gc = gindex[cols] >= 0
-        vc[lr & ~gc] = aug_col[cols[lr & ~gc]]
-        vc[lr & gc] = pcopy(lo[rows[lr & gc]], gindex[cols[lr & gc]])
-        # global rows: entries on block b < last go to the σ-link of b (negated), the rest to
-        # the final row
-        b_of = np.where(gc, nb - 1, np.maximum(col_block[cols], 0))
-        to_link = is_g & (b_of < nb - 1)
-        gi = gr_index[rows]
-        vr[to_link] = link_row[b_of[to_link]] + npg + gi[to_link]
-        vs[to_link] = -1.0
-        fin = is_g & ~to_link
-        vr[fin] = row_of[rows[fin]]
-        vc[is_g & ~gc] = aug_col[cols[is_g & ~gc]]
-        vc[is_g & gc] = pcopy(nb - 1, gindex[cols[is_g & gc]])
-        allr = np.concatenate([vr, const_r]).astype(np.int64)
-        allc = np.concatenate([vc, const_c]).astype(np.int64)
+        self.npg = len(gcols)
+        self._gindex = np.full(r, -1)
+        self._gindex[gcols] = np.arange(self.npg)
+        lo, grows = self._classify_rows(rows, col_block[cols], r)
+        self.ng = len(grows)
+        self._columns(col_block, gcols)
+        const = self._rows(lo, grows)
+        vr, vc, vs = self._place(rows, cols, col_block, lo, grows)
+        allr = np.concatenate([vr, const[0]])
+        allc = np.concatenate([vc, const[1]])
         kl = int(max(0, np.max(allr - allc)))
         ku = int(max(0, np.max(allc - allr)))
         if kl + ku > max_band:
             raise ValueError(f"band too wide ({kl} + {ku})")
-        self.kl, self.ku, self.N, self.r = kl, ku, N, r
+        self.kl, self.ku = kl, ku
         ld = 2 * kl + ku + 1
-        self._shape = (ld, N)
+        self._shape = (ld, self.N)
         flat = allc * ld + (kl + ku + allr - allc)  # Fortran-order index into the band storage
         self._val_idx, self._val_sign = flat[: len(rows)], vs
-        self._const_idx, self._const_val = flat[len(rows) :], np.asarray(const_v)
-        self.row_of, self.aug_col = row_of, aug_col
-        self._iota = np.arange(N, dtype=np.int32)  # unpivoted rows, for the determinant sign
+        self._const_idx, self._const_val = flat[len(rows) :], const[2]
+        self._iota = np.arange(self.N, dtype=np.int32)  # unpivoted rows, for the det sign
         self._pattern = (rows, cols)
         self._sign: float | None = None
+
+    @staticmethod
+    def _classify_rows(rows, blk, r) -> tuple[np.ndarray, np.ndarray]:
+        """First chain block of every row, and the global rows: those touching blocks farther
+        apart than neighbours, or none."""
+        nb_big = int(blk.max()) + 2
+        lo = np.full(r, nb_big, np.int64)
+        hi = np.full(r, -1, np.int64)
+        on = blk >= 0
+        np.minimum.at(lo, rows[on], blk[on])
+        np.maximum.at(hi, rows[on], blk[on])
+        local = (hi >= 0) & (hi - lo <= 1)
+        return lo, np.flatnonzero(~local)
+
+    def _columns(self, col_block, gcols) -> None:
+        """Augmented columns, block by block: the block's own columns, p_b, σ_b."""
+        nb, npg, ng = self.nb, self.npg, self.ng
+        chain = np.flatnonzero(col_block >= 0)
+        self._nbc = nbc = np.bincount(col_block[chain], minlength=nb)
+        self._start = start = np.concatenate([[0], np.cumsum(nbc + npg + ng)])
+        self.N = int(start[-1])
+        cc = chain[np.lexsort((chain, col_block[chain]))]  # by block, then column
+        pos = np.arange(len(cc)) - np.searchsorted(col_block[cc], col_block[cc])
+        self.aug_col = np.full(self.r, -1, np.int64)
+        self.aug_col[cc] = start[col_block[cc]] + pos
+        self.aug_col[gcols] = self._pcopy(nb - 1, np.arange(npg))  # the copy standing for p
+
+    def _pcopy(self, b, k):
+        return self._start[b] + self._nbc[b] + k
+
+    def _sigma(self, b, g):
+        return self._start[b] + self._nbc[b] + self.npg + g
+
+    def _rows(self, lo, grows) -> tuple[list, list, list]:
+        """Augmented rows, block by block: [σ_0 = 0 (first block)], the block's local rows,
+        the links p_{b+1} − p_b and σ_{b+1} − σ_b − g_b·x_b (all but the last block), the
+        global rows' final equations (last block). Returns the constant ±1 entries."""
+        nb, npg, ng = self.nb, self.npg, self.ng
+        self.row_of = np.full(self.r, -1, np.int64)
+        self._link_row = np.zeros(nb, np.int64)  # first link row of each block
+        lrows = np.flatnonzero(lo < nb)
+        lrows = np.setdiff1d(lrows, grows, assume_unique=True)
+        lrows = lrows[np.argsort(lo[lrows], kind="stable")]
+        lstart = np.searchsorted(lo[lrows], np.arange(nb + 1))
+        cr, cc, cv = [], [], []
+
+        def unit(row, col, val):
+            cr.append(row), cc.append(col), cv.append(val)
+
+        ri = 0
+        for g in range(ng):
+            unit(ri, self._sigma(0, g), 1.0)
+            ri += 1
+        for b in range(nb):
+            mine = lrows[lstart[b] : lstart[b + 1]]
+            self.row_of[mine] = ri + np.arange(len(mine))
+            ri += len(mine)
+            if b == nb - 1:
+                break
+            self._link_row[b] = ri
+            for col, k in [(self._pcopy, k) for k in range(npg)] + \
+                    [(self._sigma, g) for g in range(ng)]:
+                unit(ri, col(b + 1, k), 1.0)
+                unit(ri, col(b, k), -1.0)
+                ri += 1
+        self.row_of[grows] = ri + np.arange(ng)
+        for g in range(ng):
+            unit(ri, self._sigma(nb - 1, g), 1.0)
+            ri += 1
+        if ri != self.N:
+            raise ValueError(f"augmented system not square: {ri} rows, {self.N} columns")
+        return (np.asarray(cr, np.int64), np.asarray(cc, np.int64), np.asarray(cv, float))
+
+    def _place(self, rows, cols, col_block, lo, grows):
+        """Augmented (row, column, sign) of every nonzero: a local row keeps its row, with its
+        global columns on its block's parameter copy; a global row's entries on block b < last
+        go (negated) to the σ-link of b, the others to its final equation."""
+        nb, npg = self.nb, self.npg
+        gr_index = np.full(self.r, -1)
+        gr_index[grows] = np.arange(self.ng)
+        gc = self._gindex[cols] >= 0
+        is_g = gr_index[rows] >= 0
+        b_of = np.where(gc, np.where(is_g, nb - 1, lo[rows]), col_block[cols])
+        vr = self.row_of[rows].copy()
+        to_link = is_g & (b_of < nb - 1)
+        vr[to_link] = self._link_row[b_of[to_link]] + npg + gr_index[rows[to_link]]
+        vc = np.where(gc, self._pcopy(np.minimum(b_of, nb - 1), self._gindex[cols]),
+                      self.aug_col[cols])
+        vs = np.where(to_link, -1.0, 1.0)
+        return vr, vc, vs
 
     @property
     def sign(self) -> float:
