@@ -116,6 +116,7 @@ class IpoptCorrector:
         mesh = prm[2 * N + 1 + len(coll.param_names) :]
         g = ca.vertcat(coll.residual(u, pf, mesh), ca.dot(wt, u - u0) - ds)
         opts = {
+            "expand": True,  # SX callbacks: 1.4-2x faster corrections than the MX graph
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": self.tol, "ipopt.constr_viol_tol": self.tol,
             "ipopt.max_iter": self.max_it, "ipopt.mu_strategy": "adaptive",
