@@ -65,7 +65,8 @@ class BandedChain:
         self._shape = (ld, self.N)
         flat = allc * ld + (kl + ku + allr - allc)  # Fortran-order index into the band storage
         self._val_idx, self._val_sign = flat[: len(rows)], vs
-        self._const_idx, self._const_val = flat[len(rows) :], const[2]
+        self._template = np.zeros(self._shape, order="F")
+        self._template.ravel(order="F")[flat[len(rows) :]] = const[2]
         self._iota = np.arange(self.N, dtype=np.int32)  # unpivoted rows, for the det sign
         self._pattern = (rows, cols)
         self._sign: float | None = None
@@ -181,10 +182,8 @@ class BandedChain:
         return float(self.N * self.kl * (self.kl + self.ku))
 
     def factor(self, values: np.ndarray) -> BandedLU:
-        ab = np.zeros(self._shape, order="F")
-        flat = ab.ravel(order="F")
-        flat[self._const_idx] = self._const_val
-        flat[self._val_idx] = values * self._val_sign
+        ab = self._template.copy(order="F")  # the constant ±1 entries already in place
+        ab.ravel(order="F")[self._val_idx] = values * self._val_sign
         lu, piv, info = lapack.dgbtrf(ab, self.kl, self.ku, overwrite_ab=1)
         if info > 0:
             raise SingularMatrix(f"zero pivot {info} in the banded LU")
@@ -210,10 +209,9 @@ class BandedLU:
 
     def slogdet(self) -> tuple[float, float]:
         c = self.c
-        d = self.lu[c.kl + c.ku]
-        flips = np.count_nonzero(self.piv != c._iota)
-        sign = -1.0 if (flips + np.count_nonzero(d < 0)) % 2 else 1.0
-        return sign * c.sign, float(np.sum(np.log(np.abs(d))))
+        d = self.lu[c.kl + c.ku]  # the diagonal of U
+        odd = (np.count_nonzero(self.piv != c._iota) + np.count_nonzero(d < 0)) % 2
+        return (-c.sign if odd else c.sign), float(np.log(np.abs(d)).sum())
 
 
 class BandedBordered:

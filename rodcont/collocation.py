@@ -182,6 +182,7 @@ class Collocation:
         self.size = off + len(self.free)
         self._coeffs = [self._segment_coeffs(lay) for lay in self.layout]
         self._groups = self._size_groups()
+        self._unit_grid = np.linspace(0.0, 1.0, ntst + 1)
         # small caches keyed on array contents (see _mesh_data, _jumps_all)
         self._mesh_cache: dict[tuple, _MeshData] = {}
         self._jump_cache: tuple[tuple, list[np.ndarray]] | None = None
@@ -415,7 +416,7 @@ class Collocation:
                 cum = np.empty(nt + 1)
                 cum[0] = 0.0
                 np.cumsum(phi * h, out=cum[1:])
-                ns = np.interp(np.linspace(0.0, cum[-1], nt + 1), cum, sg)
+                ns = np.interp(cum[-1] * self._unit_grid, cum, sg)  # linspace: ~10 µs
                 ns[0], ns[-1] = 0.0, 1.0
                 new[block] = ns
         return new
