@@ -53,6 +53,7 @@ class Basis:
     E: np.ndarray  # E[i] = ℓ_i(1)
     Dm: np.ndarray  # Dm[i] = ℓ_i^{(m)} (constant) = m! w_i
     err_const: float  # max_τ |Π(τ − c_k)| / (m + 1)!
+    A: np.ndarray  # Butcher matrix: stage values X = x_0 + h A f for derivatives f at the c_k
 
     @staticmethod
     def gauss(m: int) -> Basis:
@@ -75,7 +76,8 @@ class Basis:
         tau = np.linspace(0, 1, 2001)
         err_const = np.max(np.abs(np.prod(tau[:, None] - c[None, :], axis=1)))
         err_const /= math.factorial(m + 1)
-        return Basis(m, c, b, nodes, w, D, E, Dm, float(err_const))
+        A = np.linalg.inv(D[:, 1:])  # D X + D_0 x_0 = h f with D_0 = −D 1 (constants)
+        return Basis(m, c, b, nodes, w, D, E, Dm, float(err_const), A)
 
     def values(self, tau: np.ndarray) -> np.ndarray:
         """Basis values ``L[a, i] = ℓ_i(τ_a)`` (barycentric formula, exact at the nodes)."""

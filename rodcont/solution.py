@@ -93,13 +93,19 @@ class Solution:
         """:meth:`Collocation.evaluate` at ``per_interval`` equispaced points of every interval
         and at σ = 1: the points sit at the same τ in every interval, so one basis matrix
         (cached per discretisation) serves all and no interval search is needed."""
+        xm, Xs = self.coll.unpack(self.u, si)
+        return self.sample_coefficients(np.concatenate([xm[:-1, None, :], Xs], axis=1),
+                                        per_interval)
+
+    def sample_coefficients(self, P: np.ndarray, per_interval: int) -> np.ndarray:
+        """Values at ``per_interval`` equispaced points of every interval and at σ = 1 of the
+        piecewise polynomials with interval values ``P`` (NTST, m + 1, k) at τ = (0, c_1 … c_m),
+        the representation of the states (used for quantities recovered from them)."""
         cache = _SAMPLE_BASIS.setdefault(self.coll, {})
         if per_interval not in cache:
             tau = np.append(np.arange(per_interval) * (1.0 / per_interval), 1.0)
             cache[per_interval] = self.coll.basis.values(tau)
         L = cache[per_interval]
-        xm, Xs = self.coll.unpack(self.u, si)
-        P = np.concatenate([xm[:-1, None, :], Xs], axis=1)  # (NTST, m+1, n)
         return np.concatenate([(L[:-1] @ P).reshape(-1, P.shape[2]), L[-1:] @ P[-1]])
 
     def integral(self, fn: Callable, segment: str | None = None) -> float:

@@ -107,3 +107,26 @@ def test_half_and_full_rod_agree(half, full):
         assert abs(a.params["turns"] - b.params["turns"]) < 1e-6
         for k in ("extension", "torque", "twist", "writhe", "energy"):
             assert abs(a.monitors[k] - b.monitors[k]) < 1e-6, k
+
+
+def test_half_rod_centreline_is_the_collocated_one(half):
+    """The half rod does not collocate R: the recovered interval values must satisfy the
+    collocation equations of R' = d3 (derivative of the interval polynomial = ℓ d3 at every
+    Gauss point), start at the clamp and end on the symmetry plane (R·b = w = 0)."""
+    prob, cont, _, br = half
+    coll = cont.coll
+    B = coll.basis
+    for pt in _special(br, "LP") + _special(br, "UZ"):
+        sol = cont.solution(pt)
+        P = monitors._centreline_coefficients(sol, 0)  # (NTST, m+1, 3)
+        _, Xs = coll.unpack(pt.u, 0)
+        d3 = monitors.directors_np(Xs[..., :4].reshape(-1, 4))[:, :, 2].reshape(*Xs.shape[:2], 3)
+        h = np.diff(coll.segment_mesh(pt.mesh, 0)) * 0.5  # σ → arc length (L/2)
+        deriv = np.einsum("ki,jin->jkn", B.D, P) / h[:, None, None]
+        assert np.max(np.abs(deriv - d3)) < 1e-12
+        assert np.max(np.abs(P[0, 0])) == 0.0
+        end = P[-1].T @ B.E  # R(L/2) from the last interval polynomial
+        n = pt.params["turns"]
+        b = np.array([-np.sin(np.pi * n), np.cos(np.pi * n), 0.0])  # e_z × symmetry axis
+        assert abs(end @ b) < 1e-12 and abs(end[2] - 0.5 * pt.monitors["extension"]) < 1e-12
+

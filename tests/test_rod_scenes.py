@@ -11,7 +11,7 @@ from rodcont.collocation import Collocation
 from rodcont.continuation import Continuer, Settings
 from rodcont.correctors import make_corrector
 from rodcont.rod import scenes
-from rodcont.rod.model import PLANAR_STATES, STATES
+from rodcont.rod.model import HALF_STATES, PLANAR_STATES
 from rodcont.rod.stability import critical_turns
 from rodcont.runner import initial_guess
 
@@ -37,7 +37,8 @@ def test_scene_unknowns_follow_effects():
 
     half = scenes.twisted_rod()
     assert half.name == "twisted_rod_half" and len(half.segments) == 1
-    assert half.segments[0].states == list(STATES)
+    assert half.segments[0].states == list(HALF_STATES)  # the centreline is not collocated
+    assert not {"x", "y", "z"} & set(half.segments[0].states)
     assert set(half.parameters) == {"turns", "tension", "K3", "force_x", "force_y"}
     assert "K2" not in half.parameters
 

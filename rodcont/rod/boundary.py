@@ -19,8 +19,10 @@ horizontal axis ``a = (cos π n, sin π n, 0)`` through ``C = (0, 0, Z/2)`` with
     M·a = 0,  F·a = 0
     q0 sin(π n/2) − q3 cos(π n/2) = 0,  q1 sin(π n/2) − q2 cos(π n/2) = 0    (d1 = a)
 
-and ``R_z(L/2) = Z/2`` defines ``Z``. Five conditions; with the seven clamp conditions they
-determine the ten states and the two lateral force components.
+and ``R_z(L/2) = Z/2`` defines ``Z``. The half rod does not collocate R (it feeds no equation):
+it carries ``w = R·b`` with ``w' = d3·b`` instead, so the first condition is ``w(L/2) = 0``, and
+the clamp is ``q = 1, w = 0``. Five + five conditions determine the eight states
+(:data:`~rodcont.rod.model.HALF_STATES`) and the two lateral force components.
 """
 
 from __future__ import annotations
@@ -56,6 +58,12 @@ def clamp_origin(a, seg: str | None = None) -> list:
     return [*R, q[0] - 1, q[1], q[2], q[3]]
 
 
+def clamp_half(a) -> list:
+    """Clamp at ``s = 0`` of the half rod: ``q = (1, 0, 0, 0)`` and ``w = R·b = 0`` (R = 0 is
+    built into R = ∫ d3)."""
+    return [a["q0"] - 1, a["q1"], a["q2"], a["q3"], a["w"]]
+
+
 def tweezer_end(b, p: Mapping[str, Expr], seg: str | None = None) -> list:
     """Magnetic-tweezer end at ``s = L``: on the z axis, frame rotated by ``2 π n`` (five)."""
     n = p["turns"]
@@ -70,7 +78,7 @@ def midpoint_symmetry(b, p: Mapping[str, Expr], force, seg: str | None = None) -
     Parameters
     ----------
     b
-        End values at ``σ = 1`` of the half rod.
+        End values at ``σ = 1`` of the half rod (:data:`~rodcont.rod.model.HALF_STATES`).
     p
         Parameter symbols (``turns`` is used).
     force
@@ -79,12 +87,11 @@ def midpoint_symmetry(b, p: Mapping[str, Expr], force, seg: str | None = None) -
         Segment name when the problem has several segments.
     """
     n = p["turns"]
-    av, bv = axis(n)
-    R = _vec(b, ("x", "y", "z"), seg)
+    av, _ = axis(n)
     M = _vec(b, ("Mx", "My", "Mz"), seg)
     q0, q1, q2, q3 = _vec(b, ("q0", "q1", "q2", "q3"), seg)
     c2, s2 = ca.cos(0.5 * ca.pi * n), ca.sin(0.5 * ca.pi * n)
-    return [dot(R, bv), dot(M, av), dot(list(force), av),
+    return [_state(b, "w", seg), dot(M, av), dot(list(force), av),
             q0 * s2 - q3 * c2, q1 * s2 - q2 * c2]
 
 

@@ -39,6 +39,12 @@ Expr = Any
 STATES: tuple[str, ...] = ("x", "y", "z", "q0", "q1", "q2", "q3", "Mx", "My", "Mz")
 """State names of the 3D rod, in segment order."""
 
+HALF_STATES: tuple[str, ...] = ("q0", "q1", "q2", "q3", "Mx", "My", "Mz", "w")
+"""State names of the symmetric half rod: the frame, the moment and ``w = R·b`` (the distance
+from the symmetry plane, the only part of the centreline a condition needs). R itself feeds no
+equation (R' = d3), so it is not collocated: :func:`rodcont.rod.monitors.view` recovers it by
+the collocation's own quadrature, which makes the blocks 32 rows instead of 40."""
+
 PLANAR_STATES: tuple[str, ...] = ("theta", "m", "x", "y")
 """State names of the planar rod (no frame, no twist)."""
 
@@ -100,15 +106,31 @@ def rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
     """
 
     def rhs(s, x, p):
-        q = [x["q0"], x["q1"], x["q2"], x["q3"]]
-        M = [x["Mx"], x["My"], x["Mz"]]
-        d1, d2, d3 = directors(*q)
-        K1, K2, K3 = stiffness(p)
-        u = [dot(M, d1) / K1, dot(M, d2) / K2, dot(M, d3) / K3]
-        F = force(p)
-        return [*d3, *quat_rate(q, u), *cross(F, d3)]
+        d3, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
+        return [*d3, *q_rate, *m_rate]
 
     return rhs
+
+
+def half_rod_rhs(stiffness: StiffnessFn, force: ForceFn, along: Callable) -> Callable:
+    """Right-hand side in :data:`HALF_STATES` order: frame and moment as :func:`rod_rhs`, and
+    ``w' = d3·b`` with ``b = along(p)`` (``w = R·b``, R not collocated)."""
+
+    def rhs(s, x, p):
+        d3, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
+        return [*q_rate, *m_rate, dot(d3, along(p))]
+
+    return rhs
+
+
+def _frame_rates(stiffness: StiffnessFn, force: ForceFn, x, p) -> tuple[list, list, list]:
+    """Tangent d3, q' and M' = F × d3 of the Kirchhoff rod at one point."""
+    q = [x["q0"], x["q1"], x["q2"], x["q3"]]
+    M = [x["Mx"], x["My"], x["Mz"]]
+    d1, d2, d3 = directors(*q)
+    K1, K2, K3 = stiffness(p)
+    u = [dot(M, d1) / K1, dot(M, d2) / K2, dot(M, d3) / K3]
+    return d3, quat_rate(q, u), cross(force(p), d3)
 
 
 def planar_rhs(s, x, p):

@@ -28,7 +28,7 @@ from scipy.interpolate import PPoly
 from scipy.sparse import csr_array
 
 from ..bvp import BVP
-from .model import STATES, body_moment, directors_np
+from .model import body_moment, directors_np
 from .symmetry import mirror_half_rod
 from .writhe import Centreline, fuller_writhe_sampled, gauss_legendre, gauss_writhe
 
@@ -255,10 +255,36 @@ class Layout:
     length: float = 1.0
 
 
-def _segment_nodes(sol, si: int) -> tuple[np.ndarray, np.ndarray]:
+def _segment_fields(sol, si: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Arc length and the fields R, q, M at the sample nodes of segment ``si``; R recovered by
+    :func:`_centreline_coefficients` where the segment does not collocate it."""
     sig, X = sol.sample_segment(si, per_interval=sol.coll.ncol)
     seg = sol.coll.bvp.segments[si]
-    return sig * sol.length(seg.name), X
+    col = {k: i for i, k in enumerate(seg.states)}
+    f = {"q": X[:, [col[k] for k in ("q0", "q1", "q2", "q3")]],
+         "M": X[:, [col[k] for k in ("Mx", "My", "Mz")]]}
+    if "x" in col:
+        f["R"] = X[:, [col[k] for k in ("x", "y", "z")]]
+    else:
+        f["R"] = sol.sample_coefficients(_centreline_coefficients(sol, si), sol.coll.ncol)
+    return sig * sol.length(seg.name), f
+
+
+def _centreline_coefficients(sol, si: int) -> np.ndarray:
+    """Interval values (NTST, m + 1, 3) of R = ∫ d3 ds from R(0) = 0 for a segment that does
+    not collocate R: exactly what collocating R' = d3 would give (mesh values by the Gauss
+    weights, stage values by the Butcher matrix, both applied to d3 at the stages)."""
+    coll = sol.coll
+    _, Xs = coll.unpack(sol.u, si)
+    col = {k: i for i, k in enumerate(coll.bvp.segments[si].states)}
+    q = Xs[..., [col[k] for k in ("q0", "q1", "q2", "q3")]]
+    d3 = directors_np(q.reshape(-1, 4))[:, :, 2].reshape(*q.shape[:2], 3)  # (NTST, m, 3)
+    h = np.diff(coll.segment_mesh(sol.mesh, si)) * sol.length(coll.bvp.segments[si].name)
+    B = coll.basis
+    R = np.zeros((len(h) + 1, 3))
+    np.cumsum(h[:, None] * np.einsum("k,jkn->jn", B.b, d3), axis=0, out=R[1:])
+    stages = R[:-1, None, :] + h[:, None, None] * np.einsum("kl,jln->jkn", B.A, d3)
+    return np.concatenate([R[:-1, None, :], stages], axis=1)
 
 
 def view(sol, lay: Layout) -> RodView:
@@ -269,15 +295,9 @@ def view(sol, lay: Layout) -> RodView:
     p = sol.params
     n = p["turns"]
     L = lay.length
-    idx = {k: i for i, k in enumerate(STATES)}
-
-    def fields(X):
-        return {"R": X[:, 0:3], "q": X[:, 3:7], "M": X[:, 7:10]}
-
     if lay.formulation == "half":
-        s, X = _segment_nodes(sol, 0)
-        f = fields(X)
-        Z = 2.0 * X[-1, idx["z"]]
+        s, f = _segment_fields(sol, 0)
+        Z = 2.0 * f["R"][-1, 2]
         Fh = np.asarray(lay.force(p, 0), float)
         sm, mir = mirror_half_rod(n, Z, L, s, f)
         s_all = np.concatenate([s, sm[::-1][1:]])
@@ -286,10 +306,9 @@ def view(sol, lay: Layout) -> RodView:
     elif lay.formulation in ("full", "full2"):
         parts_s, parts_f, parts_F = [], [], []
         for si in range(len(sol.coll.bvp.segments)):
-            s, X = _segment_nodes(sol, si)
+            s, f = _segment_fields(sol, si)
             if si > 0:
                 s = s + parts_s[-1][-1]
-            f = fields(X)
             F = np.repeat(np.asarray(lay.force(p, si), float)[None, :], len(s), axis=0)
             if si > 0:  # shared junction node
                 s, f, F = s[1:], {k: v[1:] for k, v in f.items()}, F[1:]

@@ -11,7 +11,9 @@ builds only the unknowns of the effects it asks for:
   force components ``force_x``, ``force_y`` and, per formulation:
 
   - ``half`` (isotropic, the default): the symmetric half rod ``[0, L/2]`` with the π-rotation
-    conditions at the midpoint. The straight → buckled branch point is simple here.
+    conditions at the midpoint. The straight → buckled branch point is simple here. States
+    :data:`rodcont.rod.model.HALF_STATES`: the centreline is not collocated (it feeds no
+    equation), only its distance ``w`` from the symmetry plane, which a condition needs.
   - ``full`` isotropic (a check): two segments ``[0, L/2]``, ``[L/2, L]``, the phase condition
     ``R(L/2)·b = 0`` fixing the rotation about ``e_z`` and its unfolding, a point force
     ``phase_force · b`` at the midpoint (free; zero at every solution, checked as a monitor of
@@ -28,16 +30,25 @@ import numpy as np
 
 from ..bvp import BVP
 from . import boundary
-from .model import PLANAR_STATES, STATES, planar_rhs, rod_rhs, straight_states
+from .model import (
+    HALF_STATES,
+    PLANAR_STATES,
+    STATES,
+    half_rod_rhs,
+    planar_rhs,
+    rod_rhs,
+    straight_states,
+)
 from .monitors import Layout, add_rod_monitors
 from .units import scene_values
 
 FORMULATIONS = ("half", "full")
 
 
-def _straight_guess(offset: float, ell: float) -> Callable:
+def _straight_guess(offset: float, ell: float, half: bool = False) -> Callable:
     def guess(sigma, p):
-        return straight_states(offset + ell * np.asarray(sigma, float), p["turns"], p["K3"], 1.0)
+        X = straight_states(offset + ell * np.asarray(sigma, float), p["turns"], p["K3"], 1.0)
+        return np.column_stack([X[:, 3:], np.zeros(len(X))]) if half else X  # w = R·b = 0
 
     return guess
 
@@ -113,9 +124,10 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         return (1.0, p["K2"] if aniso else 1.0, p["K3"])
 
     if layout_name == "half":
-        prob.add_segment("rod", STATES, rod_rhs(stiffness, force), length=0.5,
-                         guess=_straight_guess(0.0, 0.5))
-        prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a))
+        prob.add_segment("rod", HALF_STATES,
+                         half_rod_rhs(stiffness, force, lambda p: boundary.axis(p["turns"])[1]),
+                         length=0.5, guess=_straight_guess(0.0, 0.5, half=True))
+        prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_half(a))
         prob.add_conditions("symmetry", lambda a, b, p: boundary.midpoint_symmetry(
             b, p, force(p)))
     elif layout_name == "full":
