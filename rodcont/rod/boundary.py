@@ -52,10 +52,10 @@ def axis(turns: Expr) -> tuple[list, list]:
 
 
 def clamp_origin(a, seg: str | None = None) -> list:
-    """Clamp at ``s = 0``: ``R = 0`` and ``q = (1, 0, 0, 0)`` (seven conditions)."""
-    R = _vec(a, ("x", "y", "z"), seg)
+    """Clamp at ``s = 0``: ``x = y = 0`` and ``q = (1, 0, 0, 0)`` (six conditions; ``z`` is not
+    collocated, its origin is built into z = ∫ d3_z)."""
     q = _vec(a, ("q0", "q1", "q2", "q3"), seg)
-    return [*R, q[0] - 1, q[1], q[2], q[3]]
+    return [_state(a, "x", seg), _state(a, "y", seg), q[0] - 1, q[1], q[2], q[3]]
 
 
 def clamp_half(a) -> list:
@@ -106,5 +106,5 @@ def phase_condition(b, p: Mapping[str, Expr], seg: str) -> list:
     Transverse to the circle of rotated solutions wherever the midpoint is off the axis, and it
     selects the member whose symmetry axis is ``a`` (the one the half rod computes).
     """
-    _, bv = axis(p["turns"])
-    return [dot(_vec(b, ("x", "y", "z"), seg), bv)]
+    _, bv = axis(p["turns"])  # horizontal (b_z = 0): z, not collocated, does not enter
+    return [_state(b, "x", seg) * bv[0] + _state(b, "y", seg) * bv[1]]

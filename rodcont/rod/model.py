@@ -36,14 +36,17 @@ import numpy as np
 
 Expr = Any
 
-STATES: tuple[str, ...] = ("x", "y", "z", "q0", "q1", "q2", "q3", "Mx", "My", "Mz")
-"""State names of the 3D rod, in segment order."""
+STATES: tuple[str, ...] = ("x", "y", "q0", "q1", "q2", "q3", "Mx", "My", "Mz")
+"""State names of the full 3D rod, in segment order. The height z is not collocated: no
+condition involves it (the tweezer end slides along e_z) and R feeds no equation, so it is
+recovered by quadrature (:func:`rodcont.rod.monitors.view`)."""
 
 HALF_STATES: tuple[str, ...] = ("q0", "q1", "q2", "q3", "Mx", "My", "Mz", "w")
 """State names of the symmetric half rod: the frame, the moment and ``w = R·b`` (the distance
 from the symmetry plane, the only part of the centreline a condition needs). R itself feeds no
 equation (R' = d3), so it is not collocated: :func:`rodcont.rod.monitors.view` recovers it by
-the collocation's own quadrature, which makes the blocks 32 rows instead of 40."""
+the collocation's own quadrature, which makes the blocks 32 rows instead of 40 (36 for the full
+rod, which drops z only)."""
 
 PLANAR_STATES: tuple[str, ...] = ("theta", "m", "x", "y")
 """State names of the planar rod (no frame, no twist)."""
@@ -107,7 +110,7 @@ def rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
 
     def rhs(s, x, p):
         d3, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
-        return [*d3, *q_rate, *m_rate]
+        return [d3[0], d3[1], *q_rate, *m_rate]
 
     return rhs
 
@@ -192,7 +195,7 @@ def straight_states(s: np.ndarray, turns: float, K3: float, length: float) -> np
     Returns
     -------
     numpy.ndarray
-        ``(len(s), 10)`` in :data:`STATES` order.
+        ``(len(s), 10)``: R (3), q (4), M (3).
     """
     s = np.asarray(s, float)
     tau = 2 * np.pi * turns / length

@@ -255,25 +255,24 @@ class Layout:
     length: float = 1.0
 
 
-def _segment_fields(sol, si: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Arc length and the fields R, q, M at the sample nodes of segment ``si``; R recovered by
-    :func:`_centreline_coefficients` where the segment does not collocate it."""
+def _segment_fields(sol, si: int, start: np.ndarray
+                    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Arc length and the fields R, q, M at the sample nodes of segment ``si``; R (which the
+    rod scenes do not collocate, or not all of it) recovered by
+    :func:`_centreline_coefficients` from its value ``start`` at the segment's start."""
     sig, X = sol.sample_segment(si, per_interval=sol.coll.ncol)
     seg = sol.coll.bvp.segments[si]
     col = {k: i for i, k in enumerate(seg.states)}
     f = {"q": X[:, [col[k] for k in ("q0", "q1", "q2", "q3")]],
-         "M": X[:, [col[k] for k in ("Mx", "My", "Mz")]]}
-    if "x" in col:
-        f["R"] = X[:, [col[k] for k in ("x", "y", "z")]]
-    else:
-        f["R"] = sol.sample_coefficients(_centreline_coefficients(sol, si), sol.coll.ncol)
+         "M": X[:, [col[k] for k in ("Mx", "My", "Mz")]],
+         "R": sol.sample_coefficients(_centreline_coefficients(sol, si, start), sol.coll.ncol)}
     return sig * sol.length(seg.name), f
 
 
-def _centreline_coefficients(sol, si: int) -> np.ndarray:
-    """Interval values (NTST, m + 1, 3) of R = ∫ d3 ds from R(0) = 0 for a segment that does
-    not collocate R: exactly what collocating R' = d3 would give (mesh values by the Gauss
-    weights, stage values by the Butcher matrix, both applied to d3 at the stages)."""
+def _centreline_coefficients(sol, si: int, start=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Interval values (NTST, m + 1, 3) of R = start + ∫ d3 ds on segment ``si``: exactly what
+    collocating R' = d3 gives (mesh values by the Gauss weights, stage values by the Butcher
+    matrix, both applied to d3 at the stages), so collocated components agree to rounding."""
     coll = sol.coll
     _, Xs = coll.unpack(sol.u, si)
     col = {k: i for i, k in enumerate(coll.bvp.segments[si].states)}
@@ -281,8 +280,10 @@ def _centreline_coefficients(sol, si: int) -> np.ndarray:
     d3 = directors_np(q.reshape(-1, 4))[:, :, 2].reshape(*q.shape[:2], 3)  # (NTST, m, 3)
     h = np.diff(coll.segment_mesh(sol.mesh, si)) * sol.length(coll.bvp.segments[si].name)
     B = coll.basis
-    R = np.zeros((len(h) + 1, 3))
+    R = np.empty((len(h) + 1, 3))
+    R[0] = start
     np.cumsum(h[:, None] * np.einsum("k,jkn->jn", B.b, d3), axis=0, out=R[1:])
+    R[1:] += R[0]
     stages = R[:-1, None, :] + h[:, None, None] * np.einsum("kl,jln->jkn", B.A, d3)
     return np.concatenate([R[:-1, None, :], stages], axis=1)
 
@@ -296,7 +297,7 @@ def view(sol, lay: Layout) -> RodView:
     n = p["turns"]
     L = lay.length
     if lay.formulation == "half":
-        s, f = _segment_fields(sol, 0)
+        s, f = _segment_fields(sol, 0, np.zeros(3))
         Z = 2.0 * f["R"][-1, 2]
         Fh = np.asarray(lay.force(p, 0), float)
         sm, mir = mirror_half_rod(n, Z, L, s, f)
@@ -306,7 +307,7 @@ def view(sol, lay: Layout) -> RodView:
     elif lay.formulation in ("full", "full2"):
         parts_s, parts_f, parts_F = [], [], []
         for si in range(len(sol.coll.bvp.segments)):
-            s, f = _segment_fields(sol, si)
+            s, f = _segment_fields(sol, si, parts_f[-1]["R"][-1] if si else np.zeros(3))
             if si > 0:
                 s = s + parts_s[-1][-1]
             F = np.repeat(np.asarray(lay.force(p, si), float)[None, :], len(s), axis=0)

@@ -48,7 +48,9 @@ FORMULATIONS = ("half", "full")
 def _straight_guess(offset: float, ell: float, half: bool = False) -> Callable:
     def guess(sigma, p):
         X = straight_states(offset + ell * np.asarray(sigma, float), p["turns"], p["K3"], 1.0)
-        return np.column_stack([X[:, 3:], np.zeros(len(X))]) if half else X  # w = R·b = 0
+        if half:  # q, M and w = R·b = 0
+            return np.column_stack([X[:, 3:], np.zeros(len(X))])
+        return np.delete(X, 2, axis=1)  # x, y, q, M (z is not collocated)
 
     return guess
 
