@@ -110,8 +110,7 @@ class BandedChain:
         nb, npg, ng = self.nb, self.npg, self.ng
         self.row_of = np.full(self.r, -1, np.int64)
         self._link_row = np.zeros(nb, np.int64)  # first link row of each block
-        lrows = np.flatnonzero(lo < nb)
-        lrows = np.setdiff1d(lrows, grows, assume_unique=True)
+        lrows = np.setdiff1d(np.arange(self.r), grows, assume_unique=True)
         lrows = lrows[np.argsort(lo[lrows], kind="stable")]
         lstart = np.searchsorted(lo[lrows], np.arange(nb + 1))
         cr, cc, cv = [], [], []

@@ -130,10 +130,9 @@ class CondensedBordered:
                                     nA + nBG + nE + self.G_dst])
         self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + nS)
         self._g_dst = nA + (np.arange(nb * q) * (L + 1) + L)
-        self._sparsity = (rows, colind, nr)
-        cols_s = self._S_flat // r
+        rows_s, cols_s = self._S_flat % r, self._S_flat // r
         self._S_csc = sps.csc_matrix(
-            (np.zeros(nS), (self._S_flat % r).astype(np.int32),
+            (np.zeros(nS), rows_s.astype(np.int32),
              np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])), shape=(r, r))
         self._S_csc.has_canonical_format = True  # sorted, no duplicates by construction
         self._S_band = None
@@ -142,7 +141,7 @@ class CondensedBordered:
             cb = np.full(r, -1)
             cb[ids >= 0] = np.unique(ids[ids >= 0], return_inverse=True)[1]  # nodes 0, 1, …
             try:
-                self._S_band = BandedChain(self._S_flat % r, self._S_flat // r, r, cb)
+                self._S_band = BandedChain(rows_s, cols_s, r, cb)
             except ValueError:  # band too wide: dense or sparse LU
                 pass
 
@@ -178,7 +177,7 @@ class CondensedBordered:
             # one CSC object per sparsity, its values overwritten (SuperLU copies them)
             self._S_csc.data[:] = S
             fS = SparseLU(self._S_csc)
-        f = CondensedLU(self, blocks, K, E, fS, v.copy())
+        f = CondensedLU(self, blocks, K, E, fS)
         if rhs is not None:
             f.presolved = f._finish(rhs, KZ[:, :, L])
         return f
@@ -235,9 +234,8 @@ class CondensedLU:
     """The factorised condensed system: the factorised interval blocks, K = A⁻¹B, E and the
     factorised Schur complement. ``solve`` takes one right-hand side or a matrix of them."""
 
-    def __init__(self, st: CondensedBordered, blocks, K, E, fS, vals):
+    def __init__(self, st: CondensedBordered, blocks, K, E, fS):
         self.st, self.blocks, self.K, self.E, self.fS = st, blocks, K, E, fS
-        self._vals = vals
         self.presolved: np.ndarray | None = None
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:

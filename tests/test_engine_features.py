@@ -116,14 +116,16 @@ def test_failure_mid_run_keeps_results_and_says_why(tmp_path):
 def test_blas_is_single_threaded_while_following_and_restored_after(continuer):
     """OpenBLAS threads only slow the small factorisations down (8x on a busy 2-core machine):
     follow() limits BLAS to one thread and gives the caller's setting back."""
-    from threadpoolctl import threadpool_info
+    from threadpoolctl import threadpool_info, threadpool_limits
 
     def blas_threads():
         return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
 
-    before = blas_threads()
     seen = []
     cont, start = continuer(bratu.build(), 10, 4, ["lambda"], ds=0.1, max_steps=3)
-    cont.follow(start, progress=lambda pt: seen.extend(blas_threads()))
+    with threadpool_limits(limits=2, user_api="blas"):  # a caller's setting other than 1
+        before = blas_threads()
+        cont.follow(start, progress=lambda pt: seen.extend(blas_threads()))
+        after = blas_threads()
     assert seen and all(n == 1 for n in seen)
-    assert blas_threads() == before
+    assert after == before
