@@ -83,15 +83,15 @@ class Basis:
         """Basis values ``L[a, i] = ℓ_i(τ_a)`` (barycentric formula, exact at the nodes)."""
         tau = np.asarray(tau, float)
         d = tau[:, None] - self.nodes[None, :]
-        exact = d == 0
-        hit = bool(exact.any())  # usually False off the nodes: skip the fix-up's calls
-        if hit:
-            d[exact] = 1.0
-        t = self.w[None, :] / d
-        L = t / t.sum(axis=1, keepdims=True)
-        if hit:
-            rows = np.flatnonzero(exact.any(axis=1))  # few: integer indexing beats a mask
-            L[rows] = exact[rows]
+        exact = np.flatnonzero(d == 0)  # usually none off the nodes: skip the fix-up
+        if exact.size:
+            d.flat[exact] = 1.0
+        t = self.w / d
+        # the row sums as a product with ones: a third of the cost of t.sum(axis=1)
+        L = t / (t @ np.ones(self.m + 1))[:, None]
+        if exact.size:
+            L[exact // (self.m + 1)] = 0.0
+            L.flat[exact] = 1.0
         return L
 
 
@@ -101,28 +101,6 @@ class SegmentLayout:
     n: int
     mesh_slice: slice
     stage_slice: slice
-
-
-@dataclass(frozen=True, eq=False)
-class _SizeGroup:
-    """Segments with the same number of states, whose per-interval arithmetic is batched.
-
-    Attributes
-    ----------
-    segments
-        Segment indices, increasing.
-    rows
-        Their rows in arrays stacked over all segments (a slice when they are consecutive,
-        so that selecting them is a view).
-    coeffs
-        ``(S, NTST, m + 1, n)`` positions in ``u`` of the coefficients ``P_ji`` (``x_j``, then
-        ``X_j0 … X_j(m-1)``) of every interval: ``u[coeffs]`` is the ``np.concatenate`` of
-        mesh and stage values without building it.
-    """
-
-    segments: tuple[int, ...]
-    rows: slice | np.ndarray
-    coeffs: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)  # compared by identity (a cache key)
@@ -135,9 +113,6 @@ class _MeshData:
 
     sg: np.ndarray  # (S, NTST+1) mesh per segment
     h: np.ndarray  # (S, NTST) interval lengths
-    h_m: np.ndarray  # (S, NTST, 1) h^m, scales ℓ^{(m)} to σ
-    h_pair: np.ndarray  # (S, NTST-1, 1) h_j + h_{j+1}, spacing of the m-th derivative jumps
-    err_scale: np.ndarray  # (S, NTST, 1) C_m h^{m+1}
     nodes: np.ndarray  # (S, NTST+1 + NTST m) σ at mesh then stage nodes, in ``u`` order
     weights: np.ndarray  # (size,) norm weights of the states (free parameters zero)
 
@@ -183,11 +158,11 @@ class Collocation:
         self.n_states_total = off
         self.size = off + len(self.free)
         self._coeffs = [self._segment_coeffs(lay) for lay in self.layout]
-        self._groups = self._size_groups()
         self._unit_grid = np.linspace(0.0, 1.0, ntst + 1)
-        # small caches keyed on array contents (see _mesh_data, _jumps_all)
+        # small caches keyed on array contents (see _mesh_data, _error_terms)
         self._mesh_cache: dict[tuple, _MeshData] = {}
-        self._jump_cache: tuple[tuple, list[np.ndarray]] | None = None
+        self._node_positions: dict[tuple[int, int], np.ndarray] = {}
+        self._jump_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
         t0 = time.perf_counter()
         self._build()
         self.build_time = time.perf_counter() - t0
@@ -286,6 +261,7 @@ class Collocation:
         sp = self.residual_jacobian.sparsity_out(1)
         self.jac_sparsity = (np.array(sp.row()), np.array(sp.colind()), sp.shape)
         self._sym = (u, p_all, mesh, res)
+        self._error_eval = _BufferedFunction(self._error_function())
 
     def second_derivative(self) -> ca.Function:
         """``(u, p, mesh, v, w) -> F''(u)[v, w]`` (for branch-switching directions)."""
@@ -368,6 +344,16 @@ class Collocation:
         L = self.basis.values(tau)  # (len, m+1)
         return np.einsum("ai,ain->an", L, u[self._coeffs[si][j]])
 
+    def node_positions(self, si: int, k: int) -> np.ndarray:
+        """Positions in ``u`` of state ``k`` of segment ``si`` at all mesh and stage nodes,
+        in σ order (cached)."""
+        key = (si, k)
+        if key not in self._node_positions:
+            lay = self.layout[si]
+            self._node_positions[key] = np.append(self._coeffs[si][:, :, k].ravel(),
+                                                  lay.mesh_slice.start + self.ntst * lay.n + k)
+        return self._node_positions[key]
+
     def norm_weights(self, mesh: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """Diagonal of the AUTO-like inner product: ∫ x·y dσ by Gauss quadrature + θ_p p q."""
         w = self._mesh_data(mesh).weights.copy()
@@ -376,12 +362,12 @@ class Collocation:
 
     def derivative_m(self, u: np.ndarray, mesh: np.ndarray, si: int) -> np.ndarray:
         """The (constant) m-th σ-derivative of the polynomial on each interval, (NTST, n)."""
-        return self._derivative_m(u, self._coeffs[si], self._mesh_data(mesh).h_m[si])
+        return self._derivative_m(u, self._coeffs[si], self._mesh_data(mesh).h[si])
 
     def _higher_derivative(self, u, mesh, si) -> tuple[np.ndarray, np.ndarray]:
         """Estimate of |x^{(m+1)}| per interval (NTST, n) by differencing the m-th derivative."""
         md = self._mesh_data(mesh)
-        d = self._jumps(u, md, self._coeffs[si], si)
+        d = self._jumps(u, md.h[si], self._coeffs[si])
         return d, md.h[si].copy()
 
     def error_estimate(self, u: np.ndarray, mesh: np.ndarray) -> float:
@@ -391,36 +377,27 @@ class Collocation:
         m-th derivative (as in AUTO); in arc length units of σ (scale by the segment length
         for physical units). Mesh values are more accurate (O(h^{2m})).
         """
-        md = self._mesh_data(mesh)
-        e = 0.0
-        for g, d in zip(self._groups, self._jumps_all(u, md), strict=True):
-            # one maximum per segment, folded in by max(), which skips NaN: a segment with a
-            # NaN is ignored, not the whole group
-            for v in (md.err_scale[g.rows] * d).reshape(len(g.segments), -1).max(1).tolist():
-                e = max(e, v)
-        return e
+        return self._error_terms(u, mesh)[0]
 
     def adapted_mesh(self, u: np.ndarray, mesh: np.ndarray) -> np.ndarray:
         """Mesh equidistributing ∫ |x^{(m+1)}|^{1/(m+1)} dσ (AUTO's criterion), per segment."""
         md = self._mesh_data(mesh)
         nt = self.ntst
         new = np.empty_like(mesh)
-        for g, d in zip(self._groups, self._jumps_all(u, md), strict=True):
-            phis = d.max(axis=2) ** (1.0 / (self.ncol + 1))
-            for phi, si in zip(phis, g.segments, strict=True):
-                sg, h = md.sg[si], md.h[si]
-                block = slice(si * (nt + 1), (si + 1) * (nt + 1))
-                mean = float((phi * h).sum())
-                if not math.isfinite(mean) or mean <= 0:
-                    new[block] = sg
-                    continue
-                phi = np.maximum(phi, 0.1 * mean)  # keep a floor: no interval grows without limit
-                cum = np.empty(nt + 1)
-                cum[0] = 0.0
-                np.cumsum(phi * h, out=cum[1:])
-                ns = np.interp(cum[-1] * self._unit_grid, cum, sg)  # linspace: ~10 µs
-                ns[0], ns[-1] = 0.0, 1.0
-                new[block] = ns
+        for si, phi in enumerate(self._error_terms(u, mesh)[1]):
+            sg, h = md.sg[si], md.h[si]
+            block = slice(si * (nt + 1), (si + 1) * (nt + 1))
+            mean = float((phi * h).sum())
+            if not math.isfinite(mean) or mean <= 0:
+                new[block] = sg
+                continue
+            phi = np.maximum(phi, 0.1 * mean)  # keep a floor: no interval grows without limit
+            cum = np.empty(nt + 1)
+            cum[0] = 0.0
+            np.cumsum(phi * h, out=cum[1:])
+            ns = np.interp(cum[-1] * self._unit_grid, cum, sg)  # linspace: ~10 µs
+            ns[0], ns[-1] = 0.0, 1.0
+            new[block] = ns
         return new
 
     def remesh(self, vectors: list[np.ndarray], mesh: np.ndarray, new_mesh: np.ndarray
@@ -450,16 +427,6 @@ class Collocation:
         xm = np.arange(lay.mesh_slice.start, lay.mesh_slice.stop).reshape(nt + 1, lay.n)
         Xs = np.arange(lay.stage_slice.start, lay.stage_slice.stop).reshape(nt, m, lay.n)
         return np.concatenate([xm[:-1, None, :], Xs], axis=1)
-
-    def _size_groups(self) -> list[_SizeGroup]:
-        """Group the segments by state count (the order of first appearance)."""
-        groups = []
-        for n in dict.fromkeys(lay.n for lay in self.layout):
-            segs = tuple(si for si, lay in enumerate(self.layout) if lay.n == n)
-            consecutive = segs == tuple(range(segs[0], segs[-1] + 1))
-            rows = slice(segs[0], segs[-1] + 1) if consecutive else np.array(segs)
-            groups.append(_SizeGroup(segs, rows, np.stack([self._coeffs[si] for si in segs])))
-        return groups
 
     @staticmethod
     def _interval_of(sg: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -492,53 +459,95 @@ class Collocation:
         hb = hc * B.b
         for si, lay in enumerate(self.layout):  # h_j b_k for every state
             weights[lay.stage_slice].reshape(nt, m, lay.n)[...] = hb[si, :, :, None]
-        md = _MeshData(
-            sg=sg, h=h, h_m=hc**m, h_pair=(h[:, :-1] + h[:, 1:])[:, :, None],
-            err_scale=B.err_const * hc ** (m + 1),
-            nodes=np.concatenate([sg, stage.reshape(nseg, -1)], axis=1), weights=weights,
-        )
+        md = _MeshData(sg=sg, h=h, weights=weights,
+                       nodes=np.concatenate([sg, stage.reshape(nseg, -1)], axis=1))
         for a in vars(md).values():
             a.flags.writeable = False
         return md
 
-    def _derivative_m(self, u: np.ndarray, coeffs: np.ndarray, h_m: np.ndarray) -> np.ndarray:
-        """m-th derivatives ``(…, NTST, n)`` from coefficient positions ``(…, NTST, m+1, n)``."""
+    def _derivative_m(self, u: np.ndarray, coeffs: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """m-th derivatives ``(NTST, n)`` from coefficient positions ``(NTST, m+1, n)`` on
+        intervals of lengths ``h``."""
         dm = np.einsum("i,...in->...n", self.basis.Dm, u[coeffs])
-        dm /= h_m
+        dm /= h[:, None] ** self.ncol
         return dm
 
-    def _jumps(self, u: np.ndarray, md: _MeshData, coeffs: np.ndarray, rows) -> np.ndarray:
-        """Estimate of |x^{(m+1)}| per interval, ``(…, NTST, n)``, for the segments ``rows``
-        (an index or slice into the per-segment arrays of ``md``) with coefficients ``coeffs``.
-
-        The arithmetic of ``2 |Δ dm| / (h_j + h_{j+1})`` averaged to the intervals, done in
-        place (``x + x`` is ``2 x`` exactly) to save calls.
-        """
-        dm = self._derivative_m(u, coeffs, md.h_m[rows])
+    def _jumps(self, u: np.ndarray, h: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+        """Estimate of |x^{(m+1)}| per interval, ``(NTST, n)``, of one segment: the mean of
+        the neighbouring ``2 |Δ x^{(m)}| / (h_j + h_{j+1})`` (the numpy form of the arithmetic
+        compiled in :meth:`_error_function`)."""
+        dm = self._derivative_m(u, coeffs, h)
         if self.ntst == 1:
             return np.zeros_like(dm)
-        dd = dm[..., 1:, :] - dm[..., :-1, :]  # at interior nodes
-        np.abs(dd, out=dd)
-        dd += dd
-        dd /= md.h_pair[rows]
-        out = np.empty_like(dm)
-        mid = out[..., 1:-1, :]
-        np.add(dd[..., :-1, :], dd[..., 1:, :], out=mid)
-        mid *= 0.5
-        out[..., 0, :], out[..., -1, :] = dd[..., 0, :], dd[..., -1, :]
-        return out
+        dd = 2 * np.abs(dm[1:] - dm[:-1]) / (h[:-1] + h[1:])[:, None]  # at interior nodes
+        return np.concatenate([dd[:1], 0.5 * (dd[:-1] + dd[1:]), dd[-1:]])
 
-    def _jumps_all(self, u: np.ndarray, md: _MeshData) -> list[np.ndarray]:
-        """:meth:`_jumps` of every size group, ``(S, NTST, n)`` each. One cached entry: the
-        continuation estimates the error of a point, then may adapt the mesh to it."""
-        u = np.asarray(u)
-        key = (u.dtype.str, u[: self.n_states_total].tobytes(), md)
+    def _error_terms(self, u: np.ndarray, mesh: np.ndarray) -> tuple[float, np.ndarray]:
+        """Error estimate and the mesh density ``max_states |x^{(m+1)}|^{1/(m+1)}`` per
+        interval, ``(S, NTST)``, in one compiled call (:meth:`_error_function`). One cached
+        entry: the continuation estimates the error of a point, then may adapt the mesh to it.
+        """
+        u = np.asarray(u, float)
+        key = (u[: self.n_states_total].tobytes(), np.asarray(mesh, float).tobytes())
         if self._jump_cache is None or self._jump_cache[0] != key:
-            jumps = [self._jumps(u, md, g.coeffs, g.rows) for g in self._groups]
-            for d in jumps:
-                d.flags.writeable = False
-            self._jump_cache = (key, jumps)
+            err, phi = self._error_eval(u, mesh)
+            phi = phi.reshape(len(self.layout), self.ntst)  # a copy: the buffer is reused
+            phi.flags.writeable = False
+            self._jump_cache = (key, (float(err[0]), phi))
         return self._jump_cache[1]
+
+    def _error_function(self) -> ca.Function:
+        """``(u, mesh) -> (error, density)``: the arithmetic of :meth:`_jumps` (mean of the
+        neighbouring ``2 |Δ x^{(m)}| / (h_j + h_{j+1})``) for every segment, the largest
+        ``C_m h_j^{m+1} |x^{(m+1)}|`` and the per-interval density of :meth:`adapted_mesh`.
+        As SX arithmetic it costs one call instead of a dozen numpy ones per point; ``fmax``
+        skips NaN as ``max()`` did."""
+        m, nt, B = self.ncol, self.ntst, self.basis
+        u = ca.SX.sym("u", self.size)
+        mesh = ca.SX.sym("mesh", len(self.layout) * (nt + 1))
+        errs, dens = [], []
+        for si, lay in enumerate(self.layout):
+            sg = mesh[si * (nt + 1) : (si + 1) * (nt + 1)].T  # row
+            h = sg[1:] - sg[:-1]
+            co = self._coeffs[si]  # (NTST, m+1, n)
+            # m-th derivative, (n, NTST): column j from the coefficients of interval j
+            dm = sum(B.Dm[i] * ca.reshape(u[co[:, i, :].ravel().tolist()], lay.n, nt)
+                     for i in range(m + 1)) / ca.repmat(h**m, lay.n, 1)
+            if nt == 1:
+                jumps = ca.SX.zeros(lay.n, 1)
+            else:
+                dd = 2 * ca.fabs(dm[:, 1:] - dm[:, :-1]) / ca.repmat(h[:-1] + h[1:], lay.n, 1)
+                jumps = ca.horzcat(dd[:, 0], 0.5 * (dd[:, :-1] + dd[:, 1:]), dd[:, -1])
+            top = jumps[0, :]
+            for k in range(1, lay.n):
+                top = ca.fmax(top, jumps[k, :])
+            errs.append(ca.mmax(B.err_const * h ** (m + 1) * top))
+            dens.append(top.T ** (1.0 / (m + 1)))
+        err = errs[0]
+        for e in errs[1:]:
+            err = ca.fmax(err, e)
+        return ca.Function("error_terms", [u, mesh], [err, ca.vertcat(*dens)])
+
+
+class _BufferedFunction:
+    """Zero-copy calls of a CasADi function of dense inputs (CasADi buffer API): ``inputs``
+    and ``outputs`` are numpy arrays bound to its buffers; outputs are overwritten by the next
+    call."""
+
+    def __init__(self, fn: ca.Function):
+        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._buf, self.evaluate = fn.buffer()
+        for i, a in enumerate(self.inputs):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outputs):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        for dst, a in zip(self.inputs, args, strict=True):
+            dst[:] = a
+        self.evaluate()
+        return self.outputs
 
 
 class Evaluator:
@@ -549,16 +558,11 @@ class Evaluator:
 
     def __init__(self, coll: Collocation, p_fixed: np.ndarray, mesh: np.ndarray):
         self.coll = coll
-        self._u = np.zeros(coll.size)
-        self._p = np.array(p_fixed, float)
-        self._mesh = np.array(mesh, float)
-        self.F = np.zeros(coll.n_equations)
-        self.Jnz = np.zeros(coll.residual_jacobian.nnz_out(1))
-        self._buf, self._eval = coll.residual_jacobian.buffer()
-        for i, a in enumerate((self._u, self._p, self._mesh)):
-            self._buf.set_arg(i, memoryview(a))
-        self._buf.set_res(0, memoryview(self.F))
-        self._buf.set_res(1, memoryview(self.Jnz))
+        self._fn = _BufferedFunction(coll.residual_jacobian)
+        self._u, self._p, self._mesh = self._fn.inputs
+        self._p[:], self._mesh[:] = p_fixed, mesh
+        self.F, self.Jnz = self._fn.outputs
+        self._eval = self._fn.evaluate
         self.count = 0
 
     def set_mesh(self, mesh: np.ndarray) -> None:

@@ -50,12 +50,12 @@ class NewtonCorrector:
         u = u_pred.copy()
         G = np.empty(self.coll.size)
         fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
-        scale = 1.0 + float(np.max(np.abs(u_pred)))  # size of u for the relative step test
+        scale = 1.0 + _inf_norm(u_pred)  # size of u for the relative step test
         for it in range(1, self.max_it + 1):
             F, Jnz = self.ev(u)
             G[:-1] = F
             G[-1] = wt @ (u - u_prev) - ds
-            gnorm = float(np.max(np.abs(G)))
+            gnorm = _inf_norm(G)
             if not math.isfinite(gnorm):
                 return CorrectorResult(u, False, it, "residual not finite")
             if it > 2 and fac is not None and gnorm <= 100 * self.tol and (
@@ -72,7 +72,7 @@ class NewtonCorrector:
                 F, Jnz = self.ev(u)
                 G[:-1] = F
                 G[-1] = wt @ (u - u_prev) - ds
-                gnorm = float(np.max(np.abs(G)))
+                gnorm = _inf_norm(G)
                 halvings += 1
             try:
                 fac = self.bm.factor(Jnz, wt, G)
@@ -81,7 +81,7 @@ class NewtonCorrector:
             du = -(fac.solve(G) if fac.presolved is None else fac.presolved)
             u += du
             gnorm_old = gnorm
-            step = float(np.max(np.abs(du)))
+            step = _inf_norm(du)
             if not math.isfinite(step):  # max|du| is NaN or inf if any component is
                 return CorrectorResult(u, False, it, "Newton step not finite")
             # converged when this step, or the next one predicted by quadratic convergence
@@ -133,6 +133,11 @@ class IpoptCorrector:
         u = np.array(sol["x"]).ravel()
         ok = bool(st["success"])
         return CorrectorResult(u, ok, int(st.get("iter_count", 0)), st["return_status"])
+
+
+def _inf_norm(x: np.ndarray) -> float:
+    """``max |x|`` (NaN if any entry is NaN); the ndarray method costs half of ``np.max``."""
+    return float(np.abs(x).max())
 
 
 def make_corrector(name: str, tolerance: float, max_iterations: int):

@@ -73,9 +73,7 @@ class Solution:
             segs = [s.name for s in self.coll.bvp.segments if state in s.states]
             return np.concatenate([self.nodes(state, s) for s in segs])
         si, k = self._seg(state, segment)
-        xm, Xs = self.coll.unpack(self.u, si)
-        inner = np.concatenate([xm[:-1, None, k], Xs[:, :, k]], axis=1).ravel()
-        return np.concatenate([inner, xm[-1:, k]])
+        return self.u[self.coll.node_positions(si, k)]
 
     def sample_segment(self, si: int, per_interval: int | None = None):
         """(σ, states) at mesh + stage nodes, or ``per_interval`` equispaced points."""

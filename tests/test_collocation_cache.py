@@ -59,7 +59,19 @@ def test_error_estimate_is_the_largest_over_segments(coll):
     for si in range(3):
         d, h = coll._higher_derivative(u, mesh, si)
         per_segment.append(np.max(coll.basis.err_const * h[:, None] ** 4 * d))
-    assert coll.error_estimate(u, mesh) == max(per_segment)
+    # the compiled estimate against the numpy arithmetic of the jumps (same formula, other
+    # summation order: rounding only)
+    assert coll.error_estimate(u, mesh) == pytest.approx(max(per_segment), rel=1e-13)
+
+
+def test_mesh_density_matches_the_numpy_jumps(coll):
+    rng = np.random.default_rng(3)
+    u, mesh = rng.normal(size=coll.size), _mesh(rng, 6, 3)
+    dens = coll._error_terms(u, mesh)[1]
+    for si in range(3):
+        d, _ = coll._higher_derivative(u, mesh, si)
+        np.testing.assert_allclose(dens[si], d.max(axis=1) ** (1 / (coll.ncol + 1)),
+                                   rtol=1e-13)
 
 
 def test_weights_and_remesh(coll):
