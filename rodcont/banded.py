@@ -16,9 +16,10 @@ once per pattern).
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sps
 from scipy.linalg import lapack
 
-from .linalg import SingularMatrix
+from .linalg import SingularMatrix, SparseLU
 
 
 class BandedChain:
@@ -163,13 +164,13 @@ class BandedChain:
     @property
     def sign(self) -> float:
         """sign det(augmented) · sign det(original), the same for every matrix of the pattern:
-        found once, on random values (computed when first needed: it costs a dense LU)."""
+        found once, on random values (by a sparse LU; the solvers chosen for a run fix it when
+        they are set up, see :func:`~rodcont.linalg.bordered_solver`)."""
         if self._sign is None:
             rows, cols = self._pattern
             vals = np.random.default_rng(0).standard_normal(len(rows))
-            dense = np.zeros((self.r, self.r))
-            np.add.at(dense, (rows, cols), vals)
-            s_ref, _ = np.linalg.slogdet(dense)
+            ref = sps.csc_matrix((vals, (rows, cols)), shape=(self.r, self.r))  # sums repeats
+            s_ref, _ = SparseLU(ref).slogdet()
             self._sign = 1.0  # factor() and slogdet() below use the raw sign
             s_aug, _ = self.factor(vals).slogdet()
             self._sign = float(s_ref * s_aug) if s_ref != 0 and s_aug != 0 else 1.0

@@ -142,6 +142,7 @@ class CondensedBordered:
             cb[ids >= 0] = np.unique(ids[ids >= 0], return_inverse=True)[1]  # nodes 0, 1, …
             try:
                 self._S_band = BandedChain(rows_s, cols_s, r, cb)
+                self._S_band.sign  # noqa: B018 -- a constant of the pattern: fixed at set-up
             except ValueError:  # band too wide: dense or sparse LU
                 pass
 

@@ -156,10 +156,10 @@ class Continuer:
     def solution(self, pt: Point) -> Solution:
         return Solution(self.coll, pt.u, self.p_fixed, pt.mesh)
 
-    def _monitors(self, u: np.ndarray, mesh: np.ndarray, labels_only: bool = False
-                  ) -> dict[str, float]:
+    def _monitors(self, u: np.ndarray, mesh: np.ndarray, labels_only: bool = False,
+                  params: dict[str, float] | None = None) -> dict[str, float]:
         """Monitors evaluated at every point, or (``labels_only``) those kept for labels."""
-        sol = Solution(self.coll, u, self.p_fixed, mesh)
+        sol = Solution(self.coll, u, self.p_fixed, mesh, params)
         out = {}
         for m in self.coll.bvp.monitors:
             if m.at_labels_only != labels_only:
@@ -179,10 +179,9 @@ class Continuer:
                 step: int, prev: Point | None = None, monitors: bool = True) -> Point:
         """Tangent, test functions and monitors of a converged point (``prev``: warm start of
         the subspace test; no monitors for trial points of a location that needs none)."""
-        wt = self.W * t_border
         if fac is None:
             _, Jnz = self.ev(u)
-            fac = self.bm.factor(Jnz, wt)
+            fac = self.bm.factor(Jnz, self.W * t_border)
         rhs = np.zeros(self.coll.size)
         rhs[-1] = 1.0
         t = fac.solve(rhs)
@@ -191,7 +190,8 @@ class Continuer:
         params = self.coll.all_params(u, self.p_fixed)
         err = self.coll.error_estimate(u, self.mesh)
         pt = Point(step=step, u=u.copy(), tangent=t, mesh=self.mesh.copy(), params=params,
-                   monitors=self._monitors(u, self.mesh) if monitors else {}, ds=ds,
+                   monitors=self._monitors(u, self.mesh, params=params) if monitors else {},
+                   ds=ds,
                    iterations=iterations, error=err,
                    tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
                    bp_sign=sign, logdet=logdet)

@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 DENSE_LIMIT = 150
 # a banded LU of the whole matrix up to this cost (N kl (kl + ku)); condensation above, where
@@ -21,11 +21,20 @@ DENSE_LIMIT = 150
 BANDED_FLOPS_LIMIT = 1e6
 
 
-def single_threaded_blas() -> threadpool_limits:
+_controller: ThreadpoolController | None = None
+
+
+def single_threaded_blas():
     """Context in which BLAS/LAPACK use one thread. Every matrix factorised here is small
     (blocks of tens of rows, a Schur complement of a few hundred): OpenBLAS threads add only
-    synchronisation, and on a busy 2-core machine a 40 × 40 solve took 8× longer with them."""
-    return threadpool_limits(limits=1, user_api="blas")
+    synchronisation, and on a busy 2-core machine a 40 × 40 solve took 8× longer with them.
+
+    The libraries are found once (a scan of the loaded libraries costs ~1 ms, as much as four
+    continuation steps of a small problem); numpy's and scipy's BLAS are loaded by then."""
+    global _controller
+    if _controller is None:
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")
 
 
 class SingularMatrix(ArithmeticError):
@@ -133,6 +142,7 @@ def bordered_solver(coll):
     try:
         banded = BandedBordered(coll.jac_sparsity, chain)
         if banded.flops <= BANDED_FLOPS_LIMIT:
+            banded.chain.sign  # noqa: B018 -- a constant of the pattern: fixed at set-up
             return banded
     except ValueError:  # band too wide
         pass

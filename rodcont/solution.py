@@ -26,12 +26,15 @@ class Solution:
         Values of all parameters (free entries are taken from ``u``).
     mesh
         The σ-mesh of every segment, stacked.
+    params
+        All parameter values, if already known (else taken from ``u`` and ``p_fixed``).
     """
 
-    def __init__(self, coll: Collocation, u: np.ndarray, p_fixed: np.ndarray, mesh: np.ndarray):
+    def __init__(self, coll: Collocation, u: np.ndarray, p_fixed: np.ndarray, mesh: np.ndarray,
+                 params: dict[str, float] | None = None):
         self.coll, self.u, self.mesh = coll, np.asarray(u), np.asarray(mesh)
         self.p_fixed = np.asarray(p_fixed)
-        self.params = coll.all_params(self.u, self.p_fixed)
+        self.params = coll.all_params(self.u, self.p_fixed) if params is None else params
         self._segnames = [s.name for s in coll.bvp.segments]
 
     # -- lookup ----------------------------------------------------------------------------
@@ -71,6 +74,8 @@ class Solution:
         segment that has the state, concatenated in segment order."""
         if segment is None:
             segs = [s.name for s in self.coll.bvp.segments if state in s.states]
+            if len(segs) == 1:
+                return self.nodes(state, segs[0])
             return np.concatenate([self.nodes(state, s) for s in segs])
         si, k = self._seg(state, segment)
         return self.u[self.coll.node_positions(si, k)]
