@@ -86,7 +86,9 @@ class BandedChain:
         return lo, np.flatnonzero(~local)
 
     def _columns(self, col_block, gcols) -> None:
-        """Augmented columns, block by block: the block's own columns, p_b, σ_b."""
+        """Augmented columns, block by block: σ_b, the block's own columns, p_b. (σ_b first:
+        its link row, dense over the block, then sits at the block's top, which keeps the
+        lower bandwidth — the pivoting cost — at the width of the local rows.)"""
         nb, npg, ng = self.nb, self.npg, self.ng
         chain = np.flatnonzero(col_block >= 0)
         self._nbc = nbc = np.bincount(col_block[chain], minlength=nb)
@@ -95,49 +97,53 @@ class BandedChain:
         cc = chain[np.lexsort((chain, col_block[chain]))]  # by block, then column
         pos = np.arange(len(cc)) - np.searchsorted(col_block[cc], col_block[cc])
         self.aug_col = np.full(self.r, -1, np.int64)
-        self.aug_col[cc] = start[col_block[cc]] + pos
+        self.aug_col[cc] = start[col_block[cc]] + ng + pos
         self.aug_col[gcols] = self._pcopy(nb - 1, np.arange(npg))  # the copy standing for p
 
     def _pcopy(self, b, k):
-        return self._start[b] + self._nbc[b] + k
+        return self._start[b] + self.ng + self._nbc[b] + k
 
     def _sigma(self, b, g):
-        return self._start[b] + self._nbc[b] + self.npg + g
+        return self._start[b] + g
 
     def _rows(self, lo, grows) -> tuple[list, list, list]:
-        """Augmented rows, block by block: [σ_0 = 0 (first block)], the block's local rows,
-        the links p_{b+1} − p_b and σ_{b+1} − σ_b − g_b·x_b (all but the last block), the
-        global rows' final equations (last block). Returns the constant ±1 entries."""
+        """Augmented rows, block by block: [σ_0 = 0 (first block)], the links
+        σ_{b+1} − σ_b − g_b·x_b, the block's local rows, the links p_{b+1} − p_b (links in all
+        but the last block), the global rows' final equations (last block). Returns the
+        constant ±1 entries."""
         nb, npg, ng = self.nb, self.npg, self.ng
         self.row_of = np.full(self.r, -1, np.int64)
-        self._link_row = np.zeros(nb, np.int64)  # first link row of each block
+        self._sigma_link_row = np.zeros(nb, np.int64)  # first σ-link row of each block
         lrows = np.setdiff1d(np.arange(self.r), grows, assume_unique=True)
         lrows = lrows[np.argsort(lo[lrows], kind="stable")]
         lstart = np.searchsorted(lo[lrows], np.arange(nb + 1))
         cr, cc, cv = [], [], []
 
-        def unit(row, col, val):
-            cr.append(row), cc.append(col), cv.append(val)
+        def link(row, col, b, k):  # col(b + 1, k) − col(b, k)
+            cr.extend((row, row)), cc.extend((col(b + 1, k), col(b, k))), cv.extend((1.0, -1.0))
 
         ri = 0
         for g in range(ng):
-            unit(ri, self._sigma(0, g), 1.0)
+            cr.append(ri), cc.append(self._sigma(0, g)), cv.append(1.0)
             ri += 1
         for b in range(nb):
+            last = b == nb - 1
+            if not last:
+                self._sigma_link_row[b] = ri
+                for g in range(ng):
+                    link(ri, self._sigma, b, g)
+                    ri += 1
             mine = lrows[lstart[b] : lstart[b + 1]]
             self.row_of[mine] = ri + np.arange(len(mine))
             ri += len(mine)
-            if b == nb - 1:
+            if last:
                 break
-            self._link_row[b] = ri
-            for col, k in [(self._pcopy, k) for k in range(npg)] + \
-                    [(self._sigma, g) for g in range(ng)]:
-                unit(ri, col(b + 1, k), 1.0)
-                unit(ri, col(b, k), -1.0)
+            for k in range(npg):
+                link(ri, self._pcopy, b, k)
                 ri += 1
         self.row_of[grows] = ri + np.arange(ng)
         for g in range(ng):
-            unit(ri, self._sigma(nb - 1, g), 1.0)
+            cr.append(ri), cc.append(self._sigma(nb - 1, g)), cv.append(1.0)
             ri += 1
         if ri != self.N:
             raise ValueError(f"augmented system not square: {ri} rows, {self.N} columns")
@@ -155,7 +161,7 @@ class BandedChain:
         b_of = np.where(gc, np.where(is_g, nb - 1, lo[rows]), col_block[cols])
         vr = self.row_of[rows].copy()
         to_link = is_g & (b_of < nb - 1)
-        vr[to_link] = self._link_row[b_of[to_link]] + npg + gr_index[rows[to_link]]
+        vr[to_link] = self._sigma_link_row[b_of[to_link]] + gr_index[rows[to_link]]
         vc = np.where(gc, self._pcopy(np.minimum(b_of, nb - 1), self._gindex[cols]),
                       self.aug_col[cols])
         vs = np.where(to_link, -1.0, 1.0)
