@@ -153,7 +153,7 @@ class BandedChain:
         """Augmented (row, column, sign) of every nonzero: a local row keeps its row, with its
         global columns on its block's parameter copy; a global row's entries on block b < last
         go (negated) to the σ-link of b, the others to its final equation."""
-        nb, npg = self.nb, self.npg
+        nb = self.nb
         gr_index = np.full(self.r, -1)
         gr_index[grows] = np.arange(self.ng)
         gc = self._gindex[cols] >= 0

@@ -29,7 +29,7 @@ from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity
 
 SCHUR_DENSE_LIMIT = 300
 BATCHED_BLOCK_LIMIT = 16  # rows of an interval block up to which numpy's batched solve wins
-_getrf, _getrs = lapack.dgetrf, lapack.dgetrs
+_gesv, _getrs = lapack.dgesv, lapack.dgetrs
 
 
 class CondensedBordered:
@@ -96,15 +96,17 @@ class CondensedBordered:
         }
         if np.any(kinds["A"] & (rb != cb)):
             raise ValueError("collocation rows couple stage unknowns of different intervals")
-        # A: (nb, q, q)
+        # A: (nb, q, q), each block stored transposed (column-major), which is LAPACK's
+        # layout: the blocks are factorised in place, without copies
         k = np.flatnonzero(kinds["A"])
-        self.A_src, self.A_dst = k, (rb[k] * q + row_pos[all_r[k]]) * q + col_pos[all_c[k]]
+        self.A_src, self.A_dst = k, (rb[k] * q + col_pos[all_c[k]]) * q + row_pos[all_r[k]]
         # B: per block, the R columns it touches (padded to L)
         k = np.flatnonzero(kinds["B"])
         self.B_cols, local = _padded_sets(rb[k], r_index[all_c[k]], nb, r)
         self.L = L = self.B_cols.shape[1]
         self.B_src = k
-        self.B_dst = (rb[k] * q + row_pos[all_r[k]]) * L + local[rb[k], r_index[all_c[k]]]
+        # [B g] column-major per block like A (its right-hand sides solved in place)
+        bg_dst = (rb[k] * (L + 1) + local[rb[k], r_index[all_c[k]]]) * q + row_pos[all_r[k]]
         # E: per block, the O rows touching it (padded to Rm)
         k = np.flatnonzero(kinds["E"])
         self.E_rows, local_r = _padded_sets(cb[k], o_index[all_r[k]], nb, r)
@@ -124,12 +126,12 @@ class CondensedBordered:
         self._vals = np.empty(len(all_r))
         # one buffer holding A | [B g] | E | G, filled by a single scatter per factorisation
         nA, nBG, nE = nb * q * q, nb * q * (L + 1), nb * Rm * q
-        bg_dst = (self.B_dst // L) * (L + 1) + self.B_dst % L
         self._src = np.concatenate([self.A_src, self.B_src, self.E_src, self.G_src])
         self._dst = np.concatenate([self.A_dst, nA + bg_dst, nA + nBG + self.E_dst,
                                     nA + nBG + nE + self.G_dst])
         self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + nS)
-        self._g_dst = nA + (np.arange(nb * q) * (L + 1) + L)
+        i = np.arange(nb * q)
+        self._g_dst = nA + ((i // q) * (L + 1) + L) * q + i % q
         rows_s, cols_s = self._S_flat % r, self._S_flat // r
         self._S_csc = sps.csc_matrix(
             (np.zeros(nS), rows_s.astype(np.int32),
@@ -159,12 +161,16 @@ class CondensedBordered:
         if rhs is not None:
             buf[self._g_dst] = rhs[self.C_rows]
         i1, i2, i3, _ = self._split
-        A = buf[:i1].reshape(nb, q, q)
-        BG = buf[i1:i2].reshape(nb, q, L + 1)
+        A = buf[:i1].reshape(nb, q, q).swapaxes(1, 2)  # A[b]: a Fortran-ordered view
+        BG = buf[i1:i2].reshape(nb, L + 1, q).swapaxes(1, 2)
         E = buf[i2:i3].reshape(nb, Rm, q)
         G = buf[i3:]
-        blocks = (BatchedBlocks if q <= BATCHED_BLOCK_LIMIT else LapackBlocks)(A)
-        KZ = blocks.solve(BG)  # K = A⁻¹B and z = A⁻¹g_C in one solve
+        # K = A⁻¹B and z = A⁻¹g_C in one solve
+        if q <= BATCHED_BLOCK_LIMIT:
+            blocks = BatchedBlocks(A)
+            KZ = blocks.solve(BG)
+        else:
+            blocks, KZ = LapackBlocks(A, BG), BG  # solved in place
         K = KZ[:, :, :L]
         EK = E @ K  # (nb, Rm, L)
         S = G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=len(G))
@@ -186,17 +192,20 @@ class CondensedBordered:
 
 class LapackBlocks:
     """The interval blocks A_j, each LU-factorised once by LAPACK (for blocks of ~20 rows and
-    more: a loop of LAPACK calls beats numpy's batched solvers there, and det A_j is free)."""
+    more: a loop of LAPACK calls beats numpy's batched solvers there, and det A_j is free).
 
-    def __init__(self, A: np.ndarray):
+    ``A`` (and ``rhs``) must hold Fortran-ordered blocks (``A[b].flags.f_contiguous``): they
+    are overwritten in place by the LU factors (and by A_j⁻¹ rhs_j, one ``dgesv`` per block).
+    """
+
+    def __init__(self, A: np.ndarray, rhs: np.ndarray):
         nb, q, _ = A.shape
-        self.LU = np.empty((nb, q, q))
+        self.LU = A
         self.piv = np.empty((nb, q), np.int32)
         for b in range(nb):
-            lu, self.piv[b], info = _getrf(A[b])
+            _, self.piv[b], _, info = _gesv(A[b], rhs[b], overwrite_a=1, overwrite_b=1)
             if info > 0:
                 raise SingularMatrix(f"singular collocation block {b} (zero pivot {info})")
-            self.LU[b] = lu
 
     def solve(self, g: np.ndarray, transpose: bool = False) -> np.ndarray:
         """A_j⁻¹ g_j (or A_j⁻ᵀ g_j) for every interval; g of shape (nb, q[, k])."""

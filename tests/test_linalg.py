@@ -101,6 +101,11 @@ def test_factorisations_match_the_dense_matrix(case, kind):
         for j in range(3):
             assert np.max(np.abs(X[:, j] - f.solve(B[:, j], transpose=tr))) <= 1e-12 * np.max(
                 np.abs(X[:, j]))
+    # the Newton corrector's call: the right-hand side solved during the factorisation
+    g = _solver(kind, coll).factor(jnz, border, b)
+    x = np.linalg.solve(M, b)
+    got = g.presolved if g.presolved is not None else g.solve(b)
+    assert np.max(np.abs(got - x)) <= tol * np.max(np.abs(x))
     sign, logdet = f.slogdet()
     ref_sign, ref_logdet = np.linalg.slogdet(M)
     assert sign == ref_sign

@@ -417,10 +417,15 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     i = np.flatnonzero((dd[1:-1] < dd[:-2]) & (dd[1:-1] <= dd[2:])) + 1
     if i.size == 0:
         return float("nan")
-    s = sg[i].copy()
     lo, hi = sg[i - 1], sg[i + 1]
+    # start at the vertex of the parabola through the three samples (error O(h³) instead of
+    # O(h)): Newton then needs two steps instead of four
+    curv = dd[i - 1] - 2 * dd[i] + dd[i + 1]
+    shift = np.divide(0.5 * (dd[i - 1] - dd[i + 1]), curv, out=np.zeros(i.size), where=curv > 0)
+    s = np.minimum(np.maximum(sg[i] + shift * (sg[1] - sg[0]), lo), hi)
     m = s.size
     sign = np.array([-1.0, 1.0, -1.0])[:, None, None]
+    last = np.inf
     for _ in range(30):  # Newton on g = w.w' (w' = R'(s) + R'(L - s)), kept in the bracket
         E = v.at("R", grid.locate(np.concatenate([s, L - s])), 2)  # at s, then at L - s
         w, dw, ddw = E[:, :m] + sign * E[:, m:]
@@ -428,10 +433,13 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
         dg = np.einsum("ij,ij->i", dw, dw) + np.einsum("ij,ij->i", w, ddw)
         step = np.divide(g, dg, out=np.zeros(m), where=dg > 0)
         s_new = np.minimum(np.maximum(s - step, lo), hi)
-        if np.max(np.abs(s_new - s)) < 1e-14 * L:
-            s = s_new
-            break
+        size = float(np.abs(s_new - s).max())
         s = s_new
+        # converged when this step, or the next one quadratic convergence predicts, is below
+        # the tolerance (the distance is stationary there: its error is of the order size²)
+        if size < 1e-14 * L or (last < np.inf and size * size < 1e-14 * L * last):
+            break
+        last = size
     loc = grid.locate(np.concatenate([s, L - s]))
     R, t = v.at("R", loc)[0], v.at("t", loc)[0]
     w = R[:m] - R[m:]
