@@ -252,10 +252,15 @@ class Collocation:
             g = [g] if not isinstance(g, list | tuple) else list(g)
             conds.extend(g)
             self.condition_rows.append((c.name, len(g)))
-        res = ca.vertcat(*col, *cont, *conds, *([integ_total] if bvp.integrals else []))
+        local = ca.vertcat(*col, *cont, *conds)
+        integ = ca.vertcat(*([integ_total] if bvp.integrals else []))
+        res = ca.vertcat(local, integ)
         self.n_collocation = sum(c.numel() for c in col) + sum(c.numel() for c in cont)
         self.n_equations = res.numel()
-        J = ca.jacobian(res, u)
+        # the integral rows are dense (every stage value): their own Jacobian (reverse mode, one
+        # sweep per row) keeps them out of the column colouring of the banded rest, which they
+        # would make one forward sweep per unknown (the half rod's build: 0.85 s instead of 0.15)
+        J = ca.vertcat(ca.jacobian(local, u), ca.jacobian(integ, u))
         self.residual = ca.Function("F", [u, p_all, mesh], [res]).expand()
         self.residual_jacobian = ca.Function("FJ", [u, p_all, mesh], [res, J]).expand()
         sp = self.residual_jacobian.sparsity_out(1)

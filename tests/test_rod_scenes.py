@@ -50,10 +50,12 @@ def test_scene_unknowns_follow_effects():
     assert aniso.name == "twisted_rod_full_anisotropic" and len(aniso.segments) == 1
     assert aniso.parameters["K2"] == pytest.approx(1.02)
     assert "phase_force" not in aniso.parameters
+    # the half rod's condition on its (not collocated) centreline is its only integral
+    assert [i.name for i in half.integrals] == ["midpoint_on_axis"]
     for prob in (planar, half, full_iso, aniso):  # no contact effect exists yet
         names = list(prob.parameters) + [s for seg in prob.segments for s in seg.states]
         assert not any("contact" in n for n in names)
-        assert prob.integrals == []
+        assert prob is half or prob.integrals == []
 
 
 def test_impossible_scene_values_name_their_key():

@@ -20,9 +20,11 @@ horizontal axis ``a = (cos π n, sin π n, 0)`` through ``C = (0, 0, Z/2)`` with
     q0 sin(π n/2) − q3 cos(π n/2) = 0,  q1 sin(π n/2) − q2 cos(π n/2) = 0    (d1 = a)
 
 and ``R_z(L/2) = Z/2`` defines ``Z``. The half rod does not collocate R (it feeds no equation):
-it carries ``w = R·b`` with ``w' = d3·b`` instead, so the first condition is ``w(L/2) = 0``, and
-the clamp is ``q = 1, w = 0``. Five + five conditions determine the eight states
-(:data:`~rodcont.rod.model.HALF_STATES`) and the two lateral force components.
+with ``R(0) = 0`` built into ``R = ∫ d3``, the first condition is the integral constraint
+``∫_0^{L/2} d3·b ds = 0`` (:func:`on_symmetry_axis`; the collocation's Gauss rule evaluates it
+exactly as collocating R would). The clamp ``q = 1`` (four), the other four midpoint conditions
+and the integral determine the seven states (:data:`~rodcont.rod.model.HALF_STATES`) and the
+two lateral force components.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from typing import Any
 
 import casadi as ca
 
-from .model import STATES, dot
+from .model import STATES, dot, tangent
 
 Expr = Any
 
@@ -59,9 +61,16 @@ def clamp_origin(a, seg: str | None = None) -> list:
 
 
 def clamp_half(a) -> list:
-    """Clamp at ``s = 0`` of the half rod: ``q = (1, 0, 0, 0)`` and ``w = R·b = 0`` (R = 0 is
-    built into R = ∫ d3)."""
-    return [a["q0"] - 1, a["q1"], a["q2"], a["q3"], a["w"]]
+    """Clamp at ``s = 0`` of the half rod: ``q = (1, 0, 0, 0)`` (R = 0 is built into
+    R = ∫ d3)."""
+    return [a["q0"] - 1, a["q1"], a["q2"], a["q3"]]
+
+
+def on_symmetry_axis(s, x, p) -> Expr:
+    """Integrand ``d3·b`` of the half rod's ``R(L/2)·b = 0`` over ``[0, L/2]`` (the midpoint on
+    the symmetry axis), ``b = e_z × a``."""
+    _, bv = axis(p["turns"])
+    return dot(tangent(x), bv)
 
 
 def tweezer_end(b, p: Mapping[str, Expr], seg: str | None = None) -> list:
@@ -73,7 +82,8 @@ def tweezer_end(b, p: Mapping[str, Expr], seg: str | None = None) -> list:
 
 
 def midpoint_symmetry(b, p: Mapping[str, Expr], force, seg: str | None = None) -> list:
-    """The five π-rotation symmetry conditions at ``s = L/2`` (see the module docstring).
+    """The four π-rotation symmetry conditions at ``s = L/2`` on the frame, the moment and
+    the force (the fifth, on R, is the integral :func:`on_symmetry_axis`).
 
     Parameters
     ----------
@@ -91,8 +101,7 @@ def midpoint_symmetry(b, p: Mapping[str, Expr], force, seg: str | None = None) -
     M = _vec(b, ("Mx", "My", "Mz"), seg)
     q0, q1, q2, q3 = _vec(b, ("q0", "q1", "q2", "q3"), seg)
     c2, s2 = ca.cos(0.5 * ca.pi * n), ca.sin(0.5 * ca.pi * n)
-    return [_state(b, "w", seg), dot(M, av), dot(list(force), av),
-            q0 * s2 - q3 * c2, q1 * s2 - q2 * c2]
+    return [dot(M, av), dot(list(force), av), q0 * s2 - q3 * c2, q1 * s2 - q2 * c2]
 
 
 def junction(b, a, left: str, right: str) -> list:

@@ -41,12 +41,13 @@ STATES: tuple[str, ...] = ("x", "y", "q0", "q1", "q2", "q3", "Mx", "My", "Mz")
 condition involves it (the tweezer end slides along e_z) and R feeds no equation, so it is
 recovered by quadrature (:func:`rodcont.rod.monitors.view`)."""
 
-HALF_STATES: tuple[str, ...] = ("q0", "q1", "q2", "q3", "Mx", "My", "Mz", "w")
-"""State names of the symmetric half rod: the frame, the moment and ``w = R·b`` (the distance
-from the symmetry plane, the only part of the centreline a condition needs). R itself feeds no
-equation (R' = d3), so it is not collocated: :func:`rodcont.rod.monitors.view` recovers it by
-the collocation's own quadrature, which makes the blocks 32 rows instead of 40 (36 for the full
-rod, which drops z only)."""
+HALF_STATES: tuple[str, ...] = ("q0", "q1", "q2", "q3", "Mx", "My", "Mz")
+"""State names of the symmetric half rod: the frame and the moment. R feeds no equation
+(R' = d3), so it is not collocated: its one condition, the midpoint on the symmetry axis, is
+the integral constraint ∫ d3·b ds = 0 (:func:`rodcont.rod.boundary.on_symmetry_axis`), which
+the collocation's Gauss rule evaluates exactly as collocating R would; and
+:func:`rodcont.rod.monitors.view` recovers R by the same quadrature. This makes the blocks 28
+rows instead of 40 (36 for the full rod, which drops z only)."""
 
 PLANAR_STATES: tuple[str, ...] = ("theta", "m", "x", "y")
 """State names of the planar rod (no frame, no twist)."""
@@ -115,15 +116,19 @@ def rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
     return rhs
 
 
-def half_rod_rhs(stiffness: StiffnessFn, force: ForceFn, along: Callable) -> Callable:
-    """Right-hand side in :data:`HALF_STATES` order: frame and moment as :func:`rod_rhs`, and
-    ``w' = d3·b`` with ``b = along(p)`` (``w = R·b``, R not collocated)."""
+def half_rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
+    """Right-hand side in :data:`HALF_STATES` order: frame and moment as :func:`rod_rhs`."""
 
     def rhs(s, x, p):
-        d3, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
-        return [*q_rate, *m_rate, dot(d3, along(p))]
+        _, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
+        return [*q_rate, *m_rate]
 
     return rhs
+
+
+def tangent(x: Mapping[str, Expr]) -> list:
+    """The tangent ``d3`` of the frame in the states ``x`` (the integrand of R)."""
+    return directors(x["q0"], x["q1"], x["q2"], x["q3"])[2]
 
 
 def _frame_rates(stiffness: StiffnessFn, force: ForceFn, x, p) -> tuple[list, list, list]:

@@ -13,7 +13,7 @@ builds only the unknowns of the effects it asks for:
   - ``half`` (isotropic, the default): the symmetric half rod ``[0, L/2]`` with the π-rotation
     conditions at the midpoint. The straight → buckled branch point is simple here. States
     :data:`rodcont.rod.model.HALF_STATES`: the centreline is not collocated (it feeds no
-    equation), only its distance ``w`` from the symmetry plane, which a condition needs.
+    equation); its one condition, the midpoint on the symmetry axis, is an integral constraint.
   - ``full`` isotropic (a check): two segments ``[0, L/2]``, ``[L/2, L]``, the phase condition
     ``R(L/2)·b = 0`` fixing the rotation about ``e_z`` and its unfolding, a point force
     ``phase_force · b`` at the midpoint (free; zero at every solution, checked as a monitor of
@@ -48,8 +48,8 @@ FORMULATIONS = ("half", "full")
 def _straight_guess(offset: float, ell: float, half: bool = False) -> Callable:
     def guess(sigma, p):
         X = straight_states(offset + ell * np.asarray(sigma, float), p["turns"], p["K3"], 1.0)
-        if half:  # q, M and w = R·b = 0
-            return np.column_stack([X[:, 3:], np.zeros(len(X))])
+        if half:  # q, M
+            return X[:, 3:]
         return np.delete(X, 2, axis=1)  # x, y, q, M (z is not collocated)
 
     return guess
@@ -126,12 +126,12 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         return (1.0, p["K2"] if aniso else 1.0, p["K3"])
 
     if layout_name == "half":
-        prob.add_segment("rod", HALF_STATES,
-                         half_rod_rhs(stiffness, force, lambda p: boundary.axis(p["turns"])[1]),
-                         length=0.5, guess=_straight_guess(0.0, 0.5, half=True))
+        prob.add_segment("rod", HALF_STATES, half_rod_rhs(stiffness, force), length=0.5,
+                         guess=_straight_guess(0.0, 0.5, half=True))
         prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_half(a))
         prob.add_conditions("symmetry", lambda a, b, p: boundary.midpoint_symmetry(
             b, p, force(p)))
+        prob.add_integral("midpoint_on_axis", boundary.on_symmetry_axis)
     elif layout_name == "full":
         prob.add_segment("rod", STATES, rod_rhs(stiffness, force), length=1.0,
                          guess=_straight_guess(0.0, 1.0))
