@@ -109,6 +109,8 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     coll = Collocation(prob, d["ntst"], d["ncol"], free)
     corrector = make_corrector(s["corrector"], float(s["tolerance"]), s["max_iterations"])
     cont = Continuer(coll, corrector, st, prob.parameters, writer)
+    if cfg["continuation"]["switch"]["at"]:
+        coll.second_derivative()  # a model derivative the branch switching needs: build it now
     build_s = time.perf_counter() - t0
     writer.timing.update({"build_s": build_s})
     try:

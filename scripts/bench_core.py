@@ -59,6 +59,7 @@ def elastica_case(ntst, ncol, corrector):
     cont = Continuer(coll, make_corrector(corrector, 1e-8, 8),
                      Settings("P", ds=4, ds_max=4, max_steps=100, bounds={"P": (-1, 100)},
                               adapt_every=0), prob.parameters)
+    coll.second_derivative()  # built with the model, as `rodcont run` does when it switches
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
     triv = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))

@@ -44,6 +44,7 @@ def one_run(case: str, monitors: bool) -> dict:
     st = Settings("turns", ds=0.5, ds_max=0.5, max_steps=100, bounds={"turns": (-1, nc + 0.1)},
                   bp_test=bp_test)
     cont = Continuer(coll, make_corrector("newton", 1e-8, 8), st, prob.parameters)
+    coll.second_derivative()  # built with the model, as `rodcont run` does when it switches
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
     straight = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
