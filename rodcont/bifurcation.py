@@ -62,15 +62,19 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int = 2
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Right and left bases (V, U) of the k smallest singular directions of the bordered
     matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
-    warm-started from the previous point."""
+    warm-started from the previous point; paired so that ``Vᵀ M⁻¹ U`` is diagonal."""
     if warm is None:
         V = np.random.default_rng(11).standard_normal((n, k))
     else:
         V = warm[0]
     for _ in range(rounds):
         U, _ = np.linalg.qr(fac.solve(V, transpose=True))
-        V, _ = np.linalg.qr(fac.solve(U))
-    return V, U
+        V, H = np.linalg.qr(fac.solve(U))  # H = Vᵀ M⁻¹ U
+    # pair the two bases (singular vectors of H): Vᵀ M⁻¹ U is then diagonal at this point, so
+    # the reduced matrices of the step start diagonal and keep real eigenvalues while they
+    # stay near it, even when two of them are close (two close branch points)
+    P, _, Qt = np.linalg.svd(H)
+    return V @ P, U @ Qt.T
 
 
 def reduced_matrix(fac, bases: tuple) -> np.ndarray:

@@ -78,3 +78,21 @@ def test_subspace_test_agrees_with_determinant_on_simple_points(continuer):
     assert np.allclose(a, b, atol=1e-9, rtol=0)
 
 
+
+
+def test_subspace_bases_are_paired():
+    """The bases of the subspace test span the smallest singular directions and are paired:
+    Vᵀ M⁻¹ U is diagonal (else two close reduced eigenvalues can form a complex pair across a
+    step and both branch points are missed), with the inverse singular values on it."""
+    from rodcont.bifurcation import nullspace_bases
+    from rodcont.linalg import DenseLU
+
+    rng = np.random.default_rng(5)
+    Q1, _ = np.linalg.qr(rng.standard_normal((30, 30)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((30, 30)))
+    s = np.concatenate([[1e-4, 1.1e-4], np.linspace(1.0, 3.0, 28)])  # a close smallest pair
+    M = Q1 @ np.diag(s) @ Q2.T
+    V, U = nullspace_bases(DenseLU(np.asfortranarray(M)), None, 2, 30, rounds=3)
+    H = V.T @ np.linalg.solve(M, U)
+    assert np.max(np.abs(H - np.diag(np.diag(H)))) <= 1e-9 * np.max(np.abs(H))
+    np.testing.assert_allclose(sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=1e-8)

@@ -12,6 +12,7 @@ from rodcont.continuation import Continuer, Settings
 from rodcont.correctors import make_corrector
 from rodcont.linalg import bordered_solver
 from rodcont.rod import scenes
+from rodcont.rod.monitors import view
 from rodcont.rod.stability import critical_turns
 from rodcont.runner import initial_guess
 
@@ -80,8 +81,8 @@ def test_both_close_branch_points_found_with_the_subspace_test(delta):
         cont.set.bounds = {"turns": (-1.0, 3.0)}
         cont.set.max_steps = 4
         b = cont.switch(bp)[0]
-        sol = cont.solution(b.points[-1])
-        mid = np.array([sol.at(0.5, "x"), sol.at(0.5, "y")])
+        R = view(cont.solution(b.points[-1]), cont.coll.bvp.layout).pp("R")(0.5)
+        mid = np.array(R[:2])
         dirs.append(mid / np.linalg.norm(mid))
     assert abs(dirs[0] @ dirs[1]) < 0.2  # midpoint deflections about 90° apart
 

@@ -11,7 +11,7 @@ from rodcont.collocation import Collocation
 from rodcont.continuation import Continuer, Settings
 from rodcont.correctors import make_corrector
 from rodcont.rod import scenes
-from rodcont.rod.model import HALF_STATES, PLANAR_STATES
+from rodcont.rod.model import HALF_STATES, PLANAR_STATES, STATES
 from rodcont.rod.stability import critical_turns
 from rodcont.runner import initial_guess
 
@@ -50,12 +50,16 @@ def test_scene_unknowns_follow_effects():
     assert aniso.name == "twisted_rod_full_anisotropic" and len(aniso.segments) == 1
     assert aniso.parameters["K2"] == pytest.approx(1.02)
     assert "phase_force" not in aniso.parameters
-    # the half rod's condition on its (not collocated) centreline is its only integral
+    for prob in (full_iso, aniso):  # no formulation collocates the centreline
+        assert all(seg.states == list(STATES) for seg in prob.segments)
+    # its conditions are integrals of the tangent, and there are no other integrals
     assert [i.name for i in half.integrals] == ["midpoint_on_axis"]
+    assert [i.name for i in full_iso.integrals] == ["phase", "end_x", "end_y"]
+    assert [i.name for i in aniso.integrals] == ["end_x", "end_y"]
+    assert planar.integrals == []
     for prob in (planar, half, full_iso, aniso):  # no contact effect exists yet
         names = list(prob.parameters) + [s for seg in prob.segments for s in seg.states]
         assert not any("contact" in n for n in names)
-        assert prob is half or prob.integrals == []
 
 
 def test_impossible_scene_values_name_their_key():

@@ -24,7 +24,9 @@ with ``R(0) = 0`` built into ``R = ∫ d3``, the first condition is the integral
 ``∫_0^{L/2} d3·b ds = 0`` (:func:`on_symmetry_axis`; the collocation's Gauss rule evaluates it
 exactly as collocating R would). The clamp ``q = 1`` (four), the other four midpoint conditions
 and the integral determine the seven states (:data:`~rodcont.rod.model.HALF_STATES`) and the
-two lateral force components.
+two lateral force components. The full rod likewise: the clamp ``q = 1`` (four), the tweezer
+frame (three) and the end on the z axis as the integrals ``∫_0^L d3·e_x = ∫_0^L d3·e_y = 0``
+(:func:`end_on_axis`) for seven states and two lateral forces.
 """
 
 from __future__ import annotations
@@ -54,10 +56,10 @@ def axis(turns: Expr) -> tuple[list, list]:
 
 
 def clamp_origin(a, seg: str | None = None) -> list:
-    """Clamp at ``s = 0``: ``x = y = 0`` and ``q = (1, 0, 0, 0)`` (six conditions; ``z`` is not
-    collocated, its origin is built into z = ∫ d3_z)."""
+    """Clamp at ``s = 0``: ``q = (1, 0, 0, 0)`` (four conditions; the origin R(0) = 0 is built
+    into R = ∫ d3)."""
     q = _vec(a, ("q0", "q1", "q2", "q3"), seg)
-    return [_state(a, "x", seg), _state(a, "y", seg), q[0] - 1, q[1], q[2], q[3]]
+    return [q[0] - 1, q[1], q[2], q[3]]
 
 
 def clamp_half(a) -> list:
@@ -74,11 +76,18 @@ def on_symmetry_axis(s, x, p) -> Expr:
 
 
 def tweezer_end(b, p: Mapping[str, Expr], seg: str | None = None) -> list:
-    """Magnetic-tweezer end at ``s = L``: on the z axis, frame rotated by ``2 π n`` (five)."""
+    """Magnetic-tweezer frame at ``s = L``, rotated by ``2 π n`` about ``e_z`` (three; the end
+    on the z axis is :func:`end_on_axis`)."""
     n = p["turns"]
     q = _vec(b, ("q0", "q1", "q2", "q3"), seg)
-    return [_state(b, "x", seg), _state(b, "y", seg), q[1], q[2],
-            ca.sin(ca.pi * n) * q[0] - ca.cos(ca.pi * n) * q[3]]
+    return [q[1], q[2], ca.sin(ca.pi * n) * q[0] - ca.cos(ca.pi * n) * q[3]]
+
+
+def end_on_axis() -> list[tuple[str, Any]]:
+    """``R(L)·e_x = R(L)·e_y = 0`` (the tweezer end slides along ``e_z``) as the integrands
+    ``(name, fn(s, x, p))`` of two integral constraints over the whole rod."""
+    return [("end_x", lambda s, x, p: tangent(x)[0]),
+            ("end_y", lambda s, x, p: tangent(x)[1])]
 
 
 def midpoint_symmetry(b, p: Mapping[str, Expr], force, seg: str | None = None) -> list:
@@ -109,11 +118,11 @@ def junction(b, a, left: str, right: str) -> list:
     return [a[right, n] - b[left, n] for n in STATES]
 
 
-def phase_condition(b, p: Mapping[str, Expr], seg: str) -> list:
-    """``R(L/2)·b = 0``: fixes the rotation about ``e_z`` of the isotropic full rod.
+def phase_condition() -> tuple[str, Any, list[str]]:
+    """``R(L/2)·b = 0`` as an integral constraint ``(name, integrand, segments)`` over the first
+    half: it fixes the rotation about ``e_z`` of the isotropic full rod.
 
     Transverse to the circle of rotated solutions wherever the midpoint is off the axis, and it
     selects the member whose symmetry axis is ``a`` (the one the half rod computes).
     """
-    _, bv = axis(p["turns"])  # horizontal (b_z = 0): z, not collocated, does not enter
-    return [_state(b, "x", seg) * bv[0] + _state(b, "y", seg) * bv[1]]
+    return "phase", on_symmetry_axis, ["left"]

@@ -1,8 +1,8 @@
 r"""Kirchhoff rod equations: unit-quaternion frame, spatial moment, constant force.
 
-Inextensible, unshearable rod, arc length ``s``. States of the 3D rod (in this order)::
+Inextensible, unshearable rod, arc length ``s``. Its fields::
 
-    x, y, z          centreline R(s)
+    R(s)             centreline (not collocated, see :data:`STATES`)
     q0, q1, q2, q3   unit quaternion of the material frame, d_i = q e_i q*  (d3 = t)
     Mx, My, Mz       internal moment M(s) in the fixed (spatial) basis
 
@@ -36,18 +36,18 @@ import numpy as np
 
 Expr = Any
 
-STATES: tuple[str, ...] = ("x", "y", "q0", "q1", "q2", "q3", "Mx", "My", "Mz")
-"""State names of the full 3D rod, in segment order. The height z is not collocated: no
-condition involves it (the tweezer end slides along e_z) and R feeds no equation, so it is
-recovered by quadrature (:func:`rodcont.rod.monitors.view`)."""
+STATES: tuple[str, ...] = ("q0", "q1", "q2", "q3", "Mx", "My", "Mz")
+"""State names of the 3D rod, in segment order: the frame and the moment. The centreline is
+not collocated (R' = d3 feeds no equation): the end on the z axis is the pair of integral
+constraints ∫ d3·e_x = ∫ d3·e_y = 0 (:func:`rodcont.rod.boundary.end_on_axis`), which the
+collocation's Gauss rule evaluates exactly as collocating x, y would, and
+:func:`rodcont.rod.monitors.view` recovers R by the same quadrature (blocks of 28 rows at
+NCOL = 4 instead of 36 with x, y collocated)."""
 
-HALF_STATES: tuple[str, ...] = ("q0", "q1", "q2", "q3", "Mx", "My", "Mz")
-"""State names of the symmetric half rod: the frame and the moment. R feeds no equation
-(R' = d3), so it is not collocated: its one condition, the midpoint on the symmetry axis, is
-the integral constraint ∫ d3·b ds = 0 (:func:`rodcont.rod.boundary.on_symmetry_axis`), which
-the collocation's Gauss rule evaluates exactly as collocating R would; and
-:func:`rodcont.rod.monitors.view` recovers R by the same quadrature. This makes the blocks 28
-rows instead of 40 (36 for the full rod, which drops z only)."""
+HALF_STATES: tuple[str, ...] = STATES
+"""State names of the symmetric half rod: the same as :data:`STATES`; its one condition on R,
+the midpoint on the symmetry axis, is the integral constraint ∫ d3·b ds = 0
+(:func:`rodcont.rod.boundary.on_symmetry_axis`)."""
 
 PLANAR_STATES: tuple[str, ...] = ("theta", "m", "x", "y")
 """State names of the planar rod (no frame, no twist)."""
@@ -110,8 +110,8 @@ def rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
     """
 
     def rhs(s, x, p):
-        d3, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
-        return [d3[0], d3[1], *q_rate, *m_rate]
+        _, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
+        return [*q_rate, *m_rate]
 
     return rhs
 

@@ -48,9 +48,7 @@ FORMULATIONS = ("half", "full")
 def _straight_guess(offset: float, ell: float, half: bool = False) -> Callable:
     def guess(sigma, p):
         X = straight_states(offset + ell * np.asarray(sigma, float), p["turns"], p["K3"], 1.0)
-        if half:  # q, M
-            return X[:, 3:]
-        return np.delete(X, 2, axis=1)  # x, y, q, M (z is not collocated)
+        return X[:, 3:]  # q, M (the centreline is not collocated)
 
     return guess
 
@@ -137,6 +135,8 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
                          guess=_straight_guess(0.0, 1.0))
         prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a))
         prob.add_conditions("tweezer", lambda a, b, p: boundary.tweezer_end(b, p))
+        for name, fn in boundary.end_on_axis():
+            prob.add_integral(name, fn)
     else:
         prob.add_segment("left", STATES, rod_rhs(stiffness, force_left), length=0.5,
                          guess=_straight_guess(0.0, 0.5))
@@ -144,8 +144,10 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
                          guess=_straight_guess(0.5, 0.5))
         prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a, "left"))
         prob.add_conditions("junction", lambda a, b, p: boundary.junction(b, a, "left", "right"))
-        prob.add_conditions("phase", lambda a, b, p: boundary.phase_condition(b, p, "left"))
         prob.add_conditions("tweezer", lambda a, b, p: boundary.tweezer_end(b, p, "right"))
+        prob.add_integral(*boundary.phase_condition())
+        for name, fn in boundary.end_on_axis():
+            prob.add_integral(name, fn)
     lay = Layout(layout_name, force_num, stiffness_num, 1.0)
     add_rod_monitors(prob, lay, isotropic=not aniso, scales=sc)
     if not sc.trivial:
