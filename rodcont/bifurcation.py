@@ -30,31 +30,37 @@ log = logging.getLogger(__name__)
 TestFn = Callable[[Point], float]
 
 
+Span = tuple[Point, Point, float, float]  # (start, end, arclength of end, offset of start)
+
+
 def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
-                   ) -> list[tuple[str, TestFn, bool]]:
-    """The test functions that change sign between A and B, as (kind, fn, stop)."""
+                   ) -> list[tuple[str, TestFn, bool, Span | None]]:
+    """The test functions that change sign between A and B, as (kind, fn, stop, span): the
+    zero is to be located between the ends of ``span`` (None: between A and B)."""
     st = cont.set
-    cands: list[tuple[str, TestFn, bool]] = []
+    cands: list[tuple[str, TestFn, bool, Span | None]] = []
     if st.detect_folds and A.tangent[cont.ipar] != 0:
-        cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), False))
+        cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), False, None))
     sub = []
     if st.detect_branch_points and not skip_bp and A.nullspace is not None:
-        sub = _subspace_crossings(A, B)
-        cands += [("BP", fn, False) for fn in sub]
+        sub = _subspace_crossings(cont, A, B)
+        cands += [("BP", fn, False, span) for fn, span in sub]
     if st.detect_branch_points and not skip_bp and not sub:
         ref = A.logdet
         # relative |det| (capped: only its sign and the secant through it matter)
-        cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), False))
+        cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), False,
+                      None))
     for ev in st.events:
-        cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), ev.stop))
+        cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), ev.stop, None))
     for name, (lo, hi) in st.bounds.items():
-        cands.append(("EP", _minus(cont, name, lo), True))
-        cands.append(("EP", _minus(cont, name, hi), True))
+        cands.append(("EP", _minus(cont, name, lo), True, None))
+        cands.append(("EP", _minus(cont, name, hi), True, None))
     out = []
-    for kind, fn, stop in cands:
-        fa, fb = fn(A), fn(B)
+    for kind, fn, stop, span in cands:
+        a, b = (A, B) if span is None else span[:2]
+        fa, fb = fn(a), fn(b)
         if math.isfinite(fa) and math.isfinite(fb) and fa != 0 and fa * fb <= 0:
-            out.append((kind, fn, stop))
+            out.append((kind, fn, stop, span))
     return out
 
 
@@ -99,16 +105,36 @@ def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
     return w[order], Y[:, order]
 
 
-def _subspace_crossings(A: Point, B: Point) -> list[TestFn]:
-    """One test function per reduced eigenvalue that changes sign between A and B."""
+MAX_SPLITS = 3  # halvings of a step whose reduced eigenvalues turn complex
+
+
+def _subspace_crossings(cont: Continuer, A: Point, B: Point, offset: float = 0.0,
+                        depth: int = 0) -> list[tuple[TestFn, Span]]:
+    """One test function per reduced eigenvalue that changes sign between A and B, with the
+    span to locate it in.
+
+    Where reduced eigenvalues at B, in A's bases, are not real (two of them close: the bases
+    drift too far over the step to tell them apart) and their real parts changed sign, the
+    step is halved at a converged midpoint carrying its own bases, up to :data:`MAX_SPLITS`
+    times; the halves are tested on their own."""
     bases = A.nullspace
     wa, Ya = _reduced_eigs(A, bases)
     wb, _ = _reduced_eigs(B, bases, Ya)
+    ds = float((cont.W * A.tangent) @ (B.u - A.u))  # B's arclength on A's hyperplanes
+    unreal = np.abs(wb.imag) > 1e-6 * np.abs(wb)
+    if depth < MAX_SPLITS and np.any(unreal & (wa.real * wb.real < 0)):
+        _, P = cont._correct_from(A, 0.5 * ds, refactor=True, monitors=False)
+        if P is not None and P.nullspace is not None:
+            log.debug("reduced eigenvalues not real over steps %d-%d: step halved", A.step,
+                      B.step)
+            return (_subspace_crossings(cont, A, P, offset, depth + 1)
+                    + _subspace_crossings(cont, P, B, offset + 0.5 * ds, depth + 1))
     out = []
     for i in range(len(wa)):
         real = abs(wa[i].imag) <= 1e-6 * abs(wa[i]) and abs(wb[i].imag) <= 1e-6 * abs(wb[i])
         if real and wa[i].real * wb[i].real < 0:
-            out.append(lambda p, i=i: float(_reduced_eigs(p, bases, Ya)[0][i].real))
+            out.append((lambda p, i=i: float(_reduced_eigs(p, bases, Ya)[0][i].real),
+                        (A, B, ds, offset)))
     return out
 
 

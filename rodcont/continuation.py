@@ -388,12 +388,13 @@ class Continuer:
         """Find, locate and record special points between A and B; return a stop reason."""
         found: list[tuple[float, str, Point, bool]] = []
         tests = bifurcation.crossing_tests(self, A, B, skip_bp)
-        for kind, fn, stop in tests:
+        for kind, fn, stop, span in tests:
             log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
-            s, pt = bifurcation.locate(self, A, B, ds, fn, refactor=kind in ("BP", "LP"),
+            a, b, length, offset = (A, B, ds, 0.0) if span is None else span
+            s, pt = bifurcation.locate(self, a, b, length, fn, refactor=kind in ("BP", "LP"),
                                        warm=kind != "BP")
             if pt is not None:
-                found.append((s, kind, pt, stop))
+                found.append((offset + s, kind, pt, stop))
         found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
         for s, kind, pt, stop in found:
             pt.ds = s

@@ -47,10 +47,10 @@ def reference_branch_points(delta, ntst=20, ncol=4):
             if sg[i] != sg[i + 1]]
 
 
-def straight_branch(delta, bp_test):
+def straight_branch(delta, bp_test, ds=DS):
     prob = _problem(delta)
     coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
-    st = Settings("turns", ds=DS, ds_max=DS, max_steps=60, bounds={"turns": (-1, NC + 0.1)},
+    st = Settings("turns", ds=ds, ds_max=ds, max_steps=60, bounds={"turns": (-1, NC + 0.1)},
                   bp_test=bp_test)
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
@@ -85,6 +85,20 @@ def test_both_close_branch_points_found_with_the_subspace_test(delta):
         mid = np.array(R[:2])
         dirs.append(mid / np.linalg.norm(mid))
     assert abs(dirs[0] @ dirs[1]) < 0.2  # midpoint deflections about 90° apart
+
+
+@pytest.mark.parametrize("delta, ds", [(0.005, 2.0), (0.01, 0.8)])
+def test_close_branch_points_found_with_steps_far_larger_than_their_distance(delta, ds):
+    """Steps of 0.08-0.2 turn, 15-75 times the distance of the pair: the reduced eigenvalues
+    at the step's end, in the bases of its start, are then a complex pair, and the test halves
+    the step at converged midpoints until each half tells them apart (without that, both
+    were missed at 0.07 turn and above)."""
+    ref = reference_branch_points(delta)
+    _, _, bps, dn = straight_branch(delta, "subspace", ds=ds)
+    assert dn > 14 * (ref[1] - ref[0])
+    assert [p.label for p in bps] == ["BP1", "BP2"]
+    for p, r in zip(bps, ref, strict=True):
+        assert abs(p.params["turns"] - r) < 1e-6
 
 
 @pytest.mark.xfail(strict=True, reason="engine: the default BP test is the sign of the bordered "
