@@ -162,7 +162,7 @@ class Collocation:
         # small caches keyed on array contents (see _mesh_data, _error_terms)
         self._mesh_cache: dict[tuple, _MeshData] = {}
         self._node_positions: dict[tuple[int, int], np.ndarray] = {}
-        self._jump_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
+        self._error_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
         t0 = time.perf_counter()
         self._build()
         self.build_time = time.perf_counter() - t0
@@ -494,12 +494,12 @@ class Collocation:
         """
         u = np.asarray(u, float)
         key = (u[: self.n_states_total].tobytes(), np.asarray(mesh, float).tobytes())
-        if self._jump_cache is None or self._jump_cache[0] != key:
+        if self._error_cache is None or self._error_cache[0] != key:
             err, phi = self._error_eval(u, mesh)
             phi = phi.reshape(len(self.layout), self.ntst)  # a copy: the buffer is reused
             phi.flags.writeable = False
-            self._jump_cache = (key, (float(err[0]), phi))
-        return self._jump_cache[1]
+            self._error_cache = (key, (float(err[0]), phi))
+        return self._error_cache[1]
 
     def _error_function(self) -> ca.Function:
         """``(u, mesh) -> (error, density)``: the arithmetic of :meth:`_jumps` (mean of the
