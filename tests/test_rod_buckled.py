@@ -130,3 +130,20 @@ def test_half_rod_centreline_is_the_collocated_one(half):
         b = np.array([-np.sin(np.pi * n), np.cos(np.pi * n), 0.0])  # e_z × symmetry axis
         assert abs(end @ b) < 1e-12 and abs(end[2] - 0.5 * pt.monitors["extension"]) < 1e-12
 
+
+
+def test_mirror_distance_of_the_half_equals_the_whole_rods(half):
+    """The half rod's stop event from its computed half alone (partners as images under the
+    π rotation) against the generic partner distance on the whole mirrored rod."""
+    prob, cont, _, br = half
+    checked = 0
+    for p in br.points[1::3]:
+        sol = cont.solution(p)
+        whole = monitors.mirror_distance(monitors.view(sol, prob.layout))
+        part = monitors.mirror_distance_half(monitors.half_view(sol, prob.layout))
+        if np.isnan(whole):
+            assert np.isnan(part)  # no neck in either
+            continue
+        assert part == pytest.approx(whole, abs=1e-12)
+        checked += 1
+    assert checked > 20

@@ -29,7 +29,7 @@ from scipy.sparse import csr_array
 
 from ..bvp import BVP
 from .model import body_moment, directors_np
-from .symmetry import mirror_half_rod
+from .symmetry import mirror_half_rod, symmetry_axis
 from .writhe import Centreline, fuller_writhe_sampled, gauss_legendre, gauss_writhe
 
 log = logging.getLogger(__name__)
@@ -137,13 +137,15 @@ class PieceGrid:
             self._memo[key] = x, w, self.operator(x, 1)
         return self._memo[key]
 
-    def mirror_samples(self, length: float, samples: int) -> tuple[np.ndarray, csr_array]:
+    def mirror_samples(self, length: float, samples: int, partners: bool = True
+                       ) -> tuple[np.ndarray, csr_array]:
         """``sg = linspace(0, L/2, samples + 1)[:-1]`` and the :meth:`operator` of values at
-        ``[sg, L − sg]`` (cached)."""
-        key = ("mirror", length, samples)
+        ``[sg, L − sg]`` (at ``sg`` alone without ``partners``; cached)."""
+        key = ("mirror", length, samples, partners)
         if key not in self._memo:
             sg = np.linspace(0.0, 0.5 * length, samples + 1)[:-1]
-            self._memo[key] = sg, self.operator(np.concatenate([sg, length - sg]))
+            x = np.concatenate([sg, length - sg]) if partners else sg
+            self._memo[key] = sg, self.operator(x)
         return self._memo[key]
 
 
@@ -297,7 +299,8 @@ def view(sol, lay: Layout) -> RodView:
     n = p["turns"]
     L = lay.length
     if lay.formulation == "half":
-        s, f = _segment_fields(sol, 0, np.zeros(3))
+        h = half_view(sol, lay)
+        s, f = h.s, {"R": h.R, "q": h.q, "M": h.M}
         Z = 2.0 * f["R"][-1, 2]
         Fh = np.asarray(lay.force(p, 0), float)
         sm, mir = mirror_half_rod(n, Z, L, s, f)
@@ -325,6 +328,21 @@ def view(sol, lay: Layout) -> RodView:
     v = RodView(s_all, f_all["R"], D[:, :, 2], f_all["q"], f_all["M"], F_all, sol.coll.ncol,
                 n, L, tuple(float(k) for k in lay.stiffness(p)))
     sol._rod_view = v
+    return v
+
+
+def half_view(sol, lay: Layout) -> RodView:
+    """The (cached) :class:`RodView` of the computed half ``[0, L/2]`` of a half-rod solution
+    (``length`` is L: the whole rod's)."""
+    cached = getattr(sol, "_rod_half_view", None)
+    if cached is not None:
+        return cached
+    p = sol.params
+    s, f = _segment_fields(sol, 0, np.zeros(3))
+    F = np.repeat(np.asarray(lay.force(p, 0), float)[None, :], len(s), axis=0)
+    v = RodView(s, f["R"], directors_np(f["q"])[:, :, 2], f["q"], f["M"], F, sol.coll.ncol,
+                p["turns"], lay.length, tuple(float(k) for k in lay.stiffness(p)))
+    sol._rod_half_view = v
     return v
 
 
@@ -412,7 +430,55 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     L, grid = v.length, v.grid
     sg, op = grid.mirror_samples(L, samples)
     R = v.apply("R", op, 0)[0]
-    w = R[:samples] - R[samples:]
+    sign = np.array([-1.0, 1.0, -1.0])[:, None, None]
+
+    def partner(s: np.ndarray, nu: int) -> tuple[np.ndarray, np.ndarray | None]:
+        m = s.size
+        loc = grid.locate(np.concatenate([s, L - s]))  # at s, then at L - s
+        E = v.at("R", loc, nu)
+        w = E[:, :m] + sign[: nu + 1] * E[:, m:]  # (R(s) − R(L−s)) and its s-derivatives
+        if nu:
+            return w, None
+        t = v.at("t", loc)[0]
+        return w, (t[:m], t[m:])
+
+    return _signed_neck(sg, R[:samples] - R[samples:], partner, L)
+
+
+def mirror_distance_half(h: RodView, samples: int = 600) -> float:
+    """:func:`mirror_distance` of a symmetric solution from its computed half ``h``
+    (:func:`half_view`), without building the other half.
+
+    The partner of ``s`` is its image under the π rotation ``R_a`` about the axis ``a``
+    through ``C = (0, 0, Z/2)`` (:mod:`rodcont.rod.symmetry`), so ``R(s) − R(L − s) =
+    (I − R_a)(R(s) − C) = 2 P (R(s) − C)`` with ``P = I − a aᵀ``, and ``t(L − s) = −R_a t(s)``:
+    the same samples, minima and sign on half the data.
+    """
+    L, grid = h.length, h.grid
+    a = symmetry_axis(h.turns)
+    P2 = 2.0 * (np.eye(3) - np.outer(a, a))
+    Ra = 2.0 * np.outer(a, a) - np.eye(3)
+    C = np.array([0.0, 0.0, h.R[-1, 2]])  # R_z(L/2) = Z/2
+    sg, op = grid.mirror_samples(L, samples, partners=False)
+    R = h.apply("R", op, 0)[0]
+
+    def partner(s: np.ndarray, nu: int) -> tuple[np.ndarray, np.ndarray | None]:
+        loc = grid.locate(s)
+        E = h.at("R", loc, nu)
+        E[0] -= C
+        w = E @ P2.T  # P is symmetric; (nu + 1, m, 3)
+        if nu:
+            return w, None
+        t = h.at("t", loc)[0]
+        return w, (t, -t @ Ra.T)
+
+    return _signed_neck(sg, (R - C) @ P2.T, partner, L)
+
+
+def _signed_neck(sg: np.ndarray, w: np.ndarray, partner, L: float) -> float:
+    """The core of :func:`mirror_distance`: sampled differences ``w`` of the partners at
+    ``sg``; ``partner(s, nu)`` gives the difference and its first ``nu`` s-derivatives at
+    ``s`` (``(nu + 1, m, 3)``) and, for ``nu = 0``, the tangents at ``s`` and ``L − s``."""
     dd = np.einsum("ij,ij->i", w, w)
     i = np.flatnonzero((dd[1:-1] < dd[:-2]) & (dd[1:-1] <= dd[2:])) + 1
     if i.size == 0:
@@ -424,11 +490,9 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     shift = np.divide(0.5 * (dd[i - 1] - dd[i + 1]), curv, out=np.zeros(i.size), where=curv > 0)
     s = np.minimum(np.maximum(sg[i] + shift * (sg[1] - sg[0]), lo), hi)
     m = s.size
-    sign = np.array([-1.0, 1.0, -1.0])[:, None, None]
     last = np.inf
-    for _ in range(30):  # Newton on g = w.w' (w' = R'(s) + R'(L - s)), kept in the bracket
-        E = v.at("R", grid.locate(np.concatenate([s, L - s])), 2)  # at s, then at L - s
-        w, dw, ddw = E[:, :m] + sign * E[:, m:]
+    for _ in range(30):  # Newton on g = w.w', kept in the bracket
+        (w, dw, ddw), _ = partner(s, 2)
         g = np.einsum("ij,ij->i", w, dw)
         dg = np.einsum("ij,ij->i", dw, dw) + np.einsum("ij,ij->i", w, ddw)
         step = np.divide(g, dg, out=np.zeros(m), where=dg > 0)
@@ -440,12 +504,10 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
         if size < 1e-14 * L or (last < np.inf and size * size < 1e-14 * L * last):
             break
         last = size
-    loc = grid.locate(np.concatenate([s, L - s]))
-    R, t = v.at("R", loc)[0], v.at("t", loc)[0]
-    w = R[:m] - R[m:]
+    (w,), (t1, t2) = partner(s, 0)
     d = np.sqrt(np.einsum("ij,ij->i", w, w))
     k = int(np.argmin(d))
-    (a0, a1, a2), (b0, b1, b2) = t[k], t[m + k]  # np.cross costs ~20 us on two 3-vectors
+    (a0, a1, a2), (b0, b1, b2) = t1[k], t2[k]  # np.cross costs ~20 us on two 3-vectors
     chi = float(np.dot(w[k], [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]))
     return float(d[k]) * (1.0 if chi >= 0 else -1.0)
 
@@ -500,9 +562,16 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
     if isotropic:
         prob.add_monitor("twist_moment_residual",
                          lambda sol: twist_moment_residual(V(sol), tw(sol)))
-    prob.add_monitor("mirror_distance", lambda sol: cached(sol, "mirror", mirror_distance))
+    def mirror(sol):  # the half rod's from its computed half alone
+        c = sol.__dict__.setdefault("_rod_cache", {})
+        if "mirror" not in c:
+            c["mirror"] = (mirror_distance_half(half_view(sol, lay)) if lay.formulation == "half"
+                           else mirror_distance(V(sol)))
+        return c["mirror"]
+
+    prob.add_monitor("mirror_distance", mirror)
     def wg(sol):
-        md = cached(sol, "mirror", mirror_distance)
+        md = mirror(sol)
         return cached(sol, "gauss", lambda v: gauss(v, md))
 
     prob.add_monitor("writhe_gauss", wg, at_labels_only=True)
