@@ -147,3 +147,29 @@ def test_mirror_distance_of_the_half_equals_the_whole_rods(half):
         assert part == pytest.approx(whole, abs=1e-12)
         checked += 1
     assert checked > 20
+
+
+def test_half_rod_monitors_from_the_half_equal_the_whole_rods(half):
+    """Every per-point monitor of the half rod comes from its computed half (integrals doubled
+    by the π-rotation symmetry): equal to the generic monitors of the whole mirrored rod."""
+    prob, cont, _, br = half
+    checked = 0
+    for p in br.points[1::5]:
+        v = monitors.view(cont.solution(p), prob.layout)
+        fw, tw, ham = monitors.fuller(v), monitors.twist(v), monitors.hamiltonian(v)
+        whole = {"extension": monitors.extension(v), "torque": monitors.torque(v), "twist": tw,
+                 "writhe": fw.writhe, "fuller_margin": fw.min_one_plus_cos,
+                 "energy": monitors.energy(v), "hamiltonian": ham[0],
+                 "hamiltonian_spread": np.ptp(ham),
+                 "quat_norm_error": np.max(np.abs(np.linalg.norm(v.q, axis=1) - 1)),
+                 "twist_moment_residual": monitors.twist_moment_residual(v, tw),
+                 "mirror_distance": monitors.mirror_distance(v)}
+        for name, ref in whole.items():
+            got = p.monitors[name]
+            if np.isnan(ref):
+                assert np.isnan(got), name
+            else:
+                assert got == pytest.approx(ref, abs=1e-12), name
+        assert p.monitors["fuller_valid"] == float(fw.valid)
+        checked += 1
+    assert checked > 20

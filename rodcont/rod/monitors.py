@@ -19,7 +19,7 @@ centreline closed along the axis) and ``link_defect_gauss`` (``n − Tw − Wr_G
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache, cached_property, lru_cache
 from typing import Any
 
@@ -531,48 +531,65 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
     def V(sol):
         return view(sol, lay)
 
-    def cached(sol, key, fn):
+    # Per-point monitors of the half rod come from its computed half: every one is symmetric
+    # under the π rotation (u3, Fuller's integrand, the energy density, H, |q|, M·t, 1 + t·e_z;
+    # see docs/rod.md), so the integrals over the rod are twice the half's and the rest equal.
+    # Only the Gauss writhe (at labels) needs the whole closed curve.
+    half = lay.formulation == "half"
+    k = 2.0 if half else 1.0
+
+    def P(sol):
+        return half_view(sol, lay) if half else view(sol, lay)
+
+    def cached(sol, key, fn, whole=False):
         c = sol.__dict__.setdefault("_rod_cache", {})
         if key not in c:
-            c[key] = fn(V(sol))
+            c[key] = fn(V(sol) if whole else P(sol))
         return c[key]
 
+    def scaled_fuller(v):
+        f = fuller(v)
+        return replace(f, writhe=k * f.writhe) if half else f
+
     def fw(sol):
-        return cached(sol, "fuller", fuller)
+        return cached(sol, "fuller", scaled_fuller)
 
     def tw(sol):
-        return cached(sol, "twist", twist)
+        return cached(sol, "twist", lambda v: k * twist(v))
 
-    prob.add_monitor("extension", lambda sol: extension(V(sol)))
-    prob.add_monitor("torque", lambda sol: torque(V(sol)))
+    def ext(sol):
+        return k * extension(P(sol))
+
+    def en(sol):
+        return cached(sol, "energy", lambda v: k * energy(v))
+
+    prob.add_monitor("extension", ext)
+    prob.add_monitor("torque", lambda sol: torque(P(sol)))
     prob.add_monitor("twist", tw)
     prob.add_monitor("writhe", lambda sol: fw(sol).writhe)
     prob.add_monitor("fuller_margin", lambda sol: fw(sol).min_one_plus_cos)
     prob.add_monitor("fuller_valid", lambda sol: float(fw(sol).valid))
     prob.add_monitor("link_defect",
                      lambda sol: sol.params["turns"] - tw(sol) - fw(sol).writhe)
-    prob.add_monitor("energy", lambda sol: energy(V(sol)))
+    prob.add_monitor("energy", en)
     def ham(sol):
         return cached(sol, "hamiltonian", hamiltonian)
 
     prob.add_monitor("hamiltonian", lambda sol: float(ham(sol)[0]))
     prob.add_monitor("hamiltonian_spread", lambda sol: float(np.ptp(ham(sol))))
     prob.add_monitor("quat_norm_error",
-                     lambda sol: float(np.max(np.abs(np.linalg.norm(V(sol).q, axis=1) - 1))))
+                     lambda sol: float(np.max(np.abs(np.linalg.norm(P(sol).q, axis=1) - 1))))
     if isotropic:
         prob.add_monitor("twist_moment_residual",
-                         lambda sol: twist_moment_residual(V(sol), tw(sol)))
-    def mirror(sol):  # the half rod's from its computed half alone
-        c = sol.__dict__.setdefault("_rod_cache", {})
-        if "mirror" not in c:
-            c["mirror"] = (mirror_distance_half(half_view(sol, lay)) if lay.formulation == "half"
-                           else mirror_distance(V(sol)))
-        return c["mirror"]
+                         lambda sol: twist_moment_residual(P(sol), tw(sol)))
+
+    def mirror(sol):
+        return cached(sol, "mirror", mirror_distance_half if half else mirror_distance)
 
     prob.add_monitor("mirror_distance", mirror)
     def wg(sol):
         md = mirror(sol)
-        return cached(sol, "gauss", lambda v: gauss(v, md))
+        return cached(sol, "gauss", lambda v: gauss(v, md), whole=True)
 
     prob.add_monitor("writhe_gauss", wg, at_labels_only=True)
     prob.add_monitor("link_defect_gauss", lambda sol: sol.params["turns"] - tw(sol) - wg(sol),
@@ -581,11 +598,10 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
         suffix = {"length": "_nm", "moment": "_pN_nm"} if scales.system == "physical" else \
             {"length": "_user", "moment": "_user"}
         prob.add_monitor("end_to_end" + suffix["length"],
-                         lambda sol: extension(V(sol)) * scales.length)
+                         lambda sol: ext(sol) * scales.length)
         prob.add_monitor("torque" + suffix["moment"],
-                         lambda sol: torque(V(sol)) * scales.moment)
-        prob.add_monitor("energy" + suffix["moment"],
-                         lambda sol: energy(V(sol)) * scales.moment)
+                         lambda sol: torque(P(sol)) * scales.moment)
+        prob.add_monitor("energy" + suffix["moment"], lambda sol: en(sol) * scales.moment)
         if scales.system == "physical" and scales.kT is not None:
             prob.add_monitor("energy_kT",
-                             lambda sol: energy(V(sol)) * scales.moment / scales.kT)
+                             lambda sol: en(sol) * scales.moment / scales.kT)
