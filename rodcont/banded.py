@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sps
 from scipy.linalg import lapack
 
-from .linalg import SingularMatrix, SparseLU
+from .linalg import SingularMatrix, SparseLU, lu_slogdet
 
 
 class BandedChain:
@@ -215,9 +215,8 @@ class BandedLU:
 
     def slogdet(self) -> tuple[float, float]:
         c = self.c
-        d = self.lu[c.kl + c.ku]  # the diagonal of U
-        odd = (np.count_nonzero(self.piv != c._iota) + np.count_nonzero(d < 0)) % 2
-        return (-c.sign if odd else c.sign), float(np.log(np.abs(d)).sum())
+        sign, logdet = lu_slogdet(self.lu[c.kl + c.ku], self.piv, c._iota)  # U's diagonal
+        return sign * c.sign, logdet
 
 
 class BandedBordered:

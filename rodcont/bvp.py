@@ -10,8 +10,10 @@ A problem is *grown* (as in COCO's construction paradigm) by adding pieces to a 
 * integral constraints ``Σ_seg ∫ h(s, x, p) ds = 0``;
 * monitors: named scalar functions of a computed solution (numeric, evaluated at every point).
 
-Everything symbolic is CasADi ``SX``; the callables receive dictionaries of symbols keyed by
-name, so that a user's boundary condition is a one-line library call::
+The callables receive dictionaries of CasADi symbols keyed by name (``SX`` for right-hand
+sides, integrands and lengths, evaluated per interval; ``MX`` for conditions, on the end
+values of the whole discretisation), so that a user's boundary condition is a one-line
+library call::
 
     prob.add_conditions("clamp", lambda a, b, p: [a["theta"], b["theta"]])
 """
@@ -25,7 +27,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-Expr = Any  # a CasADi SX expression or a float
+Expr = Any  # a CasADi SX or MX expression, or a float
 RhsFn = Callable[[Expr, Mapping[str, Expr], Mapping[str, Expr]], Sequence[Expr]]
 ConditionFn = Callable[["EndValues", "EndValues", Mapping[str, Expr]], Sequence[Expr]]
 IntegrandFn = Callable[[Expr, Mapping[str, Expr], Mapping[str, Expr]], Expr]

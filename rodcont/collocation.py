@@ -26,6 +26,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -246,12 +247,9 @@ class Collocation:
         a, b = EndValues(starts), EndValues(ends)
         pd = dict(zip(self.param_names, pl, strict=True))
         conds = []
-        self.condition_rows: list[tuple[str, int]] = []
         for c in bvp.conditions:
             g = c.fn(a, b, pd)
-            g = [g] if not isinstance(g, list | tuple) else list(g)
-            conds.extend(g)
-            self.condition_rows.append((c.name, len(g)))
+            conds.extend([g] if not isinstance(g, list | tuple) else list(g))
         local = ca.vertcat(*col, *cont, *conds)
         integ = ca.vertcat(*([integ_total] if bvp.integrals else []))
         res = ca.vertcat(local, integ)
@@ -261,12 +259,18 @@ class Collocation:
         # sweep per row) keeps them out of the column colouring of the banded rest, which they
         # would make one forward sweep per unknown (the half rod's build: 0.85 s instead of 0.15)
         J = ca.vertcat(ca.jacobian(local, u), ca.jacobian(integ, u))
-        self.residual = ca.Function("F", [u, p_all, mesh], [res]).expand()
         self.residual_jacobian = ca.Function("FJ", [u, p_all, mesh], [res, J]).expand()
         sp = self.residual_jacobian.sparsity_out(1)
         self.jac_sparsity = (np.array(sp.row()), np.array(sp.colind()), sp.shape)
         self._sym = (u, p_all, mesh, res)
         self._error_eval = _BufferedFunction(self._error_function())
+
+    @cached_property
+    def residual(self) -> ca.Function:
+        """``(u, p, mesh) -> F`` alone (the IPOPT corrector's constraints; built when first
+        needed: the Newton corrector evaluates it with the Jacobian)."""
+        u, p_all, mesh, res = self._sym
+        return ca.Function("F", [u, p_all, mesh], [res]).expand()
 
     def second_derivative(self) -> ca.Function:
         """``(u, p, mesh, v, w) -> F''(u)[v, w]`` (for branch-switching directions)."""
@@ -365,16 +369,6 @@ class Collocation:
         w[self.n_states_total :] = theta
         return w
 
-    def derivative_m(self, u: np.ndarray, mesh: np.ndarray, si: int) -> np.ndarray:
-        """The (constant) m-th σ-derivative of the polynomial on each interval, (NTST, n)."""
-        return self._derivative_m(u, self._coeffs[si], self._mesh_data(mesh).h[si])
-
-    def _higher_derivative(self, u, mesh, si) -> tuple[np.ndarray, np.ndarray]:
-        """Estimate of |x^{(m+1)}| per interval (NTST, n) by differencing the m-th derivative."""
-        md = self._mesh_data(mesh)
-        d = self._jumps(u, md.h[si], self._coeffs[si])
-        return d, md.h[si].copy()
-
     def error_estimate(self, u: np.ndarray, mesh: np.ndarray) -> float:
         """Estimated max-norm error of the piecewise polynomial inside intervals.
 
@@ -470,23 +464,6 @@ class Collocation:
             a.flags.writeable = False
         return md
 
-    def _derivative_m(self, u: np.ndarray, coeffs: np.ndarray, h: np.ndarray) -> np.ndarray:
-        """m-th derivatives ``(NTST, n)`` from coefficient positions ``(NTST, m+1, n)`` on
-        intervals of lengths ``h``."""
-        dm = np.einsum("i,...in->...n", self.basis.Dm, u[coeffs])
-        dm /= h[:, None] ** self.ncol
-        return dm
-
-    def _jumps(self, u: np.ndarray, h: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
-        """Estimate of |x^{(m+1)}| per interval, ``(NTST, n)``, of one segment: the mean of
-        the neighbouring ``2 |Δ x^{(m)}| / (h_j + h_{j+1})`` (the numpy form of the arithmetic
-        compiled in :meth:`_error_function`)."""
-        dm = self._derivative_m(u, coeffs, h)
-        if self.ntst == 1:
-            return np.zeros_like(dm)
-        dd = 2 * np.abs(dm[1:] - dm[:-1]) / (h[:-1] + h[1:])[:, None]  # at interior nodes
-        return np.concatenate([dd[:1], 0.5 * (dd[:-1] + dd[1:]), dd[-1:]])
-
     def _error_terms(self, u: np.ndarray, mesh: np.ndarray) -> tuple[float, np.ndarray]:
         """Error estimate and the mesh density ``max_states |x^{(m+1)}|^{1/(m+1)}`` per
         interval, ``(S, NTST)``, in one compiled call (:meth:`_error_function`). One cached
@@ -502,11 +479,12 @@ class Collocation:
         return self._error_cache[1]
 
     def _error_function(self) -> ca.Function:
-        """``(u, mesh) -> (error, density)``: the arithmetic of :meth:`_jumps` (mean of the
-        neighbouring ``2 |Δ x^{(m)}| / (h_j + h_{j+1})``) for every segment, the largest
-        ``C_m h_j^{m+1} |x^{(m+1)}|`` and the per-interval density of :meth:`adapted_mesh`.
-        As SX arithmetic it costs one call instead of a dozen numpy ones per point; ``fmax``
-        skips NaN as ``max()`` did."""
+        """``(u, mesh) -> (error, density)``: the m-th derivative of every interval from its
+        coefficients, its jumps averaged to the intervals (mean of the neighbouring
+        ``2 |Δ x^{(m)}| / (h_j + h_{j+1})``, AUTO's estimate of ``|x^{(m+1)}|``) for every
+        segment, the largest ``C_m h_j^{m+1} |x^{(m+1)}|`` and the per-interval density of
+        :meth:`adapted_mesh`. As SX arithmetic it costs one call instead of a dozen numpy ones
+        per point; ``fmax`` skips NaN."""
         m, nt, B = self.ncol, self.ntst, self.basis
         u = ca.SX.sym("u", self.size)
         mesh = ca.SX.sym("mesh", len(self.layout) * (nt + 1))
@@ -562,13 +540,11 @@ class Evaluator:
     """
 
     def __init__(self, coll: Collocation, p_fixed: np.ndarray, mesh: np.ndarray):
-        self.coll = coll
         self._fn = _BufferedFunction(coll.residual_jacobian)
         self._u, self._p, self._mesh = self._fn.inputs
         self._p[:], self._mesh[:] = p_fixed, mesh
         self.F, self.Jnz = self._fn.outputs
         self._eval = self._fn.evaluate
-        self.count = 0
 
     def set_mesh(self, mesh: np.ndarray) -> None:
         self._mesh[:] = mesh
@@ -584,5 +560,4 @@ class Evaluator:
     def __call__(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._u[:] = u
         self._eval()
-        self.count += 1
         return self.F, self.Jnz

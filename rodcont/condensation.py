@@ -25,7 +25,7 @@ import scipy.sparse as sps
 from scipy.linalg import lapack
 
 from .banded import BandedChain
-from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity
+from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity, lu_slogdet
 
 SCHUR_DENSE_LIMIT = 300
 BATCHED_BLOCK_LIMIT = 16  # rows of an interval block up to which numpy's batched solve wins
@@ -99,20 +99,20 @@ class CondensedBordered:
         # A: (nb, q, q), each block stored transposed (column-major), which is LAPACK's
         # layout: the blocks are factorised in place, without copies
         k = np.flatnonzero(kinds["A"])
-        self.A_src, self.A_dst = k, (rb[k] * q + col_pos[all_c[k]]) * q + row_pos[all_r[k]]
+        a_src, a_dst = k, (rb[k] * q + col_pos[all_c[k]]) * q + row_pos[all_r[k]]
         # B: per block, the R columns it touches (padded to L)
         k = np.flatnonzero(kinds["B"])
         self.B_cols, local = _padded_sets(rb[k], r_index[all_c[k]], nb, r)
         self.L = L = self.B_cols.shape[1]
-        self.B_src = k
+        b_src = k
         # [B g] column-major per block like A (its right-hand sides solved in place)
         bg_dst = (rb[k] * (L + 1) + local[rb[k], r_index[all_c[k]]]) * q + row_pos[all_r[k]]
         # E: per block, the O rows touching it (padded to Rm)
         k = np.flatnonzero(kinds["E"])
         self.E_rows, local_r = _padded_sets(cb[k], o_index[all_r[k]], nb, r)
         self.Rm = Rm = self.E_rows.shape[1]
-        self.E_src = k
-        self.E_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
+        e_src = k
+        e_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
         # G and the E K scatter: positions in the fixed sparsity of the Schur complement S
         # (G's pattern ∪ the E K pattern), numbered in CSC order, which is also the order of
         # a Fortran-ordered dense S
@@ -120,15 +120,15 @@ class CondensedBordered:
         g_flat = o_index[all_r[k]] + r * r_index[all_c[k]]  # column-major
         ek_flat = (self.E_rows[:, :, None] + r * self.B_cols[:, None, :]).ravel()
         self._S_flat = np.unique(np.concatenate([g_flat, ek_flat]))
-        self.G_src, self.G_dst = k, np.searchsorted(self._S_flat, g_flat)
+        g_src, g_dst = k, np.searchsorted(self._S_flat, g_flat)
         self.S_dst = np.searchsorted(self._S_flat, ek_flat)  # (nb, Rm, L) raveled
         nS = len(self._S_flat)
         self._vals = np.empty(len(all_r))
         # one buffer holding A | [B g] | E | G, filled by a single scatter per factorisation
         nA, nBG, nE = nb * q * q, nb * q * (L + 1), nb * Rm * q
-        self._src = np.concatenate([self.A_src, self.B_src, self.E_src, self.G_src])
-        self._dst = np.concatenate([self.A_dst, nA + bg_dst, nA + nBG + self.E_dst,
-                                    nA + nBG + nE + self.G_dst])
+        self._src = np.concatenate([a_src, b_src, e_src, g_src])
+        self._dst = np.concatenate([a_dst, nA + bg_dst, nA + nBG + e_dst,
+                                    nA + nBG + nE + g_dst])
         self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + nS)
         i = np.arange(nb * q)
         self._g_dst = nA + ((i // q) * (L + 1) + L) * q + i % q
@@ -215,10 +215,8 @@ class LapackBlocks:
         return out
 
     def slogdet(self) -> tuple[float, float]:
-        d = np.diagonal(self.LU, axis1=1, axis2=2)
-        flips = np.count_nonzero(self.piv != np.arange(self.LU.shape[1], dtype=np.int32))
-        sign = -1.0 if (flips + np.count_nonzero(d < 0)) % 2 else 1.0
-        return sign, float(np.sum(np.log(np.abs(d))))
+        return lu_slogdet(np.diagonal(self.LU, axis1=1, axis2=2), self.piv,
+                          np.arange(self.LU.shape[1], dtype=np.int32))
 
 
 class BatchedBlocks:

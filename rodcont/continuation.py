@@ -323,7 +323,7 @@ class Continuer:
     def _step(self, A: Point, ds: float) -> tuple[Point | None, float]:
         while ds >= self.set.ds_min:
             res, B = self._correct_from(A, ds)
-            if B is not None and self._acceptable(A, B, ds):
+            if B is not None and self._acceptable(A, B):
                 return B, ds
             self.stats.failed_steps += 1
             log.debug("step from step %d failed (%s); ds %.3g -> %.3g", A.step,
@@ -331,7 +331,7 @@ class Continuer:
             ds /= 2
         return None, ds
 
-    def _acceptable(self, A: Point, B: Point, ds: float) -> bool:
+    def _acceptable(self, A: Point, B: Point) -> bool:
         """Reject steps whose tangent turns by more than ~80° (branch jumping)."""
         return float(A.tangent @ (self.W * B.tangent)) > 0.15
 

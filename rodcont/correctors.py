@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from .collocation import Collocation, Evaluator
-from .linalg import BorderedMatrix, SingularMatrix
+from .linalg import BorderedSolver, SingularMatrix
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,9 @@ class NewtonCorrector:
 
     Converged when ``max|Δu| ≤ tol (1 + max|u_pred|)`` (AUTO's EPSU/EPSL in one number; 1e-8 by
     default: convergence is quadratic, so the point itself is accurate to ~tol², and located
-    points are re-tested on a factorisation at the converged point).
+    points are re-tested on a factorisation at the converged point), or when the next step
+    quadratic convergence predicts (|Δu_k|² / |Δu_{k−1}|) is, or, from the third iteration,
+    when the residual stalls at rounding level (ill-conditioned near a branch point).
     """
 
     name = "newton"
@@ -43,7 +45,7 @@ class NewtonCorrector:
     def __init__(self, tolerance: float = 1e-8, max_iterations: int = 8, max_halvings: int = 4):
         self.tol, self.max_it, self.max_halvings = tolerance, max_iterations, max_halvings
 
-    def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedMatrix) -> None:
+    def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedSolver) -> None:
         self.coll, self.ev, self.bm = coll, evaluator, bordered
 
     def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
@@ -51,11 +53,15 @@ class NewtonCorrector:
         G = np.empty(self.coll.size)
         fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
         scale = 1.0 + _inf_norm(u_pred)  # size of u for the relative step test
-        for it in range(1, self.max_it + 1):
+
+        def residual():  # G = [F(u); <u − u_prev, wt> − ds], the Jacobian nonzeros, max|G|
             F, Jnz = self.ev(u)
             G[:-1] = F
             G[-1] = wt @ (u - u_prev) - ds
-            gnorm = _inf_norm(G)
+            return Jnz, _inf_norm(G)
+
+        for it in range(1, self.max_it + 1):
+            Jnz, gnorm = residual()
             if not math.isfinite(gnorm):
                 return CorrectorResult(u, False, it, "residual not finite")
             if it > 2 and fac is not None and gnorm <= 100 * self.tol and (
@@ -69,10 +75,7 @@ class NewtonCorrector:
                    and halvings < self.max_halvings):
                 du *= 0.5  # damping: back off along the last Newton direction
                 u -= du
-                F, Jnz = self.ev(u)
-                G[:-1] = F
-                G[-1] = wt @ (u - u_prev) - ds
-                gnorm = _inf_norm(G)
+                Jnz, gnorm = residual()
                 halvings += 1
             try:
                 fac = self.bm.factor(Jnz, wt, G)
@@ -106,8 +109,8 @@ class IpoptCorrector:
         self.tol, self.max_it = tolerance, max_iterations
         self.extra = dict(options or {})
 
-    def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedMatrix) -> None:
-        self.coll, self.ev = coll, evaluator
+    def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedSolver) -> None:
+        self.ev = evaluator
         N = coll.size
         u = ca.MX.sym("u", N)
         prm = ca.MX.sym("prm", 2 * N + 1 + len(coll.param_names) + len(evaluator.mesh))
@@ -124,7 +127,6 @@ class IpoptCorrector:
         }
         opts.update(self.extra)
         self.solver = ca.nlpsol("corrector", "ipopt", {"x": u, "p": prm, "f": 0, "g": g}, opts)
-        self._ng = coll.size
 
     def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
         prm = np.concatenate([u_prev, wt, [ds], self.ev.p_fixed, self.ev.mesh])

@@ -8,6 +8,8 @@ LAPACK LU and SuperLU here are the fallbacks for layouts neither handles.
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
 import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
@@ -37,6 +39,15 @@ def single_threaded_blas():
     return _controller.limit(limits=1, user_api="blas")
 
 
+class BorderedSolver(Protocol):
+    """What :func:`bordered_solver` returns: factorises ``[J; border^T]`` from J's nonzeros
+    (CasADi CSC order); the result solves (``.solve``, ``.presolved`` for ``rhs``) and gives
+    ``.slogdet()``."""
+
+    def factor(self, jac_nz: np.ndarray, border: np.ndarray,
+               rhs: np.ndarray | None = None) -> Any: ...
+
+
 class SingularMatrix(ArithmeticError):
     """The bordered matrix is numerically singular."""
 
@@ -53,6 +64,14 @@ def _perm_parity(p: np.ndarray) -> int:
     return -1 if (len(p) - cycles) % 2 else 1
 
 
+def lu_slogdet(diag: np.ndarray, piv: np.ndarray, iota: np.ndarray) -> tuple[float, float]:
+    """Sign and log|det| of a LAPACK LU (``getrf``, ``gbtrf``, ``gesv``): U's diagonal ``diag``
+    and the pivots ``piv`` (0-based, as scipy returns them; any shape) against the unpivoted
+    rows ``iota``: each row interchange and each negative pivot flips the sign."""
+    odd = (np.count_nonzero(piv != iota) + np.count_nonzero(diag < 0)) % 2
+    return (-1.0 if odd else 1.0), float(np.log(np.abs(diag)).sum())
+
+
 class DenseLU:
     presolved = None
 
@@ -67,10 +86,7 @@ class DenseLU:
         return x
 
     def slogdet(self) -> tuple[float, float]:
-        d = np.diag(self._lu)
-        flips = int(np.count_nonzero(self._piv != np.arange(len(self._piv))))
-        sign = (-1.0) ** (flips + int(np.count_nonzero(d < 0)))
-        return sign, float(np.sum(np.log(np.abs(d))))
+        return lu_slogdet(np.diag(self._lu), self._piv, np.arange(len(self._piv)))
 
 
 class SparseLU:
@@ -130,7 +146,7 @@ class BorderedMatrix:
         return SparseLU(A)
 
 
-def bordered_solver(coll):
+def bordered_solver(coll) -> BorderedSolver:
     """The bordered-matrix factoriser for a discretisation: a banded LU of the whole matrix
     when the interval blocks are small (Bratu, the elastica), else condensation of the
     collocation unknowns (AUTO-style) with a banded LU of the Schur complement; dense or

@@ -33,6 +33,19 @@ def coll(prob):
     return Collocation(prob, 6, 3, ["lambda"])
 
 
+def _higher_derivative(coll, u, mesh, si):
+    """Reference in numpy for the compiled error terms: AUTO's |x^{(m+1)}| per interval
+    (NTST, n) of segment ``si`` — the m-th derivative from the interval coefficients, its jumps
+    2 |Δ x^{(m)}| / (h_j + h_{j+1}) averaged to the intervals — and the interval lengths."""
+    sg = coll.segment_mesh(mesh, si)
+    h = sg[1:] - sg[:-1]
+    dm = np.einsum("i,jin->jn", coll.basis.Dm, u[coll._coeffs[si]]) / h[:, None] ** coll.ncol
+    if coll.ntst == 1:
+        return np.zeros_like(dm), h
+    dd = 2 * np.abs(dm[1:] - dm[:-1]) / (h[:-1] + h[1:])[:, None]  # at interior nodes
+    return np.concatenate([dd[:1], 0.5 * (dd[:-1] + dd[1:]), dd[-1:]]), h
+
+
 def _mesh(rng, ntst, nseg):
     return np.concatenate([np.r_[0.0, np.sort(rng.uniform(size=ntst - 1)), 1.0]
                            for _ in range(nseg)])
@@ -57,7 +70,7 @@ def test_error_estimate_is_the_largest_over_segments(coll):
     u, mesh = rng.normal(size=coll.size), _mesh(rng, 6, 3)
     per_segment = []
     for si in range(3):
-        d, h = coll._higher_derivative(u, mesh, si)
+        d, h = _higher_derivative(coll, u, mesh, si)
         per_segment.append(np.max(coll.basis.err_const * h[:, None] ** 4 * d))
     # the compiled estimate against the numpy arithmetic of the jumps (same formula, other
     # summation order: rounding only)
@@ -69,7 +82,7 @@ def test_mesh_density_matches_the_numpy_jumps(coll):
     u, mesh = rng.normal(size=coll.size), _mesh(rng, 6, 3)
     dens = coll._error_terms(u, mesh)[1]
     for si in range(3):
-        d, _ = coll._higher_derivative(u, mesh, si)
+        d, _ = _higher_derivative(coll, u, mesh, si)
         np.testing.assert_allclose(dens[si], d.max(axis=1) ** (1 / (coll.ncol + 1)),
                                    rtol=1e-13)
 
