@@ -62,12 +62,6 @@ def clamp_origin(a, seg: str | None = None) -> list:
     return [q[0] - 1, q[1], q[2], q[3]]
 
 
-def clamp_half(a) -> list:
-    """Clamp at ``s = 0`` of the half rod: ``q = (1, 0, 0, 0)`` (R = 0 is built into
-    R = ∫ d3)."""
-    return [a["q0"] - 1, a["q1"], a["q2"], a["q3"]]
-
-
 def on_symmetry_axis(s, x, p) -> Expr:
     """Integrand ``d3·b`` of the half rod's ``R(L/2)·b = 0`` over ``[0, L/2]`` (the midpoint on
     the symmetry axis), ``b = e_z × a``."""

@@ -110,18 +110,12 @@ def rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
     """
 
     def rhs(s, x, p):
-        _, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
-        return [*q_rate, *m_rate]
-
-    return rhs
-
-
-def half_rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
-    """Right-hand side in :data:`HALF_STATES` order: frame and moment as :func:`rod_rhs`."""
-
-    def rhs(s, x, p):
-        _, q_rate, m_rate = _frame_rates(stiffness, force, x, p)
-        return [*q_rate, *m_rate]
+        q = [x["q0"], x["q1"], x["q2"], x["q3"]]
+        M = [x["Mx"], x["My"], x["Mz"]]
+        d1, d2, d3 = directors(*q)
+        K1, K2, K3 = stiffness(p)
+        u = [dot(M, d1) / K1, dot(M, d2) / K2, dot(M, d3) / K3]
+        return [*quat_rate(q, u), *cross(force(p), d3)]
 
     return rhs
 
@@ -129,16 +123,6 @@ def half_rod_rhs(stiffness: StiffnessFn, force: ForceFn) -> Callable:
 def tangent(x: Mapping[str, Expr]) -> list:
     """The tangent ``d3`` of the frame in the states ``x`` (the integrand of R)."""
     return directors(x["q0"], x["q1"], x["q2"], x["q3"])[2]
-
-
-def _frame_rates(stiffness: StiffnessFn, force: ForceFn, x, p) -> tuple[list, list, list]:
-    """Tangent d3, q' and M' = F × d3 of the Kirchhoff rod at one point."""
-    q = [x["q0"], x["q1"], x["q2"], x["q3"]]
-    M = [x["Mx"], x["My"], x["Mz"]]
-    d1, d2, d3 = directors(*q)
-    K1, K2, K3 = stiffness(p)
-    u = [dot(M, d1) / K1, dot(M, d2) / K2, dot(M, d3) / K3]
-    return d3, quat_rate(q, u), cross(force(p), d3)
 
 
 def planar_rhs(s, x, p):

@@ -1,10 +1,13 @@
 """Monitors of the twisted-rod scenes, computed from a :class:`~rodcont.solution.Solution`.
 
-Every monitor works on a :class:`RodView`: the whole rod ``s ∈ [0, L]`` as nodal data that
-represent the collocation polynomials exactly (``NCOL + 1`` equispaced nodes per mesh interval,
-shared ends; for the half rod the second half is the π-rotation image, built with
-:func:`rodcont.rod.symmetry.mirror_half_rod`). The view is computed once per solution and cached
-on it.
+Every monitor works on a :class:`RodView`: the rod as nodal data that represent the
+collocation polynomials exactly (``NCOL + 1`` equispaced nodes per mesh interval, shared ends),
+the centreline recovered by the collocation's own quadrature of the tangent. On the full rods
+the view is the whole rod ``s ∈ [0, L]``; the half rod's per-point monitors use its computed
+half ``[0, L/2]`` (:func:`half_view`: by the π-rotation symmetry the integrals are twice the
+half's, the rest equal), and only the Gauss writhe at labelled points builds the whole rod,
+the second half as the π-rotation image (:func:`rodcont.rod.symmetry.mirror_half_rod`). Views
+are computed once per solution and cached on it.
 
 At every point: ``extension`` (Z/L), ``torque`` (axial moment ``M·e_z`` at the clamps),
 ``twist`` (Tw from the frame), ``writhe`` (Fuller relative to ``e_z``), ``fuller_margin``
@@ -18,7 +21,6 @@ centreline closed along the axis) and ``link_defect_gauss`` (``n − Tw − Wr_G
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, replace
 from functools import cache, cached_property, lru_cache
 from typing import Any
@@ -31,8 +33,6 @@ from ..bvp import BVP
 from .model import body_moment, directors_np
 from .symmetry import mirror_half_rod, symmetry_axis
 from .writhe import Centreline, fuller_writhe_sampled, gauss_legendre, gauss_writhe
-
-log = logging.getLogger(__name__)
 
 FULLER_THRESHOLD = 1e-2
 """``fuller_valid`` needs ``min(1 + t·e_z)`` above this: closer to ``−e_z`` the integrand is
@@ -167,7 +167,7 @@ class RodView:
     Attributes
     ----------
     s
-        Arc length ``(N,)`` on ``[0, L]``.
+        Arc length ``(N,)`` (on ``[0, L]``, or ``[0, L/2]`` for :func:`half_view`).
     R, t, M, F
         ``(N, 3)``: centreline, tangent ``d3``, moment, force.
     q
@@ -178,6 +178,8 @@ class RodView:
         ``n`` and ``L``.
     K
         ``(K1, K2, K3)``.
+    frames
+        ``(N, 3, 3)`` directors at the nodes if known (the view computes them for ``t``).
     """
 
     s: np.ndarray
@@ -190,6 +192,7 @@ class RodView:
     turns: float
     length: float
     K: tuple[float, float, float]
+    frames: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self._pp: dict[str, PPoly] = {}
@@ -236,7 +239,10 @@ class RodView:
         return self._gauss[key]
 
     def body_moment(self) -> np.ndarray:
-        return body_moment(self.q, self.M)
+        """Body components ``m_i = M·d_i`` at the nodes."""
+        if self.frames is None:
+            return body_moment(self.q, self.M)
+        return (self.M[:, None, :] @ self.frames)[:, 0]
 
     def centreline(self) -> Centreline:
         return Centreline(self.pp("R"), self.pp("t"))
@@ -260,8 +266,8 @@ class Layout:
 def _segment_fields(sol, si: int, start: np.ndarray
                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Arc length and the fields R, q, M at the sample nodes of segment ``si``; R (which the
-    rod scenes do not collocate, or not all of it) recovered by
-    :func:`_centreline_coefficients` from its value ``start`` at the segment's start."""
+    rod scenes do not collocate) recovered by :func:`_centreline_coefficients` from its value
+    ``start`` at the segment's start."""
     sig, X = sol.sample_segment(si, per_interval=sol.coll.ncol)
     seg = sol.coll.bvp.segments[si]
     col = {k: i for i, k in enumerate(seg.states)}
@@ -274,7 +280,8 @@ def _segment_fields(sol, si: int, start: np.ndarray
 def _centreline_coefficients(sol, si: int, start=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Interval values (NTST, m + 1, 3) of R = start + ∫ d3 ds on segment ``si``: exactly what
     collocating R' = d3 gives (mesh values by the Gauss weights, stage values by the Butcher
-    matrix, both applied to d3 at the stages), so collocated components agree to rounding."""
+    matrix, both applied to d3 at the stages): the integral constraints on R are evaluated by
+    the same rule."""
     coll = sol.coll
     _, Xs = coll.unpack(sol.u, si)
     col = {k: i for i, k in enumerate(coll.bvp.segments[si].states)}
@@ -326,7 +333,7 @@ def view(sol, lay: Layout) -> RodView:
         raise ValueError(f"unknown formulation {lay.formulation!r}")
     D = directors_np(f_all["q"])
     v = RodView(s_all, f_all["R"], D[:, :, 2], f_all["q"], f_all["M"], F_all, sol.coll.ncol,
-                n, L, tuple(float(k) for k in lay.stiffness(p)))
+                n, L, tuple(float(k) for k in lay.stiffness(p)), D)
     sol._rod_view = v
     return v
 
@@ -340,8 +347,9 @@ def half_view(sol, lay: Layout) -> RodView:
     p = sol.params
     s, f = _segment_fields(sol, 0, np.zeros(3))
     F = np.repeat(np.asarray(lay.force(p, 0), float)[None, :], len(s), axis=0)
-    v = RodView(s, f["R"], directors_np(f["q"])[:, :, 2], f["q"], f["M"], F, sol.coll.ncol,
-                p["turns"], lay.length, tuple(float(k) for k in lay.stiffness(p)))
+    D = directors_np(f["q"])
+    v = RodView(s, f["R"], D[:, :, 2], f["q"], f["M"], F, sol.coll.ncol, p["turns"],
+                lay.length, tuple(float(k) for k in lay.stiffness(p)), D)
     sol._rod_half_view = v
     return v
 
@@ -393,7 +401,7 @@ def gauss(v: RodView, partner_distance: float | None = None, max_points: int = 6
     """
     nq = max(12, 2 * v.degree + 4)
     if partner_distance is not None and np.isfinite(partner_distance) and partner_distance != 0:
-        h = float(np.max(np.diff(v.pp("R").x)))
+        h = float(v.grid.h.max())
         nq = max(nq, int(np.ceil(5 * h / abs(partner_distance))))
     return gauss_writhe(v.centreline(), closure="axis", nq=min(nq, max_points))
 

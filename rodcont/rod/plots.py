@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..plotting import MARKERS, read_branch  # noqa: E402
+from .model import directors_np  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -91,13 +92,8 @@ def rod_views(run_dir: str | Path) -> dict[str, object]:
 
 
 def _draw_rod(v, label: str, out: Path) -> Path:
-    from .monitors import fast_field
-
     s = np.linspace(v.s[0], v.s[-1], 600)
-    R = fast_field(v.s, v.R, v.degree)(s)
-    q = fast_field(v.s, v.q, v.degree)(s)
-    from .model import directors_np
-
+    R, q = v.pp("R")(s), v.pp("q")(s)
     d1 = directors_np(q / np.linalg.norm(q, axis=1)[:, None])[:, :, 0]
     width = 0.015 * v.length
     stripe = R + width * d1

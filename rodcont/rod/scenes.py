@@ -34,7 +34,6 @@ from .model import (
     HALF_STATES,
     PLANAR_STATES,
     STATES,
-    half_rod_rhs,
     planar_rhs,
     rod_rhs,
     straight_states,
@@ -45,7 +44,7 @@ from .units import scene_values
 FORMULATIONS = ("half", "full")
 
 
-def _straight_guess(offset: float, ell: float, half: bool = False) -> Callable:
+def _straight_guess(offset: float, ell: float) -> Callable:
     def guess(sigma, p):
         X = straight_states(offset + ell * np.asarray(sigma, float), p["turns"], p["K3"], 1.0)
         return X[:, 3:]  # q, M (the centreline is not collocated)
@@ -113,20 +112,13 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         mu = p["phase_force"]
         return (p["force_x"] + mu * b[0], p["force_y"] + mu * b[1], p["tension"])
 
-    def force_num(p, si):
-        F = np.array([p["force_x"], p["force_y"], p["tension"]], float)
-        if layout_name == "full2" and si == 0:
-            n = p["turns"]
-            F[:2] += p["phase_force"] * np.array([-np.sin(np.pi * n), np.cos(np.pi * n)])
-        return F
-
-    def stiffness_num(p):
-        return (1.0, p["K2"] if aniso else 1.0, p["K3"])
+    def force_of_segment(p, si):  # numbers in, numbers out: the monitors' force
+        return (force_left if layout_name == "full2" and si == 0 else force)(p)
 
     if layout_name == "half":
-        prob.add_segment("rod", HALF_STATES, half_rod_rhs(stiffness, force), length=0.5,
-                         guess=_straight_guess(0.0, 0.5, half=True))
-        prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_half(a))
+        prob.add_segment("rod", HALF_STATES, rod_rhs(stiffness, force), length=0.5,
+                         guess=_straight_guess(0.0, 0.5))
+        prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a))
         prob.add_conditions("symmetry", lambda a, b, p: boundary.midpoint_symmetry(
             b, p, force(p)))
         prob.add_integral("midpoint_on_axis", boundary.on_symmetry_axis)
@@ -148,7 +140,7 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         prob.add_integral(*boundary.phase_condition())
         for name, fn in boundary.end_on_axis():
             prob.add_integral(name, fn)
-    lay = Layout(layout_name, force_num, stiffness_num, 1.0)
+    lay = Layout(layout_name, force_of_segment, stiffness, 1.0)
     add_rod_monitors(prob, lay, isotropic=not aniso, scales=sc)
     if not sc.trivial:
         unit = "pN" if sc.system == "physical" else "user"
