@@ -20,7 +20,6 @@ class ConfigError(ValueError):
 
 
 NUM = (int, float)
-ANY = object
 REQUIRED = object()
 
 # key: (types, default). A nested dict is a section; "*" allows free keys of that type.

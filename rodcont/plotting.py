@@ -31,6 +31,18 @@ def read_branch(path: Path) -> dict[str, list]:
     return cols
 
 
+def draw_special_points(ax, summary: dict, x: str, y: str) -> None:
+    """Mark and label the special points of a run's summary that have both ``x`` and ``y``."""
+    for sp in summary["special_points"]:
+        vals = {**sp["parameters"], **sp["monitors"]}
+        if x not in vals or y not in vals:
+            continue
+        mk, col = MARKERS.get(sp["type"], ("d", "gray"))
+        ax.plot(vals[x], vals[y], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
+        ax.annotate(sp["label"], (vals[x], vals[y]), textcoords="offset points", xytext=(5, 5),
+                    fontsize=8)
+
+
 def plot_run(run_dir: str | Path, x: str | None = None, y: str | None = None,
              out: str | Path | None = None) -> Path:
     """Draw ``y`` against ``x`` for every branch, special points labelled; returns the PNG path.
@@ -51,17 +63,9 @@ def plot_run(run_dir: str | Path, x: str | None = None, y: str | None = None,
             if name not in data:
                 raise KeyError(f"{name!r} is not a column of {br['file']} "
                                f"(columns: {list(data)})")
-        order = range(len(data[x]))
-        ax.plot([data[x][i] for i in order], [data[y][i] for i in order], "-", lw=1.4,
+        ax.plot(data[x], data[y], "-", lw=1.4,
                 label=f"branch {br['id']}" + (f" (from {br['parent']})" if br["parent"] else ""))
-    for sp in summary["special_points"]:
-        vals = {**sp["parameters"], **sp["monitors"]}
-        if x not in vals or y not in vals:
-            continue
-        mk, col = MARKERS.get(sp["type"], ("d", "gray"))
-        ax.plot(vals[x], vals[y], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
-        ax.annotate(sp["label"], (vals[x], vals[y]), textcoords="offset points", xytext=(5, 5),
-                    fontsize=8)
+    draw_special_points(ax, summary, x, y)
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     ax.set_title(f"{summary['problem']}: {y} vs {x}")

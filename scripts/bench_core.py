@@ -2,10 +2,12 @@
 """What accuracy costs in time: Bratu and the clamped elastica over NTST × NCOL × corrector.
 
 Writes ``bench_core.json`` (machine-readable) and prints a Markdown table beside the
-AUTO-07p figures of ../shared/anchors/auto07p.md. Timings are medians of ``--repeats`` runs of
-the continuation alone; the model build (CasADi graph + expansion) is reported separately.
+AUTO-07p figures of ../shared/anchors/auto07p.md. Timings are medians of ``--repeats`` Newton
+(``--ipopt-repeats`` IPOPT) runs of the continuation alone; the model build (CasADi graph +
+expansion) is reported separately.
 
-    python scripts/bench_core.py [--repeats 5] [--quick] [--out benchmarks/bench_core.json]
+    python scripts/bench_core.py [--repeats 5] [--ipopt-repeats 3] [--quick]
+                                 [--out benchmarks/bench_core.json]
 """
 
 from __future__ import annotations

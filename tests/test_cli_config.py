@@ -141,7 +141,7 @@ def test_missing_config_file_subprocess(tmp_path):
 
 
 def test_step_failure_keeps_results(tmp_path):
-    # ds_min just below ds: Newton cannot follow the fold with so large steps at 2 iterations
+    # ds_min half of ds: one Newton iteration cannot follow the fold with such steps
     cfg = _write(tmp_path, BRATU)
     out = tmp_path / "o6"
     rc = main(["run", str(cfg), "--out", str(out), "--set", "solver.max_iterations=1",

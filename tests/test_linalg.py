@@ -113,7 +113,7 @@ def test_factorisations_match_the_dense_matrix(case, kind):
 
 
 def test_solver_choice():
-    """Small blocks: one banded LU; the rod's 40-row blocks: condensation."""
+    """Small blocks: one banded LU; the rod's 28-row blocks: condensation."""
     for case, expect in (("bratu", BandedBordered), ("elastica", BandedBordered),
                          ("rod", CondensedBordered)):
         build, free, ntst, ncol = CASES[case]

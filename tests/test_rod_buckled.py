@@ -112,7 +112,7 @@ def test_half_and_full_rod_agree(half, full):
 def test_half_rod_centreline_is_the_collocated_one(half):
     """The half rod does not collocate R: the recovered interval values must satisfy the
     collocation equations of R' = d3 (derivative of the interval polynomial = ℓ d3 at every
-    Gauss point), start at the clamp and end on the symmetry plane (R·b = w = 0)."""
+    Gauss point), start at the clamp and end on the symmetry axis (R(L/2)·b = 0)."""
     prob, cont, _, br = half
     coll = cont.coll
     B = coll.basis

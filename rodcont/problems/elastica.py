@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 from ..bvp import BVP
+from ..rod.model import PLANAR_STATES, planar_rhs
 
 
 def branch_points() -> tuple[float, float]:
@@ -40,11 +40,6 @@ def buckled_reference(P: float) -> dict[str, float]:
             "end_moment": 2 * k * math.sqrt(P), "k": k}
 
 
-def _rhs(s, x, p):
-    th = x["theta"]
-    return [x["m"], -p["P"] * ca.sin(th) + p["Q"] * ca.cos(th), ca.cos(th), ca.sin(th)]
-
-
 def _guess(sigma, p):
     sigma = np.asarray(sigma)
     return np.column_stack([0 * sigma, 0 * sigma, sigma, 0 * sigma])
@@ -52,7 +47,7 @@ def _guess(sigma, p):
 
 def build(P: float = 0.0) -> BVP:
     prob = BVP("elastica", parameters={"P": P, "Q": 0.0}, free=["Q"])
-    prob.add_segment("rod", ["theta", "m", "x", "y"], _rhs, length=1.0, guess=_guess)
+    prob.add_segment("rod", list(PLANAR_STATES), planar_rhs, length=1.0, guess=_guess)
     prob.add_conditions("clamped", lambda a, b, p: [a["theta"], a["x"], a["y"],
                                                     b["theta"], b["y"]])
     prob.add_monitor("end_shortening", lambda sol: 1.0 - sol.end("x"))

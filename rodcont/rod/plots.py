@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..plotting import MARKERS, read_branch  # noqa: E402
+from ..plotting import draw_special_points, read_branch  # noqa: E402
 from .model import directors_np  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -41,14 +41,7 @@ def _curve(run_dir: Path, summary: dict, y: str, ylabel: str, out: Path) -> Path
     if not drawn:
         plt.close(fig)
         return None
-    for sp in summary["special_points"]:
-        vals = {**sp["parameters"], **sp["monitors"]}
-        if "turns" not in vals or y not in vals:
-            continue
-        mk, col = MARKERS.get(sp["type"], ("d", "gray"))
-        ax.plot(vals["turns"], vals[y], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
-        ax.annotate(sp["label"], (vals["turns"], vals[y]), textcoords="offset points",
-                    xytext=(5, 5), fontsize=8)
+    draw_special_points(ax, summary, "turns", y)
     ax.set_xlabel("turns n")
     ax.set_ylabel(ylabel)
     tension = summary.get("config", {}).get("load", {}).get("tension")
