@@ -131,10 +131,7 @@ def run_extract(args: argparse.Namespace) -> int:
             from .plotting import plot_extraction
 
             plot_extraction(res, out / "extraction.png")
-    except DNAError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
+    except (DNAError, OSError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     log.info("wrote %s", csv_path)

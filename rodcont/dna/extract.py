@@ -30,7 +30,7 @@ from scipy.optimize import brentq
 
 from .errors import DataError, DNAError, ExtractionError
 from .linear_regime import DetectionOptions, LinearFit, detect_linear_regime, fit_line
-from .ply import Phi3, load_phi3
+from .ply import QUARTER_PI, Phi3, load_phi3, rho_from_theta
 from .units import helical_pitch_nm, linking_number_relaxed
 from .wlc import WLC_MODELS, fit_persistence_length
 
@@ -48,7 +48,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-QUARTER_PI = math.pi / 4.0
 
 #: Columns of ``extraction.csv`` in order.
 RESULT_COLUMNS = (
@@ -268,7 +267,7 @@ def derive_parameters(z0: float, alpha: float, z_beta: float, K0: float, force_p
     """
     phi3 = load_phi3(phi3)
     theta = solve_theta(alpha, z0, K0, force_pN, pitch_nm, phi3)
-    rho = float(np.sqrt(K0 * phi3(theta) / force_pN))
+    rho = float(rho_from_theta(theta, force_pN, K0, phi3))
     excess = z_beta / z0 - 1.0
     if not excess > 0:
         raise ExtractionError(

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
+from ..rod.ply import PAPER_FIT_COEFFICIENT
 from .errors import DataError, DNAError
 
 __all__ = [
@@ -28,7 +29,7 @@ __all__ = [
 ]
 
 #: Coefficient of the paper's fit phi3(theta) = 1.65805 theta^4.
-PAPER_PHI3_COEFFICIENT: float = 1.65805
+PAPER_PHI3_COEFFICIENT: float = PAPER_FIT_COEFFICIENT
 
 QUARTER_PI = math.pi / 4.0
 

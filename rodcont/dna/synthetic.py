@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DNAError
-from .ply import Phi3, load_phi3
+from .ply import Phi3, load_phi3, rho_from_theta
 from .units import helical_pitch_nm, linking_number_relaxed
 from .wlc import z_wlc
 
@@ -138,7 +138,7 @@ def generate_curves(
         f, th, k = float(spec.force_pN), float(spec.theta_rad), float(spec.K3_over_K0)
         if not (f > 0 and 0 < th < math.pi / 4 and k > 0):
             raise DNAError(f"bad curve parameters {spec}: need f > 0, 0 < theta < pi/4, K3/K0 > 0")
-        rho_ply = float(np.sqrt(K0 * phi(th) / f))
+        rho_ply = float(rho_from_theta(th, f, K0, phi))
         rho = rho_ply if spec.rho_nm is None else float(spec.rho_nm)
         mismatch = rho / rho_ply - 1.0
         if abs(mismatch) > consistency_tol:
