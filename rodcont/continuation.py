@@ -135,8 +135,13 @@ class Continuer:
         self._warned_error = False
         self._set_weights()
         self.monitor_names = [m.name for m in coll.bvp.monitors if not m.at_labels_only]
+        labels_only = [m.name for m in coll.bvp.monitors if m.at_labels_only]
         for name in list(settings.bounds) + [e.monitor for e in settings.events]:
-            if name not in coll.param_names and name not in [m.name for m in coll.bvp.monitors]:
+            if name in labels_only:  # never evaluated at ordinary points: nothing to test
+                raise ValueError(f"monitor {name!r} is computed at labelled points only and "
+                                 f"cannot be a bound or an event; per-point ones: "
+                                 f"{coll.param_names + self.monitor_names}")
+            if name not in coll.param_names and name not in self.monitor_names:
                 raise ValueError(f"unknown parameter or monitor {name!r} in bounds/events; "
                                  f"known: {coll.param_names + self.monitor_names}")
 

@@ -54,6 +54,17 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
         raise ConfigError(f"continuation.parameter: {par!r} is not a parameter of "
                           f"{prob.name!r} (has {list(prob.parameters)})")
     bounds = {k: (float(v[0]), float(v[1])) for k, v in c["bounds"].items()}
+    per_point = list(prob.parameters) + [m.name for m in prob.monitors if not m.at_labels_only]
+    at_labels = [m.name for m in prob.monitors if m.at_labels_only]
+    keys = [(f"continuation.bounds.{k}", k) for k in bounds] + [
+        (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
+    for key, name in keys:
+        if name in at_labels:
+            raise ConfigError(f"{key}: {name!r} is computed at labelled points only and cannot "
+                              f"bound a run or be an event; per-point ones: {per_point}")
+        if name not in per_point:
+            raise ConfigError(f"{key}: {name!r} is neither a parameter nor a monitor of "
+                              f"{prob.name!r}; per-point ones: {per_point}")
     direction = c["direction"]
     if c["start"] is not None:
         prob.parameters[par] = float(c["start"])

@@ -180,3 +180,20 @@ def test_extract_through_the_main_cli(tmp_path, capsys):
     rows = list(csv.DictReader(open(tmp_path / "x" / "extraction.csv")))
     assert [round(float(r["theta_rad"]), 6) for r in rows] == [0.44, 0.47]
     assert [round(float(r["K3_over_K0"]), 6) for r in rows] == [1.8, 1.7]
+
+
+@pytest.mark.parametrize("name,message", [("writhe_gauss", "labelled points only"),
+                                          ("no_such_monitor", "neither a parameter")])
+def test_event_on_a_label_only_or_unknown_monitor_refused(tmp_path, capsys, name, message):
+    # a labels-only monitor is never evaluated at ordinary points: refused before any step
+    text = textwrap.dedent(f"""
+        problem: twisted_rod
+        continuation:
+          parameter: turns
+          events: [{{monitor: {name}, value: 0.0}}]
+    """)
+    out = tmp_path / "o"
+    rc = main(["run", str(_write(tmp_path, text)), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc != 0 and message in err and "continuation.events[0].monitor" in err
+    assert not (out / "branch_1.csv").exists()
