@@ -64,15 +64,22 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
     return out
 
 
-def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int = 2
+def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Right and left bases (V, U) of the k smallest singular directions of the bordered
     matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
-    warm-started from the previous point; paired so that ``Vᵀ M⁻¹ U`` is diagonal."""
+    warm-started from the previous point (one round; two from a random start); paired so that
+    ``Vᵀ M⁻¹ U`` is diagonal.
+
+    The test needs bases near the small singular directions, not converged ones: any fixed
+    bases not orthogonal to the null vectors make the reduced eigenvalues pass through zero at
+    a branch point, and the pairing keeps them apart."""
     if warm is None:
         V = np.random.default_rng(11).standard_normal((n, k))
     else:
         V = warm[0]
+    if rounds is None:
+        rounds = 2 if warm is None else 1
     for _ in range(rounds):
         U, _ = np.linalg.qr(fac.solve(V, transpose=True))
         V, H = np.linalg.qr(fac.solve(U))  # H = Vᵀ M⁻¹ U

@@ -16,7 +16,7 @@ import numpy as np
 from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import CorrectorResult
-from .linalg import SingularMatrix, bordered_solver, single_threaded_blas
+from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
 from .results import Branch, Point, ResultWriter
 from .solution import Solution
 
@@ -181,9 +181,10 @@ class Continuer:
 
     # ------------------------------------------------------------------------------------
     def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
-                step: int, prev: Point | None = None, monitors: bool = True) -> Point:
-        """Tangent, test functions and monitors of a converged point (``prev``: warm start of
-        the subspace test; no monitors for trial points of a location that needs none)."""
+                step: int, warm: tuple | None = None, monitors: bool = True) -> Point:
+        """Tangent, test functions and monitors of a converged point (``warm``: bases that
+        start the subspace test's, e.g. the previous point's; no monitors for trial points of
+        a location that needs none)."""
         if fac is None:
             _, Jnz = self.ev(u)
             fac = self.bm.factor(Jnz, self.W * t_border)
@@ -203,7 +204,7 @@ class Continuer:
         if self.set.bp_test == "subspace":
             pt.fac = fac  # the subspace test needs it; released once the step is tested
             pt.nullspace = bifurcation.nullspace_bases(
-                fac, None if prev is None else prev.nullspace, self.set.nullspace_dimension,
+                fac, warm, self.set.nullspace_dimension,
                 self.coll.size)
         return pt
 
@@ -221,8 +222,8 @@ class Continuer:
             return res, None
         try:
             fac = None if refactor else res.factor
-            pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1, A,
-                              monitors)
+            pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1,
+                              A.nullspace, monitors)
         except SingularMatrix as e:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
@@ -230,6 +231,7 @@ class Continuer:
         return res, pt
 
     # ------------------------------------------------------------------------------------
+    @blas_single_threaded
     def start(self, u_guess: np.ndarray, direction: float = 1.0) -> Point:
         """Correct a guess at fixed continuation parameter and orient the tangent."""
         e = np.zeros(self.coll.size)
@@ -262,17 +264,14 @@ class Continuer:
                    "test_fold", "test_bp_sign", "test_bp_logdet"])
 
     # ------------------------------------------------------------------------------------
+    @blas_single_threaded
     def follow(self, start: Point, parent: str | None = None, label_start: bool = True,
                progress: Callable[[Point], None] | None = None) -> Branch:
         """Follow a branch from ``start`` (whose tangent gives the direction).
 
         ``progress`` is called with every accepted point. BLAS runs single-threaded meanwhile
-        (see :func:`~rodcont.linalg.single_threaded_blas`)."""
-        with single_threaded_blas():
-            return self._follow(start, parent, label_start, progress)
-
-    def _follow(self, start: Point, parent: str | None, label_start: bool,
-                progress: Callable[[Point], None] | None) -> Branch:
+        (see :func:`~rodcont.linalg.single_threaded_blas`), as in :meth:`start` and
+        :meth:`switch`."""
         self._branch_count += 1
         self._warned_error = False  # warn once per branch
         br = Branch(self._branch_count, self.coll.free, self.set.parameter, parent)
@@ -375,14 +374,16 @@ class Continuer:
             # the determinant's sign is continuous in the mesh: keep the point's test values
             # and interpolate its tangent (no refactorisation)
             return Point(**{**B.__dict__, "u": u, "tangent": t, "mesh": new.copy(), "fac": None})
-        # the reduced matrices of the subspace test need a converged point on the new mesh
+        # the reduced matrices of the subspace test need a converged point on the new mesh;
+        # its bases start from B's right basis carried over (one round instead of two)
+        V = np.column_stack(self.coll.remesh(list(B.nullspace[0].T), old, new))
         res = self.corr.correct(u, u, self.W * t, 0.0)
         self.stats.newton_iterations += res.iterations
         if not res.converged:  # keep the old mesh rather than lose the branch
             log.debug("re-convergence on the adapted mesh failed (%s); mesh kept", res.message)
             self.use_mesh(old)
             return B
-        pt = self._finish(res.u, t, res.factor, B.iterations, B.ds, B.step)
+        pt = self._finish(res.u, t, res.factor, B.iterations, B.ds, B.step, warm=(V, None))
         pt.s, pt.label, pt.type = B.s, B.label, B.type
         if float(pt.tangent @ (self.W * t)) < 0:
             pt.tangent = -pt.tangent
@@ -410,6 +411,7 @@ class Continuer:
                 return f"{pt.label} reached"
         return None
 
+    @blas_single_threaded
     def switch(self, bp: Point, both: bool = False) -> list[Branch]:
         """Follow the branch(es) crossing at the located branch point ``bp``."""
         self.use_mesh(bp.mesh)

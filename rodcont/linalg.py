@@ -8,7 +8,9 @@ LAPACK LU and SuperLU here are the fallbacks for layouts neither handles.
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+import functools
+from collections.abc import Callable
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import scipy.sparse as sps
@@ -37,6 +39,22 @@ def single_threaded_blas():
     if _controller is None:
         _controller = ThreadpoolController()
     return _controller.limit(limits=1, user_api="blas")
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def blas_single_threaded(fn: _F) -> _F:
+    """Decorator: ``fn`` runs in :func:`single_threaded_blas` (the public entry points of a
+    continuation: on a loaded 2-core machine the threaded BLAS made the subspace bases of the
+    starting point 600 ms instead of 1 ms)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with single_threaded_blas():
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 class BorderedSolver(Protocol):

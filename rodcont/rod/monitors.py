@@ -390,20 +390,20 @@ def fuller(v: RodView):
                                  threshold=FULLER_THRESHOLD)
 
 
-def gauss(v: RodView, partner_distance: float | None = None, max_points: int = 64) -> float:
+def gauss(v: RodView, max_points: int = 64) -> float:
     """Gauss double-integral writhe of the centreline closed along ``±e_z``.
 
-    The kernel peaks like ``1/d²`` where two strands come within ``d`` of each other, so the
-    number of Gauss points per piece is ``max(12, 2p + 4, 5 h / d)`` (``h`` the longest piece,
-    ``d`` the partner distance if given), at most ``max_points``. Measured on the buckled rod
-    (pieces ``h = 1/60``): 12 points give 1e-10 while ``d > 0.05``, but 1e-3 at ``d = 2e-3``,
-    where 48 points give 4e-9. Below ``d ≈ 1e-3`` the cap limits the accuracy (1e-7 … 1e-3).
+    ``max(12, 2p + 4)`` Gauss points per piece, and pairs of pieces that come within ``d`` of
+    each other (the kernel peaks like ``1/d²`` there) with ``5 h / d`` (``h`` the longest
+    piece), at most ``max_points`` (:func:`~rodcont.rod.writhe.gauss_writhe`'s ``max_nq``).
+    Measured on the buckled rod (pieces ``h = 1/60``): 12 points give 1e-10 while the strands
+    stay ``d > 0.05`` apart, but 1e-3 at ``d = 2e-3``, where 48 points give 4e-9. Below
+    ``d ≈ 1e-3`` the cap limits the accuracy (1e-7 … 1e-3). Refining only the close pairs
+    costs 9 ms at contact instead of 115 ms for the whole double sum at 64 points, with the
+    same values (within 2e-10, and closer to a 200-point reference).
     """
     nq = max(12, 2 * v.degree + 4)
-    if partner_distance is not None and np.isfinite(partner_distance) and partner_distance != 0:
-        h = float(v.grid.h.max())
-        nq = max(nq, int(np.ceil(5 * h / abs(partner_distance))))
-    return gauss_writhe(v.centreline(), closure="axis", nq=min(nq, max_points))
+    return gauss_writhe(v.centreline(), closure="axis", nq=nq, max_nq=max(nq, max_points))
 
 
 def energy(v: RodView) -> float:
@@ -596,8 +596,7 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
 
     prob.add_monitor("mirror_distance", mirror)
     def wg(sol):
-        md = mirror(sol)
-        return cached(sol, "gauss", lambda v: gauss(v, md), whole=True)
+        return cached(sol, "gauss", gauss, whole=True)
 
     prob.add_monitor("writhe_gauss", wg, at_labels_only=True)
     prob.add_monitor("link_defect_gauss", lambda sol: sol.params["turns"] - tw(sol) - wg(sol),

@@ -329,6 +329,8 @@ def gauss_writhe(
     nq: int | None = None,
     block: int = 256,
     use_tangent_field: bool = False,
+    max_nq: int | None = None,
+    resolve: float = 5.0,
 ) -> float:
     """Gauss double-integral writhe, optionally closed along ``a`` for an open rod.
 
@@ -349,6 +351,14 @@ def gauss_writhe(
     use_tangent_field : bool, optional
         Use the curve's separate tangent field instead of ``R'`` (default: ``R'``, which keeps the
         near-diagonal cancellation in the kernel exact).
+    max_nq : int, optional
+        Refine close pairs of pieces: where two non-adjacent pieces come within ``d`` of each
+        other (closest sampled points), the kernel peaks like ``1/d²`` over a width ``~d``, so
+        that pair alone is integrated with ``min(max_nq, ⌈resolve · h / d⌉)`` points per piece
+        (``h`` the length of the longest piece) when that exceeds ``nq``. Only the few pairs
+        near a close approach pay for the fine rule, not the whole double sum.
+    resolve : float, optional
+        Points per piece length and distance, see ``max_nq``.
 
     Returns
     -------
@@ -382,6 +392,10 @@ def gauss_writhe(
     A = np.cross(Tq, Rc)
     r2 = np.sum(Rc * Rc, axis=1)
     total = 0.0
+    block = max(1, block // nq) * nq  # whole pieces per block: per-pair minima below
+    # longest piece in space (the parameter need not be arc length)
+    hmax = float(np.max((w * np.linalg.norm(Tq, axis=1)).reshape(npieces, nq).sum(axis=1)))
+    refined: list[tuple[int, int, int]] = []  # (piece, piece, points per piece)
     for i0 in range(0, Q, block):
         i1 = min(Q, i0 + block)
         num = -(A[i0:i1] @ Tq.T + Tq[i0:i1] @ A.T)
@@ -390,10 +404,30 @@ def gauss_writhe(
         near = dp <= 1
         if closed:
             near |= dp == npieces - 1
+        if max_nq is not None and max_nq > nq:
+            pmin = d2.reshape((i1 - i0) // nq, nq, npieces, nq).min(axis=(1, 3))
+            pp = np.abs(np.arange(i0 // nq, i1 // nq)[:, None] - np.arange(npieces)[None, :])
+            need = resolve * hmax / np.sqrt(np.maximum(pmin, 1e-300))
+            fine = (need > nq) & (pp > 1)
+            if closed:
+                fine &= pp != npieces - 1
+            for a, b in zip(*np.nonzero(fine), strict=True):
+                refined.append((i0 // nq + a, b, int(min(max_nq, np.ceil(need[a, b])))))
+            near |= np.repeat(np.repeat(fine, nq, axis=0), nq, axis=1)
         d2[near] = 1.0
         K = num / (d2 * np.sqrt(d2))
         K[near] = 0.0
         total += float(w[i0:i1] @ K @ w)
+    for n in sorted({r[2] for r in refined}):  # the close pairs, by the direct kernel
+        ia = np.array([r[0] for r in refined if r[2] == n])
+        ib = np.array([r[1] for r in refined if r[2] == n])
+        xg, wg = gauss_legendre(n)
+        lo, hl = curve.breaks[:-1], 0.5 * np.diff(curve.breaks)
+        xa = lo[ia, None] + hl[ia, None] * (xg + 1.0)
+        xb = lo[ib, None] + hl[ib, None] * (xg + 1.0)
+        Kab = _gauss_kernel(Rp(xa)[:, :, None, :], Tp(xa)[:, :, None, :],
+                            Rp(xb)[:, None, :, :], Tp(xb)[:, None, :, :])
+        total += float(np.einsum("pi,pij,pj->", hl[ia, None] * wg, Kab, hl[ib, None] * wg))
     # adjacent pieces: direct kernel (no cancellation), counted twice (symmetric kernel)
     Rk = Rq.reshape(npieces, nq, 3)
     Tk = Tq.reshape(npieces, nq, 3)
