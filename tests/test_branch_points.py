@@ -75,7 +75,8 @@ def test_subspace_test_agrees_with_determinant_on_simple_points(continuer):
     a = [p.params["lam"] for p in _bps(continuer, 0.2, "determinant", 0.2)]
     b = [p.params["lam"] for p in _bps(continuer, 0.2, "subspace", 0.2)]
     assert len(a) == len(b) == 2
-    assert np.allclose(a, b, atol=1e-9, rtol=0)
+    # the same points on the same discretisation: only the location differs; measured 3.6e-15
+    np.testing.assert_allclose(a, b, rtol=0, atol=2e-13)
 
 
 

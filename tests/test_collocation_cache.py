@@ -93,7 +93,8 @@ def test_weights_and_remesh(coll):
     w = coll.norm_weights(mesh, np.array([2.0]))
     for lay in coll.layout:  # Gauss weights of each state integrate dσ over [0, 1]
         ws = w[lay.stage_slice].reshape(-1, lay.n)
-        assert np.allclose(ws.sum(axis=0), 1.0, rtol=1e-14)
+        # 18 positive terms summed: measured error <= 2.2e-16 (4.4e-16 on other meshes)
+        np.testing.assert_allclose(ws.sum(axis=0), 1.0, rtol=1e-14, atol=0)
     assert w[-1] == 2.0
 
     def cubic(s, n):  # degree NCOL: represented exactly on any mesh
@@ -102,4 +103,5 @@ def test_weights_and_remesh(coll):
     fns = [lambda s, n=lay.n: cubic(s, n) for lay in coll.layout]
     u = coll.from_function(mesh, fns, [0.3])
     (moved,) = coll.remesh([u], mesh, other)
-    assert np.allclose(moved, coll.from_function(other, fns, [0.3]), rtol=0, atol=1e-12)
+    # values <= 2: measured 5.5e-16 here, <= 1.2e-15 on five other random mesh pairs
+    np.testing.assert_allclose(moved, coll.from_function(other, fns, [0.3]), rtol=0, atol=2e-14)

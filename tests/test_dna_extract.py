@@ -163,11 +163,27 @@ def test_uniform_ply_closed_form_as_phi3():
 
     from rodcont.dna.extract import solve_theta
     from rodcont.dna.ply import load_phi3
-    from rodcont.rod.ply import ply_force
+    from rodcont.rod.ply import ply_state
 
     phi = load_phi3("uniform-ply")
     th = np.linspace(0.1, 0.7, 7)
-    assert np.allclose(phi(th), ply_force(th), rtol=1e-15)
+    # (a) virtual work, derived independently: minimise V = K0 sin^4(th) l / (2 rho^2)
+    # + K3 tau^2 L / 2 - f (L - l) at fixed link 2 pi n = tau L - eps l sin(2 th) / (2 rho);
+    # dV/dth = 0 gives eps K3 tau = -2 K0 sin^3 cos / (rho cos 2th), then dV/dl = 0 gives
+    # f rho^2 / K0 = sin^4 (2 cos^2 / cos 2th - 1/2)
+    virtual_work = np.sin(th) ** 4 * (2 * np.cos(th) ** 2 / np.cos(2 * th) - 0.5)
+    # (b) the Hamiltonian of the strand's fields (ply_state: curvature, M3, F_phi), for any
+    # rho, K0, K3 and chirality (phi is independent of them)
+    for rho, K0, K3, eps in ((1.3, 2.0, 1.7, 1), (0.4, 205.0, 328.0, -1)):
+        ham = np.array([ply_state(t, rho, K0, K3, eps)["f"] for t in th]) * rho**2 / K0
+        np.testing.assert_allclose(phi(th), ham, rtol=1e-14, atol=0)  # measured <= 5.6e-16
+    np.testing.assert_allclose(phi(th), virtual_work, rtol=1e-14, atol=0)  # measured 2.2e-16
+    # (c) Taylor series worked out by hand: sin^4 = t^4 - 2t^6/3 + t^8/5 - 34t^10/945,
+    # 1/2 + sec 2t = 3/2 + 2t^2 + 10t^4/3 + 244t^6/45 -> 3/2 t^4 + t^6 + 23/10 t^8 + 1117/315 t^10;
+    # the remainder is the t^12 term, measured 5.79 t^12 (3.86 t^8 relative): bound 5 t^8
+    ts = np.array([0.02, 0.04, 0.08])
+    series = 1.5 * ts**4 + ts**6 + 2.3 * ts**8 + 1117 / 315 * ts**10
+    assert np.all(np.abs(phi(ts) / series - 1) < 5 * ts**8)
     paper = load_phi3("paper")
     # the same measured slope read with both laws: theta from the closed form is smaller
     # wherever the closed form exceeds the fit (theta > 0.344)
@@ -175,5 +191,5 @@ def test_uniform_ply_closed_form_as_phi3():
     alpha = -4 * np.pi * 0.8 / (3.57 * np.sin(2 * 0.47)) * np.sqrt(50 * 4.1 * paper(0.47) / 1.0)
     t_paper = solve_theta(alpha, phi3=paper, **kw)
     t_ply = solve_theta(alpha, phi3=phi, **kw)
-    assert abs(t_paper - 0.47) < 1e-9
+    assert abs(t_paper - 0.47) < 1e-14  # measured 1.1e-16 (brentq to xtol 1e-15)
     assert 0.94 * t_paper < t_ply < t_paper

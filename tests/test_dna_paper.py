@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rodcont.dna.extract import extract
+from rodcont.dna.extract import derive_parameters, extract
 from rodcont.dna.paper import TABLE1, TABLE2, self_consistent_kT
 from rodcont.dna.synthetic import CurveSpec, generate_curves
 
@@ -19,23 +19,45 @@ def _data(curves):
     return {c.force_pN: (c.turns, c.extension_nm) for c in curves}
 
 
-@pytest.mark.parametrize("table", TABLES, ids=["table1", "table2"])
-def test_self_consistent_kT(table):
+# kT of the first and last rows, worked out by hand (30-digit decimal arithmetic) from the
+# printed rows of the paper's tables (f, theta, rho, A typed from the paper's TeX source, not
+# from rodcont.dna.paper), with eq. (7) f = A kT 1.65805 theta^4 / rho^2; 16 digits given
+HAND_KT = [
+    (4.172937234524457, 4.169029991518798),  # Table 1: (0.25, 0.427, 6.85), (2.95, 0.507, 2.81)
+    (4.172486496002228, 4.102746483101637),  # Table 2: (0.45, 0.307, 2.79), (4.3, 0.348, 1.15)
+]
+H_NM = 3.57
+
+
+@pytest.mark.parametrize("table, hand", zip(TABLES, HAND_KT, strict=True),
+                         ids=["table1", "table2"])
+def test_self_consistent_kT(table, hand):
     res = self_consistent_kT(table)
-    # independent recomputation of each row's kT from f = A kT 1.65805 theta^4 / rho^2
-    kt = [f * r**2 / (table.A_nm * 1.65805 * th**4)
-          for f, th, r in zip(table.force, table.theta, table.rho, strict=True)]
-    np.testing.assert_allclose(res.per_row, kt, rtol=1e-14)
+    # measured relative differences <= 1.1e-16 (the 16-digit hand values): 1e-14 is ~100x
+    np.testing.assert_allclose(res.per_row[[0, -1]], hand, rtol=1e-14, atol=0)
+    # plugged back into the extraction chain: with K0 = A kT_row, the slope of eq. (16) built
+    # from the row's own (theta, rho) and the intercept from its K3/K0 give back the row
+    # (solve_theta's root, rho_from_theta, K3/K0); measured <= 7.8e-16 relative: 1e-13 (brentq
+    # to xtol 1e-15 and 4 eps, then rho ~ sqrt(phi3) and K3/K0 ~ 1/cos 2theta amplify little)
+    z0 = 0.8
+    for f, th, rho, k, kT in zip(table.force, table.theta, table.rho, table.k3k0, res.per_row,
+                                 strict=True):
+        alpha = -4 * np.pi * z0 * rho / (H_NM * np.sin(2 * th))
+        zb = z0 * (1 + (1 / np.cos(2 * th) - 1) / k)
+        got = derive_parameters(z0, alpha, zb, table.A_nm * kT, f, H_NM)
+        np.testing.assert_allclose(got, (th, rho, k), rtol=1e-13, atol=0)
+    # k_B = 1.380649e-23 J/K (exact since 2019) = 1.380649e-2 pN nm / K; measured equal
+    assert res.temperature_K == pytest.approx(res.adopted / 1.380649e-2, rel=1e-15)
     # 3-digit rounding: theta to +-5e-4 rad, rho to +-5e-3 nm; kT ~ rho^2 / theta^4, so a
     # row fixes kT only within 2 d_rho/rho + 4 d_theta/theta (worst case).  A single kT
     # makes the table self-consistent iff it lies in every row's interval.
     bound = 2 * 0.005 / table.rho + 4 * 0.0005 / table.theta
-    np.testing.assert_allclose(res.rel_bound, bound, rtol=1e-12)
+    np.testing.assert_allclose(res.rel_bound, bound, rtol=1e-14)  # measured: equal
     assert np.all(np.abs(res.adopted / res.per_row - 1) <= bound)
     lo, hi = res.interval
     assert lo <= res.adopted <= hi
     # equivalently, every pair of rows differs by no more than their rounding allows
-    kt = np.asarray(kt)
+    kt = res.per_row
     diff = np.abs(kt[:, None] / kt[None, :] - 1)
     assert np.all(diff <= bound[:, None] + bound[None, :] + bound[:, None] * bound[None, :])
     # and it is a room temperature

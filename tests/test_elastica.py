@@ -91,7 +91,9 @@ def test_correctors_agree(continuer):
         br = cont.follow(start)
         found[corr] = [p.params["P"] for p in br.special if p.type == "BP"]
     assert len(found["newton"]) == len(found["ipopt"]) == 2
-    assert np.allclose(found["newton"], found["ipopt"], atol=1e-8, rtol=0)
+    # P ~ 40-80; measured difference 0 (the trivial branch is exact: both correctors
+    # converge to u = 0 and the located P is the same): 1e-12 is ~1e-14 relative
+    np.testing.assert_allclose(found["newton"], found["ipopt"], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("ntst,adapt", [(10, 0), (20, 0), (10, 3), (20, 3)])

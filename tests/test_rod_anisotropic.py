@@ -74,7 +74,8 @@ def test_both_close_branch_points_found_with_the_subspace_test(delta):
     assert dn > 3 * (ref[1] - ref[0])  # the pair lies inside one step
     assert [p.label for p in bps] == ["BP1", "BP2"]
     for p, r in zip(bps, ref, strict=True):
-        assert abs(p.params["turns"] - r) < 1e-6
+        # measured <= 3.4e-13 (δ = 0.01, 0.02; the reference is bisected to 1e-13): 1e-11
+        assert abs(p.params["turns"] - r) < 1e-11
     # the two are different bending modes: switching follows two different buckled branches
     dirs = []
     for bp in bps:
@@ -98,7 +99,7 @@ def test_close_branch_points_found_with_steps_far_larger_than_their_distance(del
     assert dn > 14 * (ref[1] - ref[0])
     assert [p.label for p in bps] == ["BP1", "BP2"]
     for p, r in zip(bps, ref, strict=True):
-        assert abs(p.params["turns"] - r) < 1e-6
+        assert abs(p.params["turns"] - r) < 1e-11  # measured <= 3.0e-13, as with small steps
 
 
 @pytest.mark.xfail(strict=True, reason="engine: the default BP test is the sign of the bordered "

@@ -48,7 +48,9 @@ def _special(br, kind):
 
 def test_buckled_branch_has_two_folds_and_ends_at_self_contact(half):
     prob, cont, bp, br = half
-    assert len(bp) == 1 and abs(bp[0].params["turns"] - NC) < 1e-7
+    # the straight rod is exact on any mesh: only the location error; measured 2.2e-16 here,
+    # 3.5e-14 on the full rod
+    assert len(bp) == 1 and abs(bp[0].params["turns"] - NC) < 1e-12
     lps = _special(br, "LP")
     assert len(lps) == 2  # subcritical: back to n < n_c, then forward again
     assert lps[0].params["turns"] > NC > lps[1].params["turns"]
@@ -56,8 +58,9 @@ def test_buckled_branch_has_two_folds_and_ends_at_self_contact(half):
     assert len(uz) == 1 and br.stop_reason == "UZ1 reached"
     m = uz[0].monitors
     # the rod passes through itself at the planar figure-eight: n = 1, no torque, no twist
-    assert uz[0].params["turns"] == pytest.approx(1.0, abs=1e-8)
-    assert abs(m["torque"]) < 1e-8 and abs(m["twist"]) < 1e-8
+    # measured 2.2e-16, 1.2e-15, 1.2e-16 (the event is located to its noise level)
+    assert uz[0].params["turns"] == pytest.approx(1.0, abs=1e-13)
+    assert abs(m["torque"]) < 1e-13 and abs(m["twist"]) < 1e-13
     assert 0.1 < m["extension"] < 0.15
     md = [p.monitors["mirror_distance"] for p in br.points[1:]]
     md = [d for d in md if np.isfinite(d)]
@@ -86,7 +89,7 @@ def test_linking_twist_plus_writhe(half):
         md = p.monitors["mirror_distance"]
         if abs(md) < 1.5e-3:  # quadrature of the 1/d² kernel capped there (see monitors.gauss)
             continue
-        wg = monitors.gauss(monitors.view(cont.solution(p), prob.layout), md)
+        wg = monitors.gauss(monitors.view(cont.solution(p), prob.layout))
         assert abs(p.params["turns"] - p.monitors["twist"] - wg) < 1e-6  # n = Tw + Wr_Gauss
         if p.monitors["fuller_valid"]:
             assert abs(wg - p.monitors["writhe"]) < 1e-6
@@ -99,14 +102,19 @@ def test_linking_twist_plus_writhe(half):
 
 def test_half_and_full_rod_agree(half, full):
     h, f = half[3], full[3]
-    assert abs(half[2][0].params["turns"] - full[2][0].params["turns"]) < 1e-7
+    assert abs(half[2][0].params["turns"] - full[2][0].params["turns"]) < 1e-12  # meas. 3.4e-14
     pairs = list(zip(_special(h, "LP") + _special(h, "UZ"), _special(f, "LP") + _special(f, "UZ"),
                      strict=True))
     assert len(pairs) == 3
-    for a, b in pairs:  # 20 x 4 full rod: error estimate 2e-7
-        assert abs(a.params["turns"] - b.params["turns"]) < 1e-6
-        for k in ("extension", "torque", "twist", "writhe", "energy"):
-            assert abs(a.monitors[k] - b.monitors[k]) < 1e-6, k
+    # The full rod's (20 x 4) error estimate is 2e-8 to 1e-7 at these points, but what is
+    # compared converges faster (parameters and end values: Gauss superconvergence, h^8);
+    # measured: turns <= 2.5e-13, extension/torque/twist/energy <= 6.4e-12, writhe (an
+    # interior quadrature) <= 9.9e-11. Tolerances ~15-40x those.
+    tol = {"extension": 1e-10, "torque": 1e-10, "twist": 1e-10, "writhe": 2e-9, "energy": 1e-10}
+    for a, b in pairs:
+        assert abs(a.params["turns"] - b.params["turns"]) < 1e-11
+        for k, t in tol.items():
+            assert abs(a.monitors[k] - b.monitors[k]) < t, k
 
 
 def test_half_rod_centreline_is_the_collocated_one(half):

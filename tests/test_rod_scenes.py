@@ -143,4 +143,5 @@ def test_planar_elastica_scene_reproduces_the_core_branch_points():
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     bps = [p.params["P"] for p in br.special if p.type == "BP"]
-    assert np.allclose(bps, elastica.branch_points(), atol=1e-8, rtol=0)
+    # 20 x 6 mesh: measured 9.9e-14 (P ~ 40-80, discretisation and location): 1e-11
+    np.testing.assert_allclose(bps, elastica.branch_points(), rtol=0, atol=1e-11)

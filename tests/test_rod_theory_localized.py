@@ -80,7 +80,9 @@ def test_closed_form_shape_and_invariants(m):
         assert np.max(np.abs(0.5 * np.sum(dt * dt, axis=1) + t_num[:, 2] - 1)) < 1e-10  # H
     # the tails lie on the z axis (closed form distance from the axis 2 b sech(b x))
     R = localized_position(x, m)
-    assert np.allclose(np.hypot(R[:, 0], R[:, 1]), 2 * b / np.cosh(b * x), atol=1e-13)
+    # values <= 1.94: measured <= 1.6e-15 (the old default rtol 1e-5 allowed 2e-5)
+    np.testing.assert_allclose(np.hypot(R[:, 0], R[:, 1]), 2 * b / np.cosh(b * x), rtol=0,
+                               atol=1e-13)
 
 
 def test_limits_and_domain():

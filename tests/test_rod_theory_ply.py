@@ -32,7 +32,8 @@ def _strand_fields(s, theta, rho, K0, K3, eps):
     c, sn, cs = np.cos(theta), np.sin(om * s), np.cos(om * s)
     z0 = 0 * s
     R = np.stack([rho * cs, rho * sn, c * s], -1)
-    assert np.allclose(R, ply_strand(s, theta, rho, eps), atol=1e-12)
+    # |R| <= 20: measured difference 0 (same arithmetic); 1e-13 is ~20 ulp of |R|
+    np.testing.assert_allclose(R, ply_strand(s, theta, rho, eps), rtol=0, atol=1e-13)
     t = np.stack([-rho * om * sn, rho * om * cs, c + z0], -1)
     dt = np.stack([-rho * om**2 * cs, -rho * om**2 * sn, z0], -1)
     ddt = np.stack([rho * om**3 * sn, -rho * om**3 * cs, z0], -1)
@@ -51,19 +52,21 @@ def test_strand_equilibrium_and_hamiltonian(theta, eps):
     rho, K0, K3 = 1.3, 2.0, 1.7
     s = np.linspace(0, 20, 41)
     st, R, t, dt, M, dM, F, dF, p = _strand_fields(s, theta, rho, K0, K3, eps)
-    # balance laws M' + t x F = 0, F' + p = 0
-    assert np.max(np.abs(dM + np.cross(t, F))) < 1e-12 * K0 / rho**2
-    assert np.max(np.abs(dF + p)) < 1e-12 * K0 / rho**3
+    # balance laws M' + t x F = 0, F' + p = 0 (measured <= 1.9e-16 of the scales: 1e-14)
+    assert np.max(np.abs(dM + np.cross(t, F))) < 1e-14 * K0 / rho**2
+    assert np.max(np.abs(dF + p)) < 1e-14 * K0 / rho**3
     assert st["P"] > 0
-    # curvature and twist
-    assert np.allclose(np.linalg.norm(dt, axis=1), np.sin(theta) ** 2 / rho, rtol=1e-12)
-    assert np.allclose(np.sum(M * t, axis=1), K3 * ply_twist_rate(theta, rho, K0, K3, eps),
-                       rtol=1e-12)
+    # curvature and twist (measured relative errors <= 4.1e-16 over the three cases: 1e-14)
+    np.testing.assert_allclose(np.linalg.norm(dt, axis=1), np.sin(theta) ** 2 / rho, rtol=1e-14,
+                               atol=0)
+    np.testing.assert_allclose(np.sum(M * t, axis=1),
+                               K3 * ply_twist_rate(theta, rho, K0, K3, eps), rtol=1e-14, atol=0)
     # H in the ply (computed from the fields) equals H of the straight tail, K3 tau^2/2 + f
     H_ply = 0.5 * K0 * np.sum(dt * dt, axis=1) + 0.5 * st["M3"] ** 2 / K3 + np.sum(F * t, axis=1)
     f = ply_force(theta) * K0 / rho**2
-    assert np.allclose(H_ply, 0.5 * st["M3"] ** 2 / K3 + f, rtol=1e-12)
-    assert abs(st["f"] - f) < 1e-12 * f
+    # measured relative error <= 2.8e-16: 1e-14
+    np.testing.assert_allclose(H_ply, 0.5 * st["M3"] ** 2 / K3 + f, rtol=1e-14, atol=0)
+    assert abs(st["f"] - f) < 1e-14 * f  # measured <= 3.3e-16 relative
 
 
 @pytest.mark.parametrize("theta,eps", [(0.3, 1), (0.55, -1)])
@@ -76,10 +79,11 @@ def test_loop_part_balance_with_partner_strand(theta, eps):
     _, R, t, dt, M, _, F, _, p = _strand_fields(s, theta, rho, K0, K3, eps)
     Rpi = np.diag([-1.0, -1.0, 1.0])
     R2, F2, M2 = R @ Rpi.T, -F @ Rpi.T, -M @ Rpi.T
-    assert np.allclose(ply_strand(s, theta, rho, eps, strand=1), R2, atol=1e-12)
-    assert np.max(np.abs(F2 - F)) < 1e-10
+    # |R| <= 10: measured <= 3.3e-16 (F: exactly 0); 1e-14 is ~50 ulp of |R|
+    np.testing.assert_allclose(ply_strand(s, theta, rho, eps, strand=1), R2, rtol=0, atol=1e-14)
+    assert np.max(np.abs(F2 - F)) < 1e-14
     res = M2 - M + np.cross(R2 - R, F)
-    assert np.max(np.abs(res)) < 1e-12 * K0 / rho
+    assert np.max(np.abs(res)) < 1e-14 * K0 / rho  # measured <= 3.6e-16 of K0 / rho
     # contact force on the partner points from the partner towards the point (repulsive)
     assert np.all(np.sum(p * (R - R2), axis=1) > 0)
 

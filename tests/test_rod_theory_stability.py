@@ -55,19 +55,25 @@ def test_no_zero_below_two_sqrt_K0f_and_sign_at_start():
         assert np.all(characteristic_function(q, F) < 0)
 
 
-def _shooting_det(mu, F):
-    """det [w(1), w'(1)] of the two solutions with w(0)=w'(0)=0 (K0 = L = 1), by solve_ivp."""
+def _shooting_det_dim(M, f, K0, L):
+    """det [w(L), w'(L)] of the two solutions of K0 w'''' - i M w''' - f w'' = 0 with
+    w(0) = w'(0) = 0, in dimensional form (no use of F = f L^2 / K0), by solve_ivp."""
 
     def rhs(s, y):
         w, w1, w2, w3 = y
-        return [w1, w2, w3, 1j * mu * w3 + F * w2]
+        return [w1, w2, w3, (1j * M * w3 + f * w2) / K0]
 
     cols = []
     for ic in ([0, 0, 1, 0], [0, 0, 0, 1]):
-        sol = solve_ivp(rhs, (0, 1), np.array(ic, dtype=complex), method="DOP853",
+        sol = solve_ivp(rhs, (0, L), np.array(ic, dtype=complex), method="DOP853",
                         rtol=1e-12, atol=1e-14)
         cols.append(sol.y[:2, -1])
     return np.linalg.det(np.array(cols).T)
+
+
+def _shooting_det(mu, F):
+    """The same with K0 = L = 1 (then M = mu, f = F)."""
+    return _shooting_det_dim(mu, F, 1.0, 1.0)
 
 
 @pytest.mark.parametrize("F", [0.0, 10.0, 100.0])
@@ -78,14 +84,35 @@ def test_shooting_determinant_vanishes(F):
     assert d0 < 1e-6 * d_off
 
 
-def test_dimensional_wrappers():
-    f, K0, K3, L = 2.5, 1.7, 1.3, 3.0
-    F = f * L**2 / K0
+def _real_shooting_det(M, f, K0, L):
+    """The shooting determinant times exp(-i M L / (2 K0)): real for real M (measured
+    |Im| / |.| <= 6e-13 on the scans below), so its zeros can be bracketed."""
+    return (_shooting_det_dim(M, f, K0, L) * np.exp(-0.5j * M * L / K0)).real
+
+
+@pytest.mark.parametrize("f, K0, L", [(2.5, 1.7, 3.0), (2.5 / 4, 1.7, 6.0), (10.0, 1.0, 1.0),
+                                      (0.0, 1.7, 3.0)])
+def test_dimensional_wrappers(f, K0, L):
+    """critical_moment / critical_turns against the first zero of the dimensional shooting
+    determinant (the ODE integrated in f, K0, L directly: a wrong F = f L^2 / K0 or K0 / L
+    scaling moves the zero). (2.5/4, 1.7, 6) is (2.5, 1.7, 3) at the same F: M_c halves."""
+    K3 = 1.3
     Mc = critical_moment(f, K0, L)
-    assert abs(Mc - K0 / L * critical_moment_dimensionless(F)) < 1e-14
-    assert abs(critical_turns(f, K0, K3, L) - Mc * L / (2 * np.pi * K3)) < 1e-14
-    # scaling: doubling L at fixed F divides M_c by 2
-    assert abs(critical_moment(f / 4, K0, 2 * L) - Mc / 2) < 1e-12
+    g = lambda M: _real_shooting_det(M, f, K0, L)  # noqa: E731
+    M0 = brentq(g, 0.99 * Mc, 1.01 * Mc, xtol=1e-15, rtol=1e-15)
+    # measured |M0 / Mc - 1| <= 8.5e-14 on these four cases (ODE rtol 1e-12): 2e-12 is ~25x
+    assert abs(M0 / Mc - 1) < 2e-12
+    # and it is the first zero: no sign change on (0, M0) (measured: g > 0 on the whole scan)
+    assert np.all(np.array([g(M) for M in np.linspace(0.02, 0.98, 16) * M0]) > 0)
+    # straight rod: tau = 2 pi n / L, M = K3 tau (the rod model's own BP is checked against
+    # critical_turns in test_rod_buckled and test_rod_anisotropic)
+    assert abs(K3 * 2 * np.pi * critical_turns(f, K0, K3, L) / L / M0 - 1) < 2e-12
+    if f == 0.0:
+        # Greenhill limit of the clamped rod: M L / K0 = 2 x1 with tan x1 = x1 (x1 = 4.4934),
+        # i.e. 8.98682 = 2.8606 pi; measured difference 0 (same root, found independently)
+        x1 = brentq(lambda x: np.tan(x) - x, np.pi + 1e-3, 1.5 * np.pi - 1e-3, xtol=1e-14)
+        assert abs(Mc * L / K0 - 2 * x1) < 1e-12
+        assert abs(Mc * L / K0 - 8.986818916) < 1e-9
 
 
 def test_negative_tension_rejected():

@@ -38,12 +38,30 @@ def closed_curve(fun, pieces=60, p=8):
     return u, Centreline.from_nodes(u, R, degree=p)
 
 
+def test_gauss_writhe_refines_close_pairs_only():
+    # thin-tube (2,3) torus knot: strands 0.05 apart, pieces 0.42 long, so the 12-point rule
+    # is off by 6.8e-5; refining the close pairs (5 h / d ~ 42 points) gives 5.3e-9 against
+    # the whole double sum at 64 points per piece (itself within 3e-14 of 96 points)
+    a = 0.05
+
+    def thin(u):
+        return np.stack([(2 + a * np.cos(3 * u)) * np.cos(2 * u),
+                         (2 + a * np.cos(3 * u)) * np.sin(2 * u), a * np.sin(3 * u)], -1)
+
+    _, c = closed_curve(thin, pieces=60, p=8)
+    ref = gauss_writhe(c, closure="none", nq=64)
+    assert abs(gauss_writhe(c, closure="none", nq=12) - ref) > 1e-5
+    assert abs(gauss_writhe(c, closure="none", nq=12, max_nq=64) - ref) < 5e-8
+
+
 def test_piecewise_field_reproduces_polynomials_and_splines():
     s = piece_nodes(np.linspace(0, 1, 5), 4)
     Y = np.stack([s**4 - s, 3 * s**2, np.ones_like(s)], -1)
     P = piecewise_field(s, Y, degree=4)
     x = np.linspace(0, 1, 37)
-    assert np.allclose(P(x), np.stack([x**4 - x, 3 * x**2, np.ones_like(x)], -1), atol=1e-12)
+    # degree 4 reproduced exactly: values <= 3, measured 4.4e-16
+    np.testing.assert_allclose(P(x), np.stack([x**4 - x, 3 * x**2, np.ones_like(x)], -1), rtol=0,
+                               atol=1e-14)
     S = piecewise_field(np.linspace(0, 1, 30), np.sin(np.linspace(0, 1, 30))[:, None])
     assert np.max(np.abs(S(x)[:, 0] - np.sin(x))) < 1e-9
     with pytest.raises(ValueError):
@@ -237,7 +255,9 @@ def test_closure_terms_against_direct_quadrature():
         nL, n0 = np.linalg.norm(dL), np.linalg.norm(d0)
         dens.append((dL[0] * T1[1] - dL[1] * T1[0]) / (nL * (nL - dL[2]))
                     + (d0[0] * T1[1] - d0[1] * T1[0]) / (n0 * (n0 + d0[2])))
-    assert np.allclose(direct, dens, rtol=1e-8, atol=1e-12)
+    # values <= 0.013, some ~1e-34: measured 1.7e-18; quad is asked for epsabs 1e-13 on each
+    # of the two half-lines, so 2e-13 is the reference's own accuracy
+    np.testing.assert_allclose(direct, dens, rtol=0, atol=2e-13)
     # and the module's total closure term is (1/2pi) int of that density
     full = []
     for R1, T1 in zip(Rq, Tq, strict=True):
