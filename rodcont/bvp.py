@@ -135,6 +135,9 @@ class BVP:
     integrals: list[Integral] = field(default_factory=list)
     monitors: list[Monitor] = field(default_factory=list)
     metadata: dict[str, Any] = field(default_factory=dict)  # copied into summary.json
+    # called with every discretisation of the problem once it is built: monitors compile
+    # their helpers there, so that the cost counts as set-up, not as the first point's
+    on_discretise: list[Callable[[Any], None]] = field(default_factory=list)
 
     # -- growing the problem -------------------------------------------------------------
     def add_parameter(self, name: str, value: float = 0.0, free: bool = False) -> BVP:

@@ -166,6 +166,8 @@ class Collocation:
         self._error_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
         t0 = time.perf_counter()
         self._build()
+        for hook in bvp.on_discretise:
+            hook(self)
         self.build_time = time.perf_counter() - t0
         if self.n_equations != self.size - 1:
             n_bc = self.n_equations - self.n_collocation

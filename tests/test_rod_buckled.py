@@ -177,7 +177,60 @@ def test_half_rod_monitors_from_the_half_equal_the_whole_rods(half):
             if np.isnan(ref):
                 assert np.isnan(got), name
             else:
-                assert got == pytest.approx(ref, abs=1e-12), name
+                # rounding: the monitors are compiled, the whole rod's are numpy (energy ~36
+                # agrees to 4e-14 relative)
+                assert got == pytest.approx(ref, rel=1e-13, abs=1e-12), name
         assert p.monitors["fuller_valid"] == float(fw.valid)
         checked += 1
     assert checked > 20
+
+
+def _kernel_vs_numpy(prob, cont, points):
+    """Largest differences of the compiled monitor kernel from the numpy reference."""
+    half = prob.layout.formulation == "half"
+    worst = dict.fromkeys(("fields", "twist", "energy", "fuller", "margin", "hamiltonian"), 0.0)
+    for p in points:
+        sol = cont.solution(p)
+        kr = monitors.compiled(sol, prob.layout)
+        v = (monitors.half_view if half else monitors.view)(sol, prob.layout, numpy=True)
+        f = monitors.fuller(v)
+        for a, b in ((kr.R, v.R), (kr.t, v.t), (kr.q, v.q), (kr.M, v.M)):
+            worst["fields"] = max(worst["fields"], float(np.abs(a - b).max()))
+        worst["twist"] = max(worst["twist"], abs(kr.twist - monitors.twist(v)))
+        worst["energy"] = max(worst["energy"], abs(kr.energy / monitors.energy(v) - 1))
+        if f.valid:  # near -e_z the integrand is peaked: rounding grows with 1/margin²
+            worst["fuller"] = max(worst["fuller"], abs(kr.fuller - f.writhe))
+        worst["margin"] = max(worst["margin"], abs(kr.fuller_den.min() - f.min_one_plus_cos))
+        worst["hamiltonian"] = max(worst["hamiltonian"],
+                                   float(np.abs(kr.hamiltonian - monitors.hamiltonian(v)).max()))
+    return worst
+
+
+def _assert_kernel_close(worst):
+    # rounding only (another summation order). Measured on the two branches: fields 7.1e-15
+    # (|M| ~ 10), twist 6.2e-15, energy 5.1e-14 relative, margin 4.4e-16, H 1.4e-13, Fuller
+    # 4.4e-15 (8.4e-12 on a longer anisotropic branch: the integrand peaks as the margin falls)
+    assert worst["fields"] < 1e-13 and worst["twist"] < 1e-13 and worst["energy"] < 5e-13
+    assert worst["fuller"] < 1e-10 and worst["margin"] < 1e-14
+    assert worst["hamiltonian"] < 1e-12
+
+
+def test_compiled_monitors_equal_the_numpy_reference_half_rod(half):
+    prob, cont, _, br = half
+    _assert_kernel_close(_kernel_vs_numpy(prob, cont, br.points[1::4]))
+
+
+def test_compiled_monitors_equal_the_numpy_reference_anisotropic_rod():
+    prob = scenes.twisted_rod(rod={"twist_stiffness": K3, "bending_stiffness_2": 1.02},
+                              load={"tension": F}, turns=NC - 0.05)
+    assert prob.layout.formulation == "full"
+    coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
+    st = Settings("turns", ds=0.05, ds_max=0.5, max_steps=40, bounds={"turns": (-1, NC + 0.05)},
+                  bp_test="subspace")
+    cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
+    straight = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    cont.set.bounds, cont.set.max_steps = {"turns": (-5.0, 20.0)}, 60
+    cont.set.events = [Event("mirror_distance", 0.0, stop=True)]
+    br = cont.switch([p for p in straight.special if p.type == "BP"][0])[0]
+    assert len(br.points) > 40
+    _assert_kernel_close(_kernel_vs_numpy(prob, cont, br.points[1::3]))

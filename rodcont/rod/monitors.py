@@ -30,9 +30,16 @@ from scipy.interpolate import PPoly
 from scipy.sparse import csr_array
 
 from ..bvp import BVP
+from .kernel import KernelResult, kernel
 from .model import body_moment, directors_np
 from .symmetry import mirror_half_rod, symmetry_axis
-from .writhe import Centreline, fuller_writhe_sampled, gauss_legendre, gauss_writhe
+from .writhe import (
+    Centreline,
+    FullerWrithe,
+    fuller_writhe_sampled,
+    gauss_legendre,
+    gauss_writhe,
+)
 
 FULLER_THRESHOLD = 1e-2
 """``fuller_valid`` needs ``min(1 + t·e_z)`` above this: closer to ``−e_z`` the integrand is
@@ -297,16 +304,48 @@ def _centreline_coefficients(sol, si: int, start=(0.0, 0.0, 0.0)) -> np.ndarray:
     return np.concatenate([R[:-1, None, :], stages], axis=1)
 
 
-def view(sol, lay: Layout) -> RodView:
-    """The (cached) :class:`RodView` of a solution."""
+def compiled(sol, lay: Layout) -> KernelResult | None:
+    """The (cached) :class:`~rodcont.rod.kernel.KernelResult` of a one-segment solution (half
+    rod, full rod); None for the two-segment full rod, whose monitors stay in numpy."""
+    if len(sol.coll.bvp.segments) != 1:
+        return None
+    cached = getattr(sol, "_rod_kernel", None)
+    if cached is None:
+        p = sol.params
+        cached = kernel(sol.coll)(sol.u, sol.mesh, sol.length(sol.coll.bvp.segments[0].name),
+                                  np.asarray(lay.stiffness(p), float),
+                                  np.asarray(lay.force(p, 0), float))
+        sol._rod_kernel = cached
+    return cached
+
+
+def _segment_view(sol, lay: Layout, kr: KernelResult) -> RodView:
+    """The :class:`RodView` of a one-segment solution from its compiled nodal fields."""
+    p, ncol = sol.params, sol.coll.ncol
+    sg = sol.coll.segment_mesh(sol.mesh, 0)
+    tau = np.arange(ncol) / ncol
+    s = np.append((sg[:-1, None] + np.diff(sg)[:, None] * tau).ravel(), sg[-1])
+    s *= sol.length(sol.coll.bvp.segments[0].name)
+    F = np.repeat(np.asarray(lay.force(p, 0), float)[None, :], len(s), axis=0)
+    return RodView(s, kr.R, kr.t, kr.q, kr.M, F, ncol, p["turns"], lay.length,
+                   tuple(float(k) for k in lay.stiffness(p)))
+
+
+def view(sol, lay: Layout, numpy: bool = False) -> RodView:
+    """The (cached) :class:`RodView` of a solution; with ``numpy``, computed anew by numpy
+    from the solution's polynomials (the reference of the compiled fields)."""
     cached = getattr(sol, "_rod_view", None)
-    if cached is not None:
+    if cached is not None and not numpy:
         return cached
     p = sol.params
     n = p["turns"]
     L = lay.length
+    if lay.formulation == "full" and not numpy and compiled(sol, lay) is not None:
+        v = _segment_view(sol, lay, compiled(sol, lay))
+        sol._rod_view = v
+        return v
     if lay.formulation == "half":
-        h = half_view(sol, lay)
+        h = half_view(sol, lay, numpy)
         s, f = h.s, {"R": h.R, "q": h.q, "M": h.M}
         Z = 2.0 * f["R"][-1, 2]
         Fh = np.asarray(lay.force(p, 0), float)
@@ -334,24 +373,26 @@ def view(sol, lay: Layout) -> RodView:
     D = directors_np(f_all["q"])
     v = RodView(s_all, f_all["R"], D[:, :, 2], f_all["q"], f_all["M"], F_all, sol.coll.ncol,
                 n, L, tuple(float(k) for k in lay.stiffness(p)), D)
-    sol._rod_view = v
+    if not numpy:
+        sol._rod_view = v
     return v
 
 
-def half_view(sol, lay: Layout) -> RodView:
+def half_view(sol, lay: Layout, numpy: bool = False) -> RodView:
     """The (cached) :class:`RodView` of the computed half ``[0, L/2]`` of a half-rod solution
-    (``length`` is L: the whole rod's)."""
-    cached = getattr(sol, "_rod_half_view", None)
-    if cached is not None:
+    (``length`` is L: the whole rod's), from the compiled fields; with ``numpy``, computed
+    anew by numpy (the reference)."""
+    if not numpy:
+        cached = getattr(sol, "_rod_half_view", None)
+        if cached is None:
+            cached = sol._rod_half_view = _segment_view(sol, lay, compiled(sol, lay))
         return cached
     p = sol.params
     s, f = _segment_fields(sol, 0, np.zeros(3))
     F = np.repeat(np.asarray(lay.force(p, 0), float)[None, :], len(s), axis=0)
     D = directors_np(f["q"])
-    v = RodView(s, f["R"], D[:, :, 2], f["q"], f["M"], F, sol.coll.ncol, p["turns"],
-                lay.length, tuple(float(k) for k in lay.stiffness(p)), D)
-    sol._rod_half_view = v
-    return v
+    return RodView(s, f["R"], D[:, :, 2], f["q"], f["M"], F, sol.coll.ncol, p["turns"],
+                   lay.length, tuple(float(k) for k in lay.stiffness(p)), D)
 
 
 # ------------------------------------------------------------------------------------------
@@ -545,31 +586,48 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
     # Only the Gauss writhe (at labels) needs the whole closed curve.
     half = lay.formulation == "half"
     k = 2.0 if half else 1.0
+    if len(prob.segments) == 1:
+        prob.on_discretise.append(kernel)  # compiled with the model (~35 ms)
 
     def P(sol):
         return half_view(sol, lay) if half else view(sol, lay)
 
-    def cached(sol, key, fn, whole=False):
+    def cached(sol, key, fn, whole=False, with_sol=True):
         c = sol.__dict__.setdefault("_rod_cache", {})
         if key not in c:
-            c[key] = fn(V(sol) if whole else P(sol))
+            v = V(sol) if whole else P(sol)
+            c[key] = fn(v, sol) if with_sol else fn(v)
         return c[key]
 
-    def scaled_fuller(v):
-        f = fuller(v)
-        return replace(f, writhe=k * f.writhe) if half else f
+    # twist, Fuller's writhe, energy and H from the compiled kernel where there is one (one
+    # segment), else by numpy on the view: the same formulas (tests compare them)
+    def scaled_fuller(v, sol):
+        kr = compiled(sol, lay)
+        if kr is None:
+            f = fuller(v)
+            return replace(f, writhe=k * f.writhe) if half else f
+        i = int(np.argmin(kr.fuller_den))
+        margin = float(kr.fuller_den[i])
+        return FullerWrithe(k * kr.fuller, margin, float(kr.fuller_x[i]),
+                            margin > FULLER_THRESHOLD)
+
+    def integral(name, fn):
+        def value(v, sol):
+            kr = compiled(sol, lay)
+            return k * (fn(v) if kr is None else getattr(kr, name))
+        return value
 
     def fw(sol):
         return cached(sol, "fuller", scaled_fuller)
 
     def tw(sol):
-        return cached(sol, "twist", lambda v: k * twist(v))
+        return cached(sol, "twist", integral("twist", twist))
 
     def ext(sol):
         return k * extension(P(sol))
 
     def en(sol):
-        return cached(sol, "energy", lambda v: k * energy(v))
+        return cached(sol, "energy", integral("energy", energy))
 
     prob.add_monitor("extension", ext)
     prob.add_monitor("torque", lambda sol: torque(P(sol)))
@@ -581,7 +639,9 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
                      lambda sol: sol.params["turns"] - tw(sol) - fw(sol).writhe)
     prob.add_monitor("energy", en)
     def ham(sol):
-        return cached(sol, "hamiltonian", hamiltonian)
+        kr = compiled(sol, lay)
+        return kr.hamiltonian if kr is not None else \
+            cached(sol, "hamiltonian", hamiltonian, with_sol=False)
 
     prob.add_monitor("hamiltonian", lambda sol: float(ham(sol)[0]))
     prob.add_monitor("hamiltonian_spread", lambda sol: float(np.ptp(ham(sol))))
@@ -592,11 +652,12 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
                          lambda sol: twist_moment_residual(P(sol), tw(sol)))
 
     def mirror(sol):
-        return cached(sol, "mirror", mirror_distance_half if half else mirror_distance)
+        return cached(sol, "mirror", mirror_distance_half if half else mirror_distance,
+                      with_sol=False)
 
     prob.add_monitor("mirror_distance", mirror)
     def wg(sol):
-        return cached(sol, "gauss", gauss, whole=True)
+        return cached(sol, "gauss", gauss, whole=True, with_sol=False)
 
     prob.add_monitor("writhe_gauss", wg, at_labels_only=True)
     prob.add_monitor("link_defect_gauss", lambda sol: sol.params["turns"] - tw(sol) - wg(sol),
