@@ -129,9 +129,14 @@ class Collocation:
         Number of mesh intervals and of Gauss points per interval (AUTO's NTST, NCOL).
     free
         Names of the unknown parameters, the continuation parameter first.
+    compiled
+        Evaluate the residual and Jacobian by generated C (:mod:`rodcont.compiled`: needs a C
+        compiler, ~0.5 s once per model and machine, ~10× faster than CasADi's virtual
+        machine); falls back to the virtual machine with a warning. ``self.compiled`` says
+        which is used.
     """
 
-    def __init__(self, bvp: BVP, ntst: int, ncol: int, free: list[str]):
+    def __init__(self, bvp: BVP, ntst: int, ncol: int, free: list[str], compiled: bool = False):
         bvp.check()
         if not isinstance(ntst, int) or ntst < 1:
             raise ProblemError(f"discretization.ntst must be an integer >= 1, got {ntst!r}")
@@ -166,6 +171,8 @@ class Collocation:
         self._error_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
         t0 = time.perf_counter()
         self._build()
+        self.evaluation = self.residual_jacobian  # what the Evaluator calls
+        self.compiled = compiled and self._compile()
         for hook in bvp.on_discretise:
             hook(self)
         self.build_time = time.perf_counter() - t0
@@ -266,6 +273,25 @@ class Collocation:
         self.jac_sparsity = (np.array(sp.row()), np.array(sp.colind()), sp.shape)
         self._sym = (u, p_all, mesh, res)
         self._error_eval = _BufferedFunction(self._error_function())
+
+    def _compile(self) -> bool:
+        """Replace :attr:`evaluation` by its compiled equivalent, checked against it at a
+        reproducible random point (True if done)."""
+        from . import compiled
+
+        rng = np.random.default_rng(7)
+        probe = [rng.standard_normal(self.size), rng.standard_normal(len(self.param_names)),
+                 np.tile(np.sort(np.concatenate([[0.0, 1.0], rng.random(self.ntst - 1)])),
+                         len(self.bvp.segments))]
+        try:
+            fn = compiled.compile_function(compiled.residual_jacobian(self))
+            compiled.check_equal(self.residual_jacobian, fn, probe)
+        except Exception as e:  # speed only: the virtual machine gives the same numbers
+            log.warning("compiled evaluation unavailable (%s); using CasADi's virtual machine",
+                        e)
+            return False
+        self.evaluation = fn
+        return True
 
     @cached_property
     def residual(self) -> ca.Function:
@@ -542,7 +568,7 @@ class Evaluator:
     """
 
     def __init__(self, coll: Collocation, p_fixed: np.ndarray, mesh: np.ndarray):
-        self._fn = _BufferedFunction(coll.residual_jacobian)
+        self._fn = _BufferedFunction(coll.evaluation)
         self._u, self._p, self._mesh = self._fn.inputs
         self._p[:], self._mesh[:] = p_fixed, mesh
         self.F, self.Jnz = self._fn.outputs

@@ -82,6 +82,7 @@ SCHEMA: dict[str, Any] = {
         "corrector": ((str,), "newton"),
         "tolerance": (NUM, 1e-8),
         "max_iterations": ((int,), 8),
+        "compile": ((bool,), True),
     },
     "output": {
         "dir": ((str, type(None)), None),

@@ -117,13 +117,13 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
             "continuation_parameter": st.parameter, "problem_metadata": prob.metadata}
     writer = ResultWriter(out, meta)
     t0 = time.perf_counter()
-    coll = Collocation(prob, d["ntst"], d["ncol"], free)
+    coll = Collocation(prob, d["ntst"], d["ncol"], free, compiled=s["compile"])
     corrector = make_corrector(s["corrector"], float(s["tolerance"]), s["max_iterations"])
     cont = Continuer(coll, corrector, st, prob.parameters, writer)
     if cfg["continuation"]["switch"]["at"]:
         coll.second_derivative()  # a model derivative the branch switching needs: build it now
     build_s = time.perf_counter() - t0
-    writer.timing.update({"build_s": build_s})
+    writer.timing.update({"build_s": build_s, "compiled": coll.compiled})
     try:
         restart = cfg["continuation"]["restart"]
         if restart:
@@ -134,7 +134,8 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         main = cont.follow(start, label_start=True)
         _switch(cfg, cont, st, [main])
     finally:
-        writer.timing.update({"build_s": build_s, "continuation_s": cont.stats.continuation_s,
+        writer.timing.update({"build_s": build_s, "compiled": coll.compiled,
+                              "continuation_s": cont.stats.continuation_s,
                               "steps": cont.stats.steps,
                               "newton_iterations": cont.stats.newton_iterations,
                               "failed_steps": cont.stats.failed_steps})

@@ -29,7 +29,7 @@ AUTO = {"straight_ms": 106.0, "straight_steps": 84, "buckled_ms": 513.0, "buckle
 F, K3 = 10.0, 1.5
 
 
-def one_run(case: str, monitors: bool) -> dict:
+def one_run(case: str, monitors: bool, compiled: bool = False) -> dict:
     rod = {"twist_stiffness": K3}
     if case == "anisotropic":
         rod["bending_stiffness_2"] = 1.02
@@ -39,7 +39,7 @@ def one_run(case: str, monitors: bool) -> dict:
         keep = {"mirror_distance"}  # the stop event needs it
         prob.monitors = [m for m in prob.monitors if m.name in keep]
     nc = critical_turns(F, 1.0, K3, 1.0)
-    coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
+    coll = Collocation(prob, 20, 4, ["turns"] + prob.free, compiled=compiled)
     bp_test = "subspace" if case == "anisotropic" else "determinant"
     st = Settings("turns", ds=0.5, ds_max=0.5, max_steps=100, bounds={"turns": (-1, nc + 0.1)},
                   bp_test=bp_test)

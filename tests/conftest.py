@@ -18,3 +18,18 @@ def make_continuer(prob, ntst, ncol, free, corrector="newton", **settings):
 @pytest.fixture
 def continuer():
     return make_continuer
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _compiled_functions_in_a_temporary_cache(tmp_path_factory):
+    """Compiled models (``solver.compile``, the YAML runs' default) go to a cache of this
+    session, not the user's ``~/.cache/rodcont``."""
+    import os
+
+    old = os.environ.get("RODCONT_CACHE")
+    os.environ["RODCONT_CACHE"] = str(tmp_path_factory.mktemp("rodcont_cache"))
+    yield
+    if old is None:
+        os.environ.pop("RODCONT_CACHE", None)
+    else:
+        os.environ["RODCONT_CACHE"] = old

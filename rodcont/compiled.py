@@ -1,0 +1,201 @@
+"""Optional compiled evaluation: CasADi functions generated as C and built by the system's C
+compiler, cached on disk.
+
+CasADi's SX virtual machine runs the residual and Jacobian of the rod at NTST = 20, NCOL = 4
+(65k instructions) in ~190 µs, a third of a Newton iteration. Generated C of the whole
+expanded function compiles slowly (7 s at ``-O1``: 1.5 MB of straight-line code), so
+:func:`residual_jacobian` builds an equivalent function from *one* mesh interval's residual and
+local Jacobian, mapped over the intervals (a C loop), and assembles the global nonzeros by a
+fixed gather: 160 kB of C, compiled in ~0.3 s, evaluated in ~20 µs, equal to the SX function to
+rounding (checked when built). Shared libraries are cached under ``$RODCONT_CACHE`` (default
+``~/.cache/rodcont``) by a hash of their source, so a model is compiled once per machine.
+
+Without a C compiler (``$CC``, else ``cc``) or when anything fails, the SX function is used and
+a warning says why: compilation only changes speed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .bvp import EndValues
+
+log = logging.getLogger(__name__)
+
+FLAGS = ("-O1", "-shared", "-fPIC")
+
+
+def cache_dir() -> Path:
+    """Where compiled functions are kept (``$RODCONT_CACHE``, else ``~/.cache/rodcont``)."""
+    env = os.environ.get("RODCONT_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "rodcont"
+
+
+def compile_function(fn: ca.Function) -> ca.Function:
+    """``fn`` as generated C, compiled and loaded (``ca.external``); raises ``RuntimeError``
+    with the reason if that is impossible."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise RuntimeError("no C compiler found (set $CC)")
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / f"{fn.name()}.c"
+        gen = ca.CodeGenerator(src.name, {"with_header": False})
+        gen.add(fn)
+        cwd = os.getcwd()
+        try:  # CasADi writes into the working directory
+            os.chdir(tmp)
+            gen.generate()
+        finally:
+            os.chdir(cwd)
+        code = src.read_bytes()
+    key = hashlib.sha256(code + " ".join((cc, *FLAGS)).encode()).hexdigest()[:24]
+    folder = cache_dir()
+    lib = folder / f"{fn.name()}_{key}.so"
+    if not lib.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            c_file, so = Path(tmp) / "f.c", Path(tmp) / "f.so"
+            c_file.write_bytes(code)
+            run = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(so)], capture_output=True,
+                                 text=True)
+            if run.returncode != 0:
+                raise RuntimeError(f"{cc} failed: {run.stderr.strip()[:500]}")
+            os.replace(so, lib)  # atomic: concurrent runs never load a half-written file
+        log.info("compiled %s into %s", fn.name(), lib)
+    return ca.external(fn.name(), str(lib))
+
+
+def residual_jacobian(coll) -> ca.Function:
+    """The residual and Jacobian of ``coll`` (same inputs, outputs and sparsity as
+    ``coll.residual_jacobian``) built from one interval's local Jacobian mapped over the
+    intervals, for compilation (:func:`compile_function`)."""
+    bvp, N, m = coll.bvp, coll.ntst, coll.ncol
+    nint = len(bvp.integrals)
+    u = ca.MX.sym("u", coll.size)
+    p_all = ca.MX.sym("p", len(coll.param_names))
+    mesh = ca.MX.sym("mesh", len(bvp.segments) * (N + 1))
+    pl = coll._param_expr(u[coll.n_states_total :], p_all)
+    pvec = ca.vertcat(*pl)
+    n_col_rows = sum(lay.n * m * N for lay in coll.layout)
+    sources: dict[tuple[int, int], list[int]] = defaultdict(list)  # (row, col) -> indices
+    parts, n_src = [], 0
+    col, cont, integ = [], [], 0
+    starts, ends = {}, {}
+    row_col = row_cont = 0
+    for si, (seg, lay) in enumerate(zip(bvp.segments, coll.layout, strict=True)):
+        n = seg.n
+        xj, X, xj1 = ca.SX.sym("xj", n), ca.SX.sym("X", n, m), ca.SX.sym("xj1", n)
+        pv = ca.SX.sym("p", len(coll.param_names))
+        sig0, h = ca.SX.sym("sig0"), ca.SX.sym("h")
+        rc, rk, ri = coll._interval_function(seg, coll.param_names)(xj, X, xj1, pv, sig0, h)
+        r = ca.vertcat(rc, rk, ri)
+        Jl = ca.jacobian(r, ca.vertcat(xj, ca.vec(X), xj1, pv))
+        local = ca.Function(f"local_{si}", [xj, X, xj1, pv, sig0, h], [r, Jl])
+        xm = ca.reshape(u[lay.mesh_slice], n, N + 1)
+        Xs = ca.reshape(u[lay.stage_slice], n, N * m)
+        sg = mesh[si * (N + 1) : (si + 1) * (N + 1)]
+        R, JL = local.map(N, "serial")(xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T,
+                                       (sg[1:] - sg[:-1]).T)
+        col.append(ca.vec(R[: n * m, :]))
+        cont.append(ca.vec(R[n * m : n * m + n, :]))
+        if nint:
+            integ = integ + ca.sum2(R[n * m + n :, :])
+        starts[seg.name] = {nm: xm[i, 0] for i, nm in enumerate(seg.states)}
+        ends[seg.name] = {nm: xm[i, N] for i, nm in enumerate(seg.states)}
+        # where every local nonzero goes: interval j's block is nonzeros j·nnz … of JL
+        lr, lc = np.array(Jl.sparsity().get_triplet())
+        for j in range(N):
+            rows = np.where(lr < n * m, row_col + j * n * m + lr,
+                            np.where(lr < n * m + n, n_col_rows + row_cont + j * n + lr - n * m,
+                                     -1 - (lr - n * m - n)))  # integral rows: placed below
+            cols = _local_columns(coll, lay, j, lc)
+            for k in np.flatnonzero(cols >= 0):
+                sources[(int(rows[k]), int(cols[k]))].append(n_src + j * Jl.nnz() + k)
+        parts.append(JL.nz[:])
+        n_src += N * Jl.nnz()
+        row_col += n * m * N
+        row_cont += n * N
+    a, b = EndValues(starts), EndValues(ends)
+    pd = dict(zip(coll.param_names, pl, strict=True))
+    conds = []
+    for c in bvp.conditions:
+        g = c.fn(a, b, pd)
+        conds.extend([g] if not isinstance(g, list | tuple) else list(g))
+    cond = ca.vertcat(*conds)
+    n_local = n_col_rows + row_cont + cond.numel()
+    if cond.numel():
+        Jc = ca.jacobian(cond, u)
+        cr, cc_ = Jc.sparsity().get_triplet()
+        for k, (i, jcol) in enumerate(zip(cr, cc_, strict=True)):
+            sources[(n_col_rows + row_cont + i, jcol)].append(n_src + k)
+        parts.append(Jc.nz[:] if Jc.nnz() else ca.MX(0, 1))
+        n_src += Jc.nnz()
+    res = ca.vertcat(*col, *cont, cond, *([integ] if nint else []))
+    # the integral rows were numbered −1, −2, …: they follow the local rows
+    sources = {((n_local - 1 - r) if r < 0 else r, c): v for (r, c), v in sources.items()}
+    rows_s, colind, _ = coll.jac_sparsity
+    first = np.full(len(rows_s), n_src)  # n_src: an appended zero (structural zeros)
+    extra_r, extra_c = [], []
+    k = 0
+    for jcol in range(len(colind) - 1):
+        for i in rows_s[colind[jcol] : colind[jcol + 1]]:
+            got = sources.pop((int(i), jcol), [])
+            if got:
+                first[k] = got[0]
+                extra_r += [k] * (len(got) - 1)
+                extra_c += got[1:]  # integrals over the intervals: partials add up
+            k += 1
+    if sources:
+        raise RuntimeError(f"{len(sources)} Jacobian entries outside the sparsity pattern")
+    src = ca.vertcat(*parts, ca.MX(1, 1))
+    jnz = src[first.tolist()]
+    if extra_r:
+        S = ca.DM(ca.Sparsity.triplet(len(first), n_src + 1, extra_r, extra_c), 1.0)
+        jnz = jnz + ca.mtimes(S, src)
+    sp = coll.residual_jacobian.sparsity_out(1)
+    return ca.Function("FJ_mapped", [u, p_all, mesh], [res, ca.MX(sp, jnz)])
+
+
+def _local_columns(coll, lay, j: int, lc: np.ndarray) -> np.ndarray:
+    """Columns of ``u`` of interval ``j``'s local unknowns ``[x_j, vec X_j, x_{j+1}, p]``
+    (−1 for a parameter that is not free)."""
+    n, m = lay.n, coll.ncol
+    out = np.full(lc.shape, -1)
+    a = lc < n
+    out[a] = lay.mesh_slice.start + j * n + lc[a]
+    b = (lc >= n) & (lc < n + n * m)
+    out[b] = lay.stage_slice.start + j * n * m + lc[b] - n
+    c = (lc >= n + n * m) & (lc < 2 * n + n * m)
+    out[c] = lay.mesh_slice.start + (j + 1) * n + lc[c] - n - n * m
+    q = lc - (2 * n + n * m)
+    for k, fi in enumerate(coll.free_index):
+        out[q == fi] = coll.n_states_total + k
+    return out
+
+
+def check_equal(reference: ca.Function, candidate: ca.Function, args: list[np.ndarray],
+                rtol: float = 1e-12) -> float:
+    """Largest difference of the outputs relative to their size; raises ``RuntimeError`` above
+    ``rtol``."""
+    worst = 0.0
+    for a, b in zip(reference(*args), candidate(*args), strict=True):
+        a, b = np.asarray(ca.DM(a).nonzeros()), np.asarray(ca.DM(b).nonzeros())
+        if a.shape != b.shape:
+            raise RuntimeError(f"output sizes differ: {a.shape} vs {b.shape}")
+        worst = max(worst, float(np.abs(a - b).max() / (1.0 + np.abs(a).max())) if a.size else 0)
+    if worst > rtol:
+        raise RuntimeError(f"compiled function differs from the reference by {worst:.2e}")
+    return worst

@@ -1,0 +1,75 @@
+"""Compiled evaluation (generated C of the interval-mapped residual and Jacobian): the same
+numbers as CasADi's virtual machine, the same branches, and a clean fallback."""
+
+import logging
+import shutil
+
+import numpy as np
+import pytest
+
+from rodcont.collocation import Collocation, Evaluator
+from rodcont.continuation import Continuer, Settings
+from rodcont.correctors import make_corrector
+from rodcont.problems import bratu, elastica
+from rodcont.rod import scenes
+from rodcont.runner import initial_guess
+
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                              reason="no C compiler")
+
+PROBLEMS = {  # one segment; conditions + free parameter; integrals + free parameters; two
+    # segments with an integral on one of them
+    "bratu": (lambda: bratu.build(), ["lambda"]),
+    "elastica": (lambda: elastica.build(), ["P", "Q"]),
+    "rod_half": (lambda: scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0}),
+                 None),
+    "rod_full2": (lambda: scenes.twisted_rod(rod={"twist_stiffness": 1.5, "formulation": "full"},
+                                             load={"tension": 10.0}), None),
+}
+
+
+@needs_cc
+@pytest.mark.parametrize("name", list(PROBLEMS))
+def test_compiled_equals_the_virtual_machine(name):
+    make, free = PROBLEMS[name]
+    prob = make()
+    free = free or ["turns"] + prob.free
+    coll = Collocation(prob, 12, 4, free, compiled=True)
+    assert coll.compiled
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal(coll.size)
+    p = coll.param_vector(prob.parameters) + 0.1
+    mesh = np.tile(np.sort(np.concatenate([[0.0, 1.0], rng.random(11)])), len(prob.segments))
+    F0, J0 = (np.array(a) for a in Evaluator(
+        Collocation(prob, 12, 4, free), p, mesh)(u))
+    F1, J1 = Evaluator(coll, p, mesh)(u)
+    # the same operations per entry but in other orders (integral rows: per-interval partials
+    # summed): measured <= 5e-20 relative to the largest entry
+    assert np.abs(F1 - F0).max() <= 1e-14 * (1 + np.abs(F0).max())
+    assert np.abs(J1 - J0).max() <= 1e-14 * (1 + np.abs(J0).max())
+
+
+@needs_cc
+def test_compiled_branch_equals_the_virtual_machines():
+    # the elastica's branch points located by both evaluations agree to their location noise
+    # (measured: equal to the last bit)
+    out = []
+    for compiled in (False, True):
+        prob = elastica.build()
+        coll = Collocation(prob, 12, 4, ["P", "Q"], compiled=compiled)
+        cont = Continuer(coll, make_corrector("newton", 1e-8, 8),
+                         Settings("P", ds=1.0, ds_max=5.0, max_steps=60, bounds={"P": (-1, 90)}),
+                         prob.parameters)
+        br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+        out.append([p.params["P"] for p in br.special if p.type == "BP"])
+    assert len(out[0]) >= 2 and len(out[0]) == len(out[1])
+    assert np.abs(np.subtract(*out)).max() < 1e-11
+
+
+def test_without_a_compiler_the_virtual_machine_is_used(monkeypatch, tmp_path, caplog):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("RODCONT_CACHE", str(tmp_path / "cache"))  # nothing cached yet
+    with caplog.at_level(logging.WARNING):
+        coll = Collocation(bratu.build(), 10, 4, ["lambda"], compiled=True)
+    assert not coll.compiled and coll.evaluation is coll.residual_jacobian
+    assert "virtual machine" in caplog.text
