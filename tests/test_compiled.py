@@ -73,3 +73,25 @@ def test_without_a_compiler_the_virtual_machine_is_used(monkeypatch, tmp_path, c
         coll = Collocation(bratu.build(), 10, 4, ["lambda"], compiled=True)
     assert not coll.compiled and coll.evaluation is coll.residual_jacobian
     assert "virtual machine" in caplog.text
+
+
+@needs_cc
+def test_compiled_rod_monitors_equal_the_virtual_machines():
+    from rodcont.rod.kernel import kernel
+
+    prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5, "bending_stiffness_2": 1.02},
+                              load={"tension": 10.0})
+    free = ["turns"] + prob.free
+    kc, kv = (kernel(Collocation(prob, 12, 4, free, compiled=c)) for c in (True, False))
+    assert kc.compiled and not kv.compiled
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(kc.coll.size)
+    mesh = np.sort(np.concatenate([[0.0, 1.0], rng.random(11)]))
+    a, b = (k(u, mesh, 1.0, np.array([1.0, 1.02, 1.5]), np.array([0.1, -0.2, 10.0]))
+            for k in (kc, kv))
+    # the same expressions, evaluated by generated C and by the virtual machine: measured
+    # equal to the last bit
+    for name in ("R", "t", "q", "M", "fuller_den", "hamiltonian"):
+        assert np.abs(getattr(a, name) - getattr(b, name)).max() <= 1e-13, name
+    for name in ("twist", "energy", "fuller"):
+        assert abs(getattr(a, name) - getattr(b, name)) <= 1e-13 * (1 + abs(getattr(b, name)))

@@ -12,6 +12,7 @@ of :mod:`~rodcont.rod.monitors` stay the reference: tests compare the two to rou
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from weakref import WeakKeyDictionary
 
@@ -19,8 +20,11 @@ import casadi as ca
 import numpy as np
 
 from ..collocation import _BufferedFunction
+from ..compiled import compile_function
 from .model import directors
 from .writhe import gauss_legendre
+
+log = logging.getLogger(__name__)
 
 _KERNELS: WeakKeyDictionary = WeakKeyDictionary()  # Collocation -> {segment: RodKernel}
 
@@ -53,7 +57,11 @@ class RodKernel:
     The formulas are those of :mod:`rodcont.rod.monitors` on a :class:`RodView`: fields at the
     Gauss points interpolated from the nodal values (``t`` from the nodal ``d3``, as the view
     does), ``p + 2`` points per interval for the twist and the energy, ``max(8, p + 3)`` for
-    Fuller's writhe.
+    Fuller's writhe. Built from two functions of one interval mapped over the mesh (the
+    centreline increments, then everything else from the interval's start on the centreline):
+    expanded for CasADi's virtual machine, or generated as C when the discretisation is
+    compiled (:mod:`rodcont.compiled`; 53k instructions as straight-line C would take
+    seconds to compile).
     """
 
     def __init__(self, coll, si: int = 0):
@@ -61,83 +69,85 @@ class RodKernel:
         nt, p = coll.ntst, coll.ncol
         seg = coll.bvp.segments[si]
         col = {k: i for i, k in enumerate(seg.states)}
-        idx = coll._coeffs[si]  # (nt, p + 1, n): positions of the interval values in u
         B = coll.basis
-        u = ca.SX.sym("u", coll.size)
-        sg = ca.SX.sym("mesh", nt + 1)
-        ell, K, F = ca.SX.sym("ell"), ca.SX.sym("K", 3), ca.SX.sym("F", 3)
-        h = ell * (sg[1:] - sg[:-1])
-
-        def interval_values(names):  # (nt (p+1), c): rows interval-major, τ = 0, c_1 … c_p
-            return ca.horzcat(*[u[idx[:, :, col[k]].ravel().tolist()] for k in names])
-
-        Pq = interval_values(("q0", "q1", "q2", "q3"))
-        PM = interval_values(("Mx", "My", "Mz"))
-        # centreline: R_{j+1} = R_j + h_j Σ b_k d3_jk, stage values R_j + h_j Σ A_kl d3_jl
-        stage_rows = [j * (p + 1) + 1 + k for j in range(nt) for k in range(p)]
-        qs = Pq[stage_rows, :]
-        d3s = ca.horzcat(*directors(qs[:, 0], qs[:, 1], qs[:, 2], qs[:, 3])[2])  # (nt p, 3)
-        rows, Rj = [], ca.SX.zeros(1, 3)
-        for j in range(nt):
-            Dj = d3s[j * p : (j + 1) * p, :]
-            rows += [Rj, ca.repmat(Rj, p, 1) + h[j] * ca.mtimes(ca.DM(B.A), Dj)]
-            Rj = Rj + h[j] * ca.mtimes(ca.DM(B.b).T, Dj)
-        PR = ca.vertcat(*rows)
-        # nodal values: τ = 0, 1/p, … per interval, and τ = 1 of the last
-        Ln = B.values(np.append(np.arange(p) / p, 1.0))
-        Mn = np.zeros((nt * p + 1, nt * (p + 1)))
-        for j in range(nt):
-            Mn[j * p : (j + 1) * p, j * (p + 1) : (j + 1) * (p + 1)] = Ln[:-1]
-        Mn[-1, -(p + 1) :] = Ln[-1]
-        Mn = ca.sparsify(ca.DM(Mn))
-        qn, Mom, Rn = ca.mtimes(Mn, Pq), ca.mtimes(Mn, PM), ca.mtimes(Mn, PR)
+        # ---- one interval: P (p + 1 interval values of q, M), h
+        Pq, PM = ca.SX.sym("Pq", p + 1, 4), ca.SX.sym("PM", p + 1, 3)
+        h, R0 = ca.SX.sym("h"), ca.SX.sym("R0", 1, 3)
+        K, F = ca.SX.sym("K", 3), ca.SX.sym("F", 3)
+        qs = Pq[1:, :]
+        d3s = ca.horzcat(*directors(qs[:, 0], qs[:, 1], qs[:, 2], qs[:, 3])[2])  # (p, 3)
+        step = ca.Function("step", [Pq, h], [h * ca.mtimes(ca.DM(B.b).T, d3s)])
+        # centreline interval values: R0, stage values R0 + h Σ A_kl d3_l
+        PR = ca.vertcat(R0, ca.repmat(R0, p, 1) + h * ca.mtimes(ca.DM(B.A), d3s))
+        Ln = ca.DM(B.values(np.append(np.arange(p) / p, 1.0)))  # nodes τ = 0, 1/p, …, 1
+        qn, Mn, Rn = ca.mtimes(Ln, Pq), ca.mtimes(Ln, PM), ca.mtimes(Ln, PR)
         Dn = directors(qn[:, 0], qn[:, 1], qn[:, 2], qn[:, 3])
         tn = ca.horzcat(*Dn[2])
-        mn = ca.horzcat(*[_dot_rows(Mom, ca.horzcat(*d)) for d in Dn])  # body moments
+        mn = ca.horzcat(*[ca.sum2(Mn * ca.horzcat(*d)) for d in Dn])  # body moments
         Kinv = 1.0 / K
         Hn = 0.5 * ca.mtimes(mn * mn, Kinv) + ca.mtimes(tn, F)
+        W = _node_weights(p)
 
-        def gauss_ops(nq):  # values, d/dτ at nq Gauss points per interval from nodal values
+        def gauss(nq):  # values and d/ds at nq Gauss points from the nodal values
             xg, wg = gauss_legendre(nq)
             tau = 0.5 * (xg + 1.0)
             V = tau[:, None] ** np.arange(p, -1, -1)[None, :]
-            W = _node_weights(p)
-            G0, G1 = np.zeros((nt * nq, nt * p + 1)), np.zeros((nt * nq, nt * p + 1))
-            for j in range(nt):
-                G0[j * nq : (j + 1) * nq, j * p : j * p + p + 1] = V @ W[0]
-                G1[j * nq : (j + 1) * nq, j * p : j * p + p + 1] = V @ W[1]
-            hq = ca.repmat(h.T, nq, 1)[:]  # h of every Gauss point, interval-major
-            wq = 0.5 * hq * ca.DM(np.tile(wg, nt))
-            return ca.sparsify(ca.DM(G0)), ca.sparsify(ca.DM(G1)), hq, wq, tau
+            return ca.DM(V @ W[0]), ca.DM(V @ W[1]) / h, 0.5 * h * ca.DM(wg), tau
 
-        # twist and energy: p + 2 points per interval
-        G0, G1, hq, wq, _ = gauss_ops(p + 2)
-        Q, dQ = ca.mtimes(G0, qn), ca.mtimes(G1, qn) / ca.repmat(hq, 1, 4)
+        G0, G1, wq, _ = gauss(p + 2)  # twist and energy
+        Q, dQ = ca.mtimes(G0, qn), ca.mtimes(G1, qn)
         u3 = 2.0 * (Q[:, 0] * dQ[:, 3] - Q[:, 3] * dQ[:, 0] + Q[:, 2] * dQ[:, 1]
                     - Q[:, 1] * dQ[:, 2]) / ca.sum2(Q * Q)
-        twist = ca.dot(wq, u3) / (2.0 * np.pi)
-        Mq = ca.mtimes(G0, Mom)
+        Mq = ca.mtimes(G0, Mn)
         Dq = directors(Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3])
-        mq = ca.horzcat(*[_dot_rows(Mq, ca.horzcat(*d)) for d in Dq])
+        mq = ca.horzcat(*[ca.sum2(Mq * ca.horzcat(*d)) for d in Dq])
+        twist = ca.dot(wq, u3) / (2.0 * np.pi)
         energy = ca.dot(wq, 0.5 * ca.mtimes(mq * mq, Kinv))
-        # Fuller: max(8, p + 3) points per interval, on the unit tangent
-        nqf = max(8, p + 3)
-        G0, G1, hq, wq, tau = gauss_ops(nqf)
-        T, dT = ca.mtimes(G0, tn), ca.mtimes(G1, tn) / ca.repmat(hq, 1, 3)
+        G0, G1, wq, self._tau_f = gauss(max(8, p + 3))  # Fuller, on the unit tangent
+        T, dT = ca.mtimes(G0, tn), ca.mtimes(G1, tn)
         nrm = ca.sqrt(ca.sum2(T * T))
         th = T / ca.repmat(nrm, 1, 3)
         dth = (dT - th * ca.repmat(ca.sum2(th * dT), 1, 3)) / ca.repmat(nrm, 1, 3)
         den = 1.0 + th[:, 2]
         fuller = ca.dot(wq, (th[:, 0] * dth[:, 1] - th[:, 1] * dth[:, 0]) / den) / (2.0 * np.pi)
-        tb = tn[list(range(0, nt * p + 1, p)), :]
-        denb = 1.0 + tb[:, 2] / ca.sqrt(ca.sum2(tb * tb))
-        self._tau_f = tau
-        self.fn = ca.Function(
-            "rod_kernel", [u, sg, ell, K, F],
-            [ca.horzcat(Rn, tn, qn, Mom), twist, energy, fuller, ca.vertcat(den, denb), Hn],
+        denb = 1.0 + tn[:, 2] / ca.sqrt(ca.sum2(tn * tn))  # at the nodes; breaks kept below
+        fields = ca.horzcat(Rn, tn, qn, Mn)  # (p + 1, 13)
+        local = ca.Function("monitors", [Pq, PM, h, R0, K, F],
+                            [fields.T, twist, energy, fuller, den, denb[[0, p]], Hn])
+        # ---- the segment: map over the intervals
+        u = ca.MX.sym("u", coll.size)
+        sg = ca.MX.sym("mesh", nt + 1)
+        ell, Km, Fm = ca.MX.sym("ell"), ca.MX.sym("K", 3), ca.MX.sym("F", 3)
+        hs = ell * (sg[1:] - sg[:-1]).T
+        idx = coll._coeffs[si]  # (nt, p + 1, n): positions of the interval values in u
+
+        def values(names):  # (p + 1, nt c): interval j's block in columns j c … (j + 1) c
+            return ca.horzcat(*[ca.horzcat(*[u[idx[j, :, col[k]].tolist()] for k in names])
+                                for j in range(nt)])
+
+        Vq, VM = values(("q0", "q1", "q2", "q3")), values(("Mx", "My", "Mz"))
+        dR = step.map(nt, "serial")(Vq, hs)  # (1, 3 nt)
+        Rs = _interval_starts(dR, nt)
+        X, tw, en, fw, dg, db, H = local.map(nt, "serial")(Vq, VM, hs, Rs, Km, Fm)
+        # X: (13, nt (p + 1)): nodes τ = 0 … (p − 1)/p of every interval, then the last τ = 1
+        keep = [j * (p + 1) + i for j in range(nt) for i in range(p)] + [nt * (p + 1) - 1]
+        Hk = ca.vec(H)[keep]
+        dens = ca.vertcat(ca.vec(dg), ca.vec(db[0, :]), db[1, nt - 1])
+        self.function = ca.Function(
+            "rod_kernel", [u, sg, ell, Km, Fm],
+            [X[:, keep].T, ca.sum2(tw), ca.sum2(en), ca.sum2(fw), dens, Hk],
             ["u", "mesh", "ell", "K", "F"],
             ["nodes", "twist", "energy", "fuller", "fuller_den", "hamiltonian"])
-        self._call = _BufferedFunction(self.fn)
+        self.compiled = False
+        fn = self.function.expand()
+        if getattr(coll, "compiled", False):
+            try:
+                fn = compile_function(self.function)
+                self.compiled = True
+            except RuntimeError as e:
+                log.warning("rod monitors not compiled (%s); using CasADi's virtual machine", e)
+        self.fn = fn
+        self._call = _BufferedFunction(fn)
 
     def __call__(self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F) -> KernelResult:
         sg = self.coll.segment_mesh(mesh, self.si)
@@ -148,17 +158,23 @@ class RodKernel:
                             float(en[0]), float(fw[0]), np.concatenate([x, ell * sg]), den, H)
 
 
+def _interval_starts(dR, nt: int):
+    """``R_j = Σ_{i<j} ΔR_i`` as the (1, 3 nt) row of the mapped layout, from the increments
+    ``dR`` in that layout (interval-major, components within)."""
+    acc = ca.MX.zeros(1, 3)
+    out = []
+    for j in range(nt):
+        out.append(acc)
+        acc = acc + dR[:, 3 * j : 3 * j + 3]
+    return ca.horzcat(*out)
+
+
 def kernel(coll, si: int = 0) -> RodKernel:
     """The (cached) :class:`RodKernel` of segment ``si`` of a discretisation."""
     per = _KERNELS.setdefault(coll, {})
     if si not in per:
         per[si] = RodKernel(coll, si)
     return per[si]
-
-
-def _dot_rows(A, B):
-    """Row-wise products of two ``(N, 3)`` SX matrices."""
-    return ca.sum2(A * B)
 
 
 def _node_weights(p: int) -> np.ndarray:
