@@ -69,7 +69,8 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     """Right and left bases (V, U) of the k smallest singular directions of the bordered
     matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
     warm-started from the previous point (one round; two from a random start); paired so that
-    ``Vᵀ M⁻¹ U`` is diagonal.
+    ``Vᵀ M⁻¹ U`` is diagonal: returns ``(V, U, σ)`` with ``Vᵀ M⁻¹ U = diag(σ)`` (the point's
+    reduced matrix in its own bases is ``diag(1/σ)``).
 
     The test needs bases near the small singular directions, not converged ones: any fixed
     bases not orthogonal to the null vectors make the reduced eigenvalues pass through zero at
@@ -86,14 +87,14 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     # pair the two bases (singular vectors of H): Vᵀ M⁻¹ U is then diagonal at this point, so
     # the reduced matrices of the step start diagonal and keep real eigenvalues while they
     # stay near it, even when two of them are close (two close branch points)
-    P, _, Qt = np.linalg.svd(H)
-    return V @ P, U @ Qt.T
+    P, sigma, Qt = np.linalg.svd(H)
+    return V @ P, U @ Qt.T, sigma
 
 
 def reduced_matrix(fac, bases: tuple) -> np.ndarray:
     """``G = (Vᵀ M⁻¹ U)⁻¹`` (k × k) for fixed bases: a smooth Lyapunov–Schmidt-like reduction
     of M whose eigenvalues pass through zero, one per branch point, where M is singular."""
-    V, U = bases
+    V, U = bases[0], bases[1]
     H = V.T @ fac.solve(U)
     return np.linalg.inv(H)
 
@@ -101,6 +102,10 @@ def reduced_matrix(fac, bases: tuple) -> np.ndarray:
 def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
     """Eigenvalues of the reduced matrix at p in the bases of the step's start; ordered to
     follow the reference eigenvectors ``ref`` (k × k) when given."""
+    if ref is None and bases is p.nullspace:  # its own bases: diag(1/σ), no solve needed
+        w = 1.0 / bases[2]
+        order = np.argsort(np.abs(w))
+        return w[order], np.eye(len(w))[:, order]
     if p.fac is None:
         raise RuntimeError("factorisation of the point was released before its test")
     w, Y = np.linalg.eig(reduced_matrix(p.fac, bases))
@@ -195,10 +200,12 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
             s = 0.5 * (lo + hi)
         # start from the converged point nearest in s: late trials then converge at once
         near = min(known, key=lambda k: abs(k[0] - s)) if warm else None
-        res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors, near=near)
+        res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors, near=near,
+                                    bases=False)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
-            res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors)
+            res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors,
+                                        bases=False)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "

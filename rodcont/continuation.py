@@ -181,10 +181,12 @@ class Continuer:
 
     # ------------------------------------------------------------------------------------
     def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
-                step: int, warm: tuple | None = None, monitors: bool = True) -> Point:
+                step: int, warm: tuple | None = None, monitors: bool = True,
+                bases: bool = True) -> Point:
         """Tangent, test functions and monitors of a converged point (``warm``: bases that
         start the subspace test's, e.g. the previous point's; no monitors for trial points of
-        a location that needs none)."""
+        a location that needs none, no bases of their own for trial points, which are tested
+        in the bases of the step's start)."""
         if fac is None:
             _, Jnz = self.ev(u)
             fac = self.bm.factor(Jnz, self.W * t_border)
@@ -203,13 +205,13 @@ class Continuer:
                    bp_sign=sign, logdet=logdet)
         if self.set.bp_test == "subspace":
             pt.fac = fac  # the subspace test needs it; released once the step is tested
-            pt.nullspace = bifurcation.nullspace_bases(
-                fac, warm, self.set.nullspace_dimension,
-                self.coll.size)
+            if bases:
+                pt.nullspace = bifurcation.nullspace_bases(
+                    fac, warm, self.set.nullspace_dimension, self.coll.size)
         return pt
 
     def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
-                      near: tuple[float, Point] | None = None
+                      near: tuple[float, Point] | None = None, bases: bool = True
                       ) -> tuple[CorrectorResult, Point | None]:
         """Predictor A + s t_A (or, given ``near = (s_P, P)``, a converged point P of the
         hyperplane s_P: P + (s − s_P) t_A), corrector on the hyperplane <u − u_A, t_A>_W = s;
@@ -223,7 +225,7 @@ class Continuer:
         try:
             fac = None if refactor else res.factor
             pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1,
-                              A.nullspace, monitors)
+                              A.nullspace, monitors, bases)
         except SingularMatrix as e:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
