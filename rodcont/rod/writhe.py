@@ -300,6 +300,22 @@ def _gauss_kernel(R1, T1, R2, T2):
     return num / (d2 * np.sqrt(d2))
 
 
+@lru_cache(maxsize=64)
+def _near_masks(npieces: int, nq: int, closed: bool, i0: int, i1: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``i0:i1`` of the mask of node pairs in the same or adjacent pieces (wrapping
+    around on a closed curve), and the same relation between pieces ``i0/nq … i1/nq`` and all
+    pieces (read-only; cached: the same for every curve with this layout)."""
+    pp = np.abs(np.arange(i0 // nq, i1 // nq)[:, None] - np.arange(npieces)[None, :])
+    adjacent = pp <= 1
+    if closed:
+        adjacent |= pp == npieces - 1
+    near = np.repeat(np.repeat(adjacent, nq, axis=0), nq, axis=1)
+    near.setflags(write=False)
+    adjacent.setflags(write=False)
+    return near, adjacent
+
+
 def _plus_stable(d: np.ndarray) -> np.ndarray:
     """|d| + d_z without cancellation (uses rho^2 / (|d| - d_z) when d_z < 0)."""
     nd = np.linalg.norm(d, axis=-1)
@@ -400,17 +416,14 @@ def gauss_writhe(
         i1 = min(Q, i0 + block)
         num = -(A[i0:i1] @ Tq.T + Tq[i0:i1] @ A.T)
         d2 = r2[i0:i1, None] + r2[None, :] - 2.0 * (Rc[i0:i1] @ Rc.T)
-        dp = np.abs(piece[i0:i1, None] - piece[None, :])
-        near = dp <= 1
-        if closed:
-            near |= dp == npieces - 1
+        near, adjacent = _near_masks(npieces, nq, closed, i0, i1)
+        near = near.copy()
         if max_nq is not None and max_nq > nq:
-            pmin = d2.reshape((i1 - i0) // nq, nq, npieces, nq).min(axis=(1, 3))
-            pp = np.abs(np.arange(i0 // nq, i1 // nq)[:, None] - np.arange(npieces)[None, :])
+            # closest sampled distance of every pair of pieces (contiguous reductions first)
+            pmin = d2.reshape((i1 - i0) // nq, nq, Q).min(axis=1)
+            pmin = pmin.reshape((i1 - i0) // nq, npieces, nq).min(axis=2)
             need = resolve * hmax / np.sqrt(np.maximum(pmin, 1e-300))
-            fine = (need > nq) & (pp > 1)
-            if closed:
-                fine &= pp != npieces - 1
+            fine = (need > nq) & ~adjacent
             for a, b in zip(*np.nonzero(fine), strict=True):
                 refined.append((i0 // nq + a, b, int(min(max_nq, np.ceil(need[a, b])))))
             near |= np.repeat(np.repeat(fine, nq, axis=0), nq, axis=1)
