@@ -21,6 +21,7 @@ centreline closed along the axis) and ``link_defect_gauss`` (``n − Tw − Wr_G
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, replace
 from functools import cache, cached_property, lru_cache
 from typing import Any
@@ -110,6 +111,7 @@ class PieceGrid:
         self.h = np.diff(self.breaks)
         self.index = np.arange(K)[:, None] * p + np.arange(p + 1)[None, :]  # nodes of each piece
         self.scale = self.h[None, :] ** -np.arange(3.0)[:, None]  # d/ds = h⁻¹ d/dτ, (3, K)
+        self.break_list, self.h_list = self.breaks.tolist(), self.h.tolist()  # scalar lookups
         self._powers = np.arange(p, -1, -1)
         self._memo: dict[tuple, Any] = {}
 
@@ -230,6 +232,41 @@ class RodView:
                 * self.grid.scale[:, :, None, None]
         j, V = loc
         return np.einsum("nk,rnkd->rnd", V, self._coef[name][: nu + 1, j])
+
+    def pieces(self, name: str) -> list:
+        """Monomial coefficients (highest power of τ first) of a field on every piece, as
+        nested lists ``[piece][power][component]`` (cached): for evaluation at a few points
+        in plain Python, where numpy's per-call cost would dominate."""
+        key = ("pieces", name)
+        if key not in self._coef:
+            Y = getattr(self, name)[self.grid.index]  # (K, p+1, d)
+            self._coef[key] = (_node_weights(self.degree)[0] @ Y).tolist()
+        return self._coef[key]
+
+    def scalar_at(self, name: str, s: float, nu: int) -> list:
+        """A field and its first ``nu ≤ 2`` s-derivatives at one point ``s`` in plain Python
+        (pieces as :meth:`PieceGrid.locate`: a break belongs to the piece on its right, the
+        end pieces extrapolate): ``[value, d/ds, d²/ds²][: nu + 1]``, each a list."""
+        g = self.grid
+        j = min(max(bisect_right(g.break_list, s) - 1, 0), len(g.h_list) - 1)
+        h = g.h_list[j]
+        tau = (s - g.break_list[j]) / h
+        rows = self.pieces(name)[j]
+        d = len(rows[0])
+        v, d1, d2 = [0.0] * d, [0.0] * d, [0.0] * d
+        for c in rows:  # Horner, with the derivatives
+            for k in range(d):
+                if nu > 1:
+                    d2[k] = d2[k] * tau + 2.0 * d1[k]
+                if nu > 0:
+                    d1[k] = d1[k] * tau + v[k]
+                v[k] = v[k] * tau + c[k]
+        out = [v]
+        if nu > 0:
+            out.append([x / h for x in d1])
+        if nu > 1:
+            out.append([x / (h * h) for x in d2])
+        return out
 
     def apply(self, name: str, op: csr_array, nu: int) -> np.ndarray:
         """A nodal field and its first ``nu`` derivatives by an operator of
@@ -479,19 +516,17 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     L, grid = v.length, v.grid
     sg, op = grid.mirror_samples(L, samples)
     R = v.apply("R", op, 0)[0]
-    sign = np.array([-1.0, 1.0, -1.0])[:, None, None]
 
-    def partner(s: np.ndarray, nu: int) -> tuple[np.ndarray, np.ndarray | None]:
-        m = s.size
-        loc = grid.locate(np.concatenate([s, L - s]))  # at s, then at L - s
-        E = v.at("R", loc, nu)
-        w = E[:, :m] + sign[: nu + 1] * E[:, m:]  # (R(s) − R(L−s)) and its s-derivatives
-        if nu:
-            return w, None
-        t = v.at("t", loc)[0]
-        return w, (t[:m], t[m:])
+    def partner(s: float, nu: int) -> list:
+        a, b = v.scalar_at("R", s, nu), v.scalar_at("R", L - s, nu)
+        sign = (1.0, -1.0, 1.0)  # d/ds of R(L − s) flips once per derivative
+        return [[x - sign[k] * y for x, y in zip(a[k], b[k], strict=True)]
+                for k in range(nu + 1)]
 
-    return _signed_neck(sg, R[:samples] - R[samples:], partner, L)
+    def tangents(s: float) -> tuple[list, list]:
+        return v.scalar_at("t", s, 0)[0], v.scalar_at("t", L - s, 0)[0]
+
+    return _signed_neck(sg, R[:samples] - R[samples:], partner, tangents, L)
 
 
 def mirror_distance_half(h: RodView, samples: int = 600) -> float:
@@ -506,28 +541,39 @@ def mirror_distance_half(h: RodView, samples: int = 600) -> float:
     L, grid = h.length, h.grid
     a = symmetry_axis(h.turns)
     P2 = 2.0 * (np.eye(3) - np.outer(a, a))
-    Ra = 2.0 * np.outer(a, a) - np.eye(3)
     C = np.array([0.0, 0.0, h.R[-1, 2]])  # R_z(L/2) = Z/2
     sg, op = grid.mirror_samples(L, samples, partners=False)
     R = h.apply("R", op, 0)[0]
+    P2l, Ral, cz = P2.tolist(), (2.0 * np.outer(a, a) - np.eye(3)).tolist(), float(C[2])
 
-    def partner(s: np.ndarray, nu: int) -> tuple[np.ndarray, np.ndarray | None]:
-        loc = grid.locate(s)
-        E = h.at("R", loc, nu)
-        E[0] -= C
-        w = E @ P2.T  # P is symmetric; (nu + 1, m, 3)
-        if nu:
-            return w, None
-        t = h.at("t", loc)[0]
-        return w, (t, -t @ Ra.T)
+    def partner(s: float, nu: int) -> list:
+        E = h.scalar_at("R", s, nu)
+        E[0][2] -= cz
+        return [_matvec(P2l, e) for e in E]  # P is symmetric
 
-    return _signed_neck(sg, (R - C) @ P2.T, partner, L)
+    def tangents(s: float) -> tuple[list, list]:
+        t = h.scalar_at("t", s, 0)[0]
+        return t, [-x for x in _matvec(Ral, t)]
+
+    return _signed_neck(sg, (R - C) @ P2.T, partner, tangents, L)
 
 
-def _signed_neck(sg: np.ndarray, w: np.ndarray, partner, L: float) -> float:
+def _matvec(A: list, x: list) -> list:
+    return [A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2],
+            A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2],
+            A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2]]
+
+
+def _dot(a: list, b: list) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _signed_neck(sg: np.ndarray, w: np.ndarray, partner, tangents, L: float) -> float:
     """The core of :func:`mirror_distance`: sampled differences ``w`` of the partners at
-    ``sg``; ``partner(s, nu)`` gives the difference and its first ``nu`` s-derivatives at
-    ``s`` (``(nu + 1, m, 3)``) and, for ``nu = 0``, the tangents at ``s`` and ``L − s``."""
+    ``sg``; ``partner(s, nu)`` gives the difference and its first ``nu`` s-derivatives at one
+    point ``s`` (3-lists), ``tangents(s)`` the tangents at ``s`` and ``L − s``. The few
+    sampled minima are refined one by one in plain Python: on such small data numpy's cost
+    per call would be most of the time."""
     dd = np.einsum("ij,ij->i", w, w)
     i = np.flatnonzero((dd[1:-1] < dd[:-2]) & (dd[1:-1] <= dd[2:])) + 1
     if i.size == 0:
@@ -537,28 +583,31 @@ def _signed_neck(sg: np.ndarray, w: np.ndarray, partner, L: float) -> float:
     # O(h)): Newton then needs two steps instead of four
     curv = dd[i - 1] - 2 * dd[i] + dd[i + 1]
     shift = np.divide(0.5 * (dd[i - 1] - dd[i + 1]), curv, out=np.zeros(i.size), where=curv > 0)
-    s = np.minimum(np.maximum(sg[i] + shift * (sg[1] - sg[0]), lo), hi)
-    m = s.size
-    last = np.inf
-    for _ in range(30):  # Newton on g = w.w', kept in the bracket
-        (w, dw, ddw), _ = partner(s, 2)
-        g = np.einsum("ij,ij->i", w, dw)
-        dg = np.einsum("ij,ij->i", dw, dw) + np.einsum("ij,ij->i", w, ddw)
-        step = np.divide(g, dg, out=np.zeros(m), where=dg > 0)
-        s_new = np.minimum(np.maximum(s - step, lo), hi)
-        size = float(np.abs(s_new - s).max())
-        s = s_new
-        # converged when this step, or the next one quadratic convergence predicts, is below
-        # the tolerance (the distance is stationary there: its error is of the order size²)
-        if size < 1e-14 * L or (last < np.inf and size * size < 1e-14 * L * last):
-            break
-        last = size
-    (w,), (t1, t2) = partner(s, 0)
-    d = np.sqrt(np.einsum("ij,ij->i", w, w))
-    k = int(np.argmin(d))
-    (a0, a1, a2), (b0, b1, b2) = t1[k], t2[k]  # np.cross costs ~20 us on two 3-vectors
-    chi = float(np.dot(w[k], [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]))
-    return float(d[k]) * (1.0 if chi >= 0 else -1.0)
+    starts = np.minimum(np.maximum(sg[i] + shift * (sg[1] - sg[0]), lo), hi)
+    best = (np.inf, 0.0, None)
+    for s, a, b in zip(starts.tolist(), lo.tolist(), hi.tolist(), strict=True):
+        last = np.inf
+        for _ in range(30):  # Newton on g = w.w', kept in the bracket
+            w0, w1, w2 = partner(s, 2)
+            g, dg = _dot(w0, w1), _dot(w1, w1) + _dot(w0, w2)
+            s_new = min(max(s - (g / dg if dg > 0 else 0.0), a), b)
+            size = abs(s_new - s)
+            s = s_new
+            # converged when this step, or the next one quadratic convergence predicts, is
+            # below the tolerance (the distance is stationary there: its error is ~ size²)
+            if size < 1e-14 * L or (last < np.inf and size * size < 1e-14 * L * last):
+                break
+            last = size
+        (w0,) = partner(s, 0)
+        d = _dot(w0, w0) ** 0.5
+        if d < best[0]:
+            best = (d, s, w0)
+    d, s, w0 = best
+    if w0 is None:  # no finite distance (NaN data)
+        return float("nan")
+    (a0, a1, a2), (b0, b1, b2) = tangents(s)
+    chi = _dot(w0, [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    return float(d) * (1.0 if chi >= 0 else -1.0)
 
 
 # ------------------------------------------------------------------------------------------
