@@ -533,7 +533,10 @@ class Collocation:
             for k in range(1, lay.n):
                 top = ca.fmax(top, jumps[k, :])
             errs.append(ca.mmax(B.err_const * h ** (m + 1) * top))
-            dens.append(top.T ** (1.0 / (m + 1)))
+            # the density from the Euclidean norm of the state's derivative: invariant under
+            # rotations of the states (a uniformly twisted rod's quaternion has a uniform
+            # density, where the largest component's would vary with the phase)
+            dens.append(ca.sqrt(ca.sum1(jumps * jumps)).T ** (1.0 / (m + 1)))
         err = errs[0]
         for e in errs[1:]:
             err = ca.fmax(err, e)

@@ -2,11 +2,13 @@
 AUTO-07p's figures (../shared/anchors/auto07p.md: 84 + 296 steps in 106 + 513 ms, i.e. 1.26 and
 1.73 ms per step, anisotropic full rod δ = 0.02, K3 = 1.5, f = 10).
 
-Cases: the anisotropic full rod (AUTO's model), the isotropic half rod (the default scene), each
-with all rod monitors and with the monitors removed (the engine alone). Medians of ``--repeat``
-runs; JSON (``--json``) and a table on stdout.
+Cases: the anisotropic full rod (AUTO's model) and the isotropic half rod (the default scene),
+each with all rod monitors and with only the stop event's (the mirror distance), evaluated by
+generated C (``solver.compile``, the YAML runs' default) and by CasADi's virtual machine. One
+more row takes steps sized so that the anisotropic run has AUTO's number of points. Medians of
+``--repeat`` runs; JSON (``--json``) and a Markdown table (``--table``, also on stdout).
 
-    python scripts/bench_rod.py [--repeat 3] [--json bench_rod.json]
+    python scripts/bench_rod.py [--repeat 3] [--json F.json] [--table F.md]
 """
 
 from __future__ import annotations
@@ -27,9 +29,13 @@ from rodcont.runner import initial_guess
 
 AUTO = {"straight_ms": 106.0, "straight_steps": 84, "buckled_ms": 513.0, "buckled_steps": 296}
 F, K3 = 10.0, 1.5
+DEFAULT_STEPS = {"straight": 0.5, "buckled": 0.5}  # ds_max of the two branches
+# ds_max giving AUTO's point counts on the anisotropic rod (by trial: 84 + 295…299 points)
+AUTO_COUNT_STEPS = {"straight": 0.145, "buckled": 0.299}
 
 
-def one_run(case: str, monitors: bool, compiled: bool = False) -> dict:
+def one_run(case: str, monitors: bool, compiled: bool = False, steps=None) -> dict:
+    steps = steps or DEFAULT_STEPS
     rod = {"twist_stiffness": K3}
     if case == "anisotropic":
         rod["bending_stiffness_2"] = 1.02
@@ -41,7 +47,8 @@ def one_run(case: str, monitors: bool, compiled: bool = False) -> dict:
     nc = critical_turns(F, 1.0, K3, 1.0)
     coll = Collocation(prob, 20, 4, ["turns"] + prob.free, compiled=compiled)
     bp_test = "subspace" if case == "anisotropic" else "determinant"
-    st = Settings("turns", ds=0.5, ds_max=0.5, max_steps=100, bounds={"turns": (-1, nc + 0.1)},
+    ds = steps["straight"]
+    st = Settings("turns", ds=ds, ds_max=ds, max_steps=200, bounds={"turns": (-1, nc + 0.1)},
                   bp_test=bp_test)
     cont = Continuer(coll, make_corrector("newton", 1e-8, 8), st, prob.parameters)
     coll.second_derivative()  # built with the model, as `rodcont run` does when it switches
@@ -51,7 +58,7 @@ def one_run(case: str, monitors: bool, compiled: bool = False) -> dict:
     t2 = time.perf_counter()
     bp = [p for p in straight.special if p.type == "BP"][0]
     cont.set.bounds = {"turns": (-5.0, 10.0)}
-    cont.set.max_steps, cont.set.ds, cont.set.ds_max = 400, 0.1, 0.5
+    cont.set.max_steps, cont.set.ds, cont.set.ds_max = 600, 0.1, steps["buckled"]
     cont.set.bp_test = "determinant"
     cont.set.events = [Event("mirror_distance", 0.0, stop=True)]
     buckled = cont.switch(bp)[0]
@@ -60,54 +67,70 @@ def one_run(case: str, monitors: bool, compiled: bool = False) -> dict:
             "straight_points": len(straight.points), "buckled_points": len(buckled.points),
             "bps": sum(p.type == "BP" for p in straight.special),
             "folds": sum(p.type == "LP" for p in buckled.special),
-            "stop": buckled.stop_reason}
+            "stop": buckled.stop_reason, "compiled": coll.compiled,
+            "newton_iterations": cont.stats.newton_iterations}
+
+
+def row_of(case: str, monitors: bool, compiled: bool, repeat: int, steps=None,
+           label: str = "") -> dict:
+    runs = [one_run(case, monitors, compiled, steps) for _ in range(repeat)]
+    med = {k: statistics.median(r[k] for r in runs) for k in
+           ("build_s", "straight_s", "buckled_s")}
+    r0 = runs[0]
+    row = {"case": case, "monitors": monitors, "compiled": r0["compiled"], "steps": label
+           or "default", **med,
+           **{k: r0[k] for k in ("straight_points", "buckled_points", "bps", "folds", "stop",
+                                 "newton_iterations")}}
+    n = r0["straight_points"] + r0["buckled_points"]
+    run_ms = (med["straight_s"] + med["buckled_s"]) * 1e3
+    auto_ms = AUTO["straight_ms"] + AUTO["buckled_ms"]
+    row["straight_ms_per_point"] = 1e3 * med["straight_s"] / r0["straight_points"]
+    row["buckled_ms_per_point"] = 1e3 * med["buckled_s"] / r0["buckled_points"]
+    row["ratio_per_point_vs_auto"] = run_ms / n / (
+        auto_ms / (AUTO["straight_steps"] + AUTO["buckled_steps"]))
+    row["ratio_whole_run_vs_auto"] = run_ms / auto_ms
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    auto_pp = (AUTO["straight_ms"] / AUTO["straight_steps"],
+               AUTO["buckled_ms"] / AUTO["buckled_steps"])
+    out = [f"AUTO-07p 20x4: straight {auto_pp[0]:.2f} ms/step, buckled {auto_pp[1]:.2f} ms/step, "
+           f"whole run {AUTO['straight_ms'] + AUTO['buckled_ms']:.0f} ms for "
+           f"{AUTO['straight_steps'] + AUTO['buckled_steps']} steps", "",
+           "| case | monitors | evaluation | steps | points | BP | LP | straight ms/pt | "
+           "buckled ms/pt | x AUTO per point | x AUTO whole run |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(
+            f"| {r['case']} | {'all' if r['monitors'] else 'stop event only'} | "
+            f"{'compiled' if r['compiled'] else 'virtual machine'} | {r['steps']} | "
+            f"{r['straight_points']}+{r['buckled_points']} | {r['bps']} | {r['folds']} | "
+            f"{r['straight_ms_per_point']:.2f} | {r['buckled_ms_per_point']:.2f} | "
+            f"{r['ratio_per_point_vs_auto']:.2f} | {r['ratio_whole_run_vs_auto']:.2f} |")
+    return "\n".join(out) + "\n"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", default="benchmarks/bench_rod.json")
+    ap.add_argument("--table", default="benchmarks/bench_rod.md")
     args = ap.parse_args()
-    rows = []
-    for case in ("anisotropic", "isotropic_half"):
-        for mon in (True, False):
-            runs = [one_run(case, mon) for _ in range(args.repeat)]
-            med = {k: statistics.median(r[k] for r in runs) for k in
-                   ("build_s", "straight_s", "buckled_s")}
-            r0 = runs[0]
-            row = {"case": case, "monitors": mon, **med,
-                   **{k: r0[k] for k in ("straight_points", "buckled_points", "bps", "folds",
-                                         "stop")}}
-            row["straight_ms_per_point"] = 1e3 * med["straight_s"] / r0["straight_points"]
-            row["buckled_ms_per_point"] = 1e3 * med["buckled_s"] / r0["buckled_points"]
-            row["ratio_per_point_vs_auto"] = (
-                (med["straight_s"] + med["buckled_s"]) * 1e3
-                / (r0["straight_points"] + r0["buckled_points"])
-                / ((AUTO["straight_ms"] + AUTO["buckled_ms"])
-                   / (AUTO["straight_steps"] + AUTO["buckled_steps"])))
-            row["ratio_whole_run_vs_auto"] = (
-                (med["straight_s"] + med["buckled_s"]) * 1e3
-                / (AUTO["straight_ms"] + AUTO["buckled_ms"]))
-            rows.append(row)
-    auto_pp = (AUTO["straight_ms"] / AUTO["straight_steps"], AUTO["buckled_ms"]
-               / AUTO["buckled_steps"])
-    print(f"AUTO-07p 20x4: straight {auto_pp[0]:.2f} ms/step, buckled {auto_pp[1]:.2f} ms/step, "
-          f"whole run {AUTO['straight_ms'] + AUTO['buckled_ms']:.0f} ms for "
-          f"{AUTO['straight_steps'] + AUTO['buckled_steps']} steps")
-    hdr = (f"{'case':16} {'monitors':8} {'pts':>9} {'BP':>3} {'LP':>3} {'straight ms/pt':>15} "
-           f"{'buckled ms/pt':>14} {'run s':>7} {'x AUTO/pt':>10} {'x AUTO run':>10}")
-    print(hdr)
-    for r in rows:
-        print(f"{r['case']:16} {str(r['monitors']):8} "
-              f"{r['straight_points']:>4}+{r['buckled_points']:<4} {r['bps']:>3} {r['folds']:>3} "
-              f"{r['straight_ms_per_point']:>15.2f} {r['buckled_ms_per_point']:>14.2f} "
-              f"{r['build_s'] + r['straight_s'] + r['buckled_s']:>7.2f} "
-              f"{r['ratio_per_point_vs_auto']:>10.2f} {r['ratio_whole_run_vs_auto']:>10.2f}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        with open(args.json, "w") as fh:
-            json.dump({"auto07p": AUTO, "rows": rows, "versions": versions(),
-                       "repeat": args.repeat}, fh, indent=2)
+    rows = [row_of(case, mon, comp, args.repeat)
+            for case in ("anisotropic", "isotropic_half") for mon in (True, False)
+            for comp in (True, False)]
+    rows.append(row_of("anisotropic", False, True, args.repeat, AUTO_COUNT_STEPS,
+                       "AUTO's point count"))
+    text = table(rows)
+    print(text)
+    for path, content in ((args.json, json.dumps(
+            {"auto07p": AUTO, "rows": rows, "versions": versions(), "repeat": args.repeat,
+             "steps": {"default": DEFAULT_STEPS, "auto_count": AUTO_COUNT_STEPS}}, indent=2)),
+                          (args.table, text)):
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            Path(path).write_text(content)
 
 
 if __name__ == "__main__":

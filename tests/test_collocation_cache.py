@@ -83,7 +83,8 @@ def test_mesh_density_matches_the_numpy_jumps(coll):
     dens = coll._error_terms(u, mesh)[1]
     for si in range(3):
         d, _ = _higher_derivative(coll, u, mesh, si)
-        np.testing.assert_allclose(dens[si], d.max(axis=1) ** (1 / (coll.ncol + 1)),
+        # the Euclidean norm over the states (rotation invariant), to the power 1/(m+1)
+        np.testing.assert_allclose(dens[si], np.linalg.norm(d, axis=1) ** (1 / (coll.ncol + 1)),
                                    rtol=1e-13)
 
 
