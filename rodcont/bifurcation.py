@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -64,13 +64,29 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
     return out
 
 
+class Bases(NamedTuple):
+    """Near-null bases of a point's bordered matrix M (:func:`nullspace_bases`).
+
+    ``V``, ``U``: right and left bases, paired: ``Vᵀ M⁻¹ U = diag(sigma)``. ``warm_V`` and
+    ``warm_H``: the right basis of the bases they were started from and ``Vw ᵀ M⁻¹ Uw`` in
+    those (the step test's reduced matrix at this point, from the same solve), if known.
+    """
+
+    V: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    warm_V: np.ndarray | None = None
+    warm_H: np.ndarray | None = None
+
+
 def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None = None
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    ) -> Bases:
     """Right and left bases (V, U) of the k smallest singular directions of the bordered
     matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
     warm-started from the previous point (one round; two from a random start); paired so that
-    ``Vᵀ M⁻¹ U`` is diagonal: returns ``(V, U, σ)`` with ``Vᵀ M⁻¹ U = diag(σ)`` (the point's
-    reduced matrix in its own bases is ``diag(1/σ)``).
+    ``Vᵀ M⁻¹ U`` is diagonal (the point's reduced matrix in its own bases is then
+    ``diag(1/σ)``). Warm bases with a left basis ``Uw`` ride along in the last solve: the step
+    test's ``Vwᵀ M⁻¹ Uw`` needs no solve of its own.
 
     The test needs bases near the small singular directions, not converged ones: any fixed
     bases not orthogonal to the null vectors make the reduced eigenvalues pass through zero at
@@ -81,14 +97,21 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
         V = warm[0]
     if rounds is None:
         rounds = 2 if warm is None else 1
-    for _ in range(rounds):
+    Uw = warm[1] if warm is not None and len(warm) > 1 else None
+    warm_H = None
+    for r in range(rounds):
         U, _ = np.linalg.qr(fac.solve(V, transpose=True))
-        V, H = np.linalg.qr(fac.solve(U))  # H = Vᵀ M⁻¹ U
+        if r == rounds - 1 and Uw is not None:
+            X = fac.solve(np.hstack([U, Uw]))
+            warm_H = warm[0].T @ X[:, k:]
+            V, H = np.linalg.qr(X[:, :k])  # H = Vᵀ M⁻¹ U
+        else:
+            V, H = np.linalg.qr(fac.solve(U))
     # pair the two bases (singular vectors of H): Vᵀ M⁻¹ U is then diagonal at this point, so
     # the reduced matrices of the step start diagonal and keep real eigenvalues while they
     # stay near it, even when two of them are close (two close branch points)
     P, sigma, Qt = np.linalg.svd(H)
-    return V @ P, U @ Qt.T, sigma
+    return Bases(V @ P, U @ Qt.T, sigma, None if warm is None else warm[0], warm_H)
 
 
 def reduced_matrix(fac, bases: tuple) -> np.ndarray:
@@ -102,13 +125,18 @@ def reduced_matrix(fac, bases: tuple) -> np.ndarray:
 def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
     """Eigenvalues of the reduced matrix at p in the bases of the step's start; ordered to
     follow the reference eigenvectors ``ref`` (k × k) when given."""
-    if ref is None and bases is p.nullspace:  # its own bases: diag(1/σ), no solve needed
-        w = 1.0 / bases[2]
+    own = p.nullspace
+    if ref is None and bases is own:  # its own bases: diag(1/σ), no solve needed
+        w = 1.0 / bases.sigma
         order = np.argsort(np.abs(w))
         return w[order], np.eye(len(w))[:, order]
-    if p.fac is None:
+    if own is not None and own.warm_H is not None and own.warm_V is bases[0]:
+        G = np.linalg.inv(own.warm_H)  # computed with the point's own bases
+    elif p.fac is None:
         raise RuntimeError("factorisation of the point was released before its test")
-    w, Y = np.linalg.eig(reduced_matrix(p.fac, bases))
+    else:
+        G = reduced_matrix(p.fac, bases)
+    w, Y = np.linalg.eig(G)
     if ref is None:
         order = np.argsort(np.abs(w))
         return w[order], Y[:, order]

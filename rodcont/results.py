@@ -43,7 +43,7 @@ class Point:
     bp_sign: float = 0.0
     logdet: float = 0.0
     s: float = 0.0  # arclength from the branch start
-    nullspace: tuple | None = None  # (V, U): near-null right/left bases (subspace BP test)
+    nullspace: tuple | None = None  # bifurcation.Bases: near-null bases (subspace BP test)
     fac: Any = None  # factorisation, kept only while the point is tested
     multiplicity: int = 1
 

@@ -93,7 +93,7 @@ def test_subspace_bases_are_paired():
     Q2, _ = np.linalg.qr(rng.standard_normal((30, 30)))
     s = np.concatenate([[1e-4, 1.1e-4], np.linspace(1.0, 3.0, 28)])  # a close smallest pair
     M = Q1 @ np.diag(s) @ Q2.T
-    V, U, sigma = nullspace_bases(DenseLU(np.asfortranarray(M)), None, 2, 30, rounds=3)
+    V, U, sigma = nullspace_bases(DenseLU(np.asfortranarray(M)), None, 2, 30, rounds=3)[:3]
     H = V.T @ np.linalg.solve(M, U)
     assert np.max(np.abs(H - np.diag(np.diag(H)))) <= 1e-9 * np.max(np.abs(H))
     np.testing.assert_allclose(sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=1e-8)
