@@ -36,7 +36,7 @@ class KernelResult:
     ``twist`` is ``∫ u3 ds / 2π``, ``energy`` ``½ ∫ m·K⁻¹m ds``, ``fuller`` Fuller's
     ``(1/2π) ∫ (e_z × t)·t' / (1 + t·e_z) ds`` (all over the segment); ``fuller_x`` and
     ``fuller_den`` the points (Gauss nodes, then breaks) and values of ``1 + t·e_z``;
-    ``hamiltonian`` ``½ m·K⁻¹m + F·t`` at the nodes.
+    ``hamiltonian`` ``½ m·K⁻¹m + F·t`` at the nodes, ``s`` their arc lengths.
     """
 
     R: np.ndarray
@@ -49,6 +49,7 @@ class KernelResult:
     fuller_x: np.ndarray
     fuller_den: np.ndarray
     hamiltonian: np.ndarray
+    s: np.ndarray  # arc length of the nodes
 
 
 class RodKernel:
@@ -148,14 +149,31 @@ class RodKernel:
                 log.warning("rod monitors not compiled (%s); using CasADi's virtual machine", e)
         self.fn = fn
         self._call = _BufferedFunction(fn)
+        self._positions: tuple = (None, None)
 
     def __call__(self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F) -> KernelResult:
         sg = self.coll.segment_mesh(mesh, self.si)
         nodes, tw, en, fw, den, H = (a.copy() for a in self._call(u, sg, ell, K, F))
         X = nodes.reshape(13, -1).T  # CasADi's column-major nonzeros of the (N, 13) matrix
-        x = ell * (sg[:-1, None] + np.diff(sg)[:, None] * self._tau_f[None, :]).ravel()
+        s, x = self.positions(sg, ell)
         return KernelResult(X[:, 0:3], X[:, 3:6], X[:, 6:10], X[:, 10:13], float(tw[0]),
-                            float(en[0]), float(fw[0]), np.concatenate([x, ell * sg]), den, H)
+                            float(en[0]), float(fw[0]), x, den, H, s)
+
+    def positions(self, sg: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length of the nodes and of Fuller's points (Gauss nodes, then breaks) on the
+        segment mesh ``sg`` (read-only; cached for the last mesh: it changes only when
+        adapted)."""
+        key = (sg.tobytes(), ell)
+        if self._positions[0] != key:
+            p = self.coll.ncol
+            s = np.append((sg[:-1, None] + np.diff(sg)[:, None] * (np.arange(p) / p)).ravel(),
+                          sg[-1]) * ell
+            x = ell * (sg[:-1, None] + np.diff(sg)[:, None] * self._tau_f[None, :]).ravel()
+            x = np.concatenate([x, ell * sg])
+            s.setflags(write=False)
+            x.setflags(write=False)
+            self._positions = (key, (s, x))
+        return self._positions[1]
 
 
 def _interval_starts(dR, nt: int):

@@ -358,13 +358,9 @@ def compiled(sol, lay: Layout) -> KernelResult | None:
 
 def _segment_view(sol, lay: Layout, kr: KernelResult) -> RodView:
     """The :class:`RodView` of a one-segment solution from its compiled nodal fields."""
-    p, ncol = sol.params, sol.coll.ncol
-    sg = sol.coll.segment_mesh(sol.mesh, 0)
-    tau = np.arange(ncol) / ncol
-    s = np.append((sg[:-1, None] + np.diff(sg)[:, None] * tau).ravel(), sg[-1])
-    s *= sol.length(sol.coll.bvp.segments[0].name)
-    F = np.repeat(np.asarray(lay.force(p, 0), float)[None, :], len(s), axis=0)
-    return RodView(s, kr.R, kr.t, kr.q, kr.M, F, ncol, p["turns"], lay.length,
+    p = sol.params
+    F = np.broadcast_to(np.asarray(lay.force(p, 0), float), kr.R.shape)  # constant
+    return RodView(kr.s, kr.R, kr.t, kr.q, kr.M, F, sol.coll.ncol, p["turns"], lay.length,
                    tuple(float(k) for k in lay.stiffness(p)))
 
 
