@@ -26,6 +26,10 @@ from .writhe import gauss_legendre
 
 log = logging.getLogger(__name__)
 
+MIRROR_SAMPLES = 30
+"""Samples per interval of the half rod's partner distance (600 on NTST = 20: as dense as the
+numpy monitor's uniform 600, and denser where the adapted mesh is fine)."""
+
 _KERNELS: WeakKeyDictionary = WeakKeyDictionary()  # Collocation -> {segment: RodKernel}
 
 
@@ -50,6 +54,8 @@ class KernelResult:
     fuller_den: np.ndarray
     hamiltonian: np.ndarray
     s: np.ndarray  # arc length of the nodes
+    mirror_s: np.ndarray  # MIRROR_SAMPLES points per interval (τ = 0, 1/n, …; not the end)
+    mirror_dd: np.ndarray  # |2 P (R − C)|² there (meaningful on the half rod)
 
 
 class RodKernel:
@@ -75,6 +81,7 @@ class RodKernel:
         Pq, PM = ca.SX.sym("Pq", p + 1, 4), ca.SX.sym("PM", p + 1, 3)
         h, R0 = ca.SX.sym("h"), ca.SX.sym("R0", 1, 3)
         K, F = ca.SX.sym("K", 3), ca.SX.sym("F", 3)
+        a, cz = ca.SX.sym("a", 1, 3), ca.SX.sym("cz")  # symmetry axis, height of its centre
         qs = Pq[1:, :]
         d3s = ca.horzcat(*directors(qs[:, 0], qs[:, 1], qs[:, 2], qs[:, 3])[2])  # (p, 3)
         step = ca.Function("step", [Pq, h], [h * ca.mtimes(ca.DM(B.b).T, d3s)])
@@ -112,13 +119,20 @@ class RodKernel:
         den = 1.0 + th[:, 2]
         fuller = ca.dot(wq, (th[:, 0] * dth[:, 1] - th[:, 1] * dth[:, 0]) / den) / (2.0 * np.pi)
         denb = 1.0 + tn[:, 2] / ca.sqrt(ca.sum2(tn * tn))  # at the nodes; breaks kept below
+        # the half rod's partner differences 2 P (R − C) (P = I − a aᵀ, C = cz e_z; see
+        # monitors.mirror_distance_half), squared, at MIRROR_SAMPLES points of the interval
+        Ls = ca.DM(B.values(np.arange(MIRROR_SAMPLES) / MIRROR_SAMPLES))
+        D = ca.mtimes(Ls, PR) - ca.repmat(ca.horzcat(0, 0, cz), MIRROR_SAMPLES, 1)
+        W = 2.0 * (D - ca.mtimes(ca.mtimes(D, a.T), a))
         fields = ca.horzcat(Rn, tn, qn, Mn)  # (p + 1, 13)
-        local = ca.Function("monitors", [Pq, PM, h, R0, K, F],
-                            [fields.T, twist, energy, fuller, den, denb[[0, p]], Hn])
+        local = ca.Function("monitors", [Pq, PM, h, R0, K, F, a, cz],
+                            [fields.T, twist, energy, fuller, den, denb[[0, p]], Hn,
+                             ca.sum2(W * W)])
         # ---- the segment: map over the intervals
         u = ca.MX.sym("u", coll.size)
         sg = ca.MX.sym("mesh", nt + 1)
         ell, Km, Fm = ca.MX.sym("ell"), ca.MX.sym("K", 3), ca.MX.sym("F", 3)
+        am = ca.MX.sym("axis", 1, 3)
         hs = ell * (sg[1:] - sg[:-1]).T
         idx = coll._coeffs[si]  # (nt, p + 1, n): positions of the interval values in u
 
@@ -129,16 +143,18 @@ class RodKernel:
         Vq, VM = values(("q0", "q1", "q2", "q3")), values(("Mx", "My", "Mz"))
         dR = step.map(nt, "serial")(Vq, hs)  # (1, 3 nt)
         Rs = _interval_starts(dR, nt)
-        X, tw, en, fw, dg, db, H = local.map(nt, "serial")(Vq, VM, hs, Rs, Km, Fm)
+        zend = Rs[0, 3 * nt - 1] + dR[0, 3 * nt - 1]  # R_z at the segment's end
+        X, tw, en, fw, dg, db, H, md = local.map(nt, "serial")(Vq, VM, hs, Rs, Km, Fm, am,
+                                                                zend)
         # X: (13, nt (p + 1)): nodes τ = 0 … (p − 1)/p of every interval, then the last τ = 1
         keep = [j * (p + 1) + i for j in range(nt) for i in range(p)] + [nt * (p + 1) - 1]
         Hk = ca.vec(H)[keep]
         dens = ca.vertcat(ca.vec(dg), ca.vec(db[0, :]), db[1, nt - 1])
         self.function = ca.Function(
-            "rod_kernel", [u, sg, ell, Km, Fm],
-            [X[:, keep].T, ca.sum2(tw), ca.sum2(en), ca.sum2(fw), dens, Hk],
-            ["u", "mesh", "ell", "K", "F"],
-            ["nodes", "twist", "energy", "fuller", "fuller_den", "hamiltonian"])
+            "rod_kernel", [u, sg, ell, Km, Fm, am],
+            [X[:, keep].T, ca.sum2(tw), ca.sum2(en), ca.sum2(fw), dens, Hk, ca.vec(md)],
+            ["u", "mesh", "ell", "K", "F", "axis"],
+            ["nodes", "twist", "energy", "fuller", "fuller_den", "hamiltonian", "mirror_dd"])
         self.compiled = False
         fn = self.function.expand()
         if getattr(coll, "compiled", False):
@@ -151,18 +167,19 @@ class RodKernel:
         self._call = _BufferedFunction(fn)
         self._positions: tuple = (None, None)
 
-    def __call__(self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F) -> KernelResult:
+    def __call__(self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F,
+                 axis=(0.0, 0.0, 0.0)) -> KernelResult:
         sg = self.coll.segment_mesh(mesh, self.si)
-        nodes, tw, en, fw, den, H = (a.copy() for a in self._call(u, sg, ell, K, F))
+        nodes, tw, en, fw, den, H, md = (a.copy() for a in self._call(u, sg, ell, K, F, axis))
         X = nodes.reshape(13, -1).T  # CasADi's column-major nonzeros of the (N, 13) matrix
-        s, x = self.positions(sg, ell)
+        s, x, sm = self.positions(sg, ell)
         return KernelResult(X[:, 0:3], X[:, 3:6], X[:, 6:10], X[:, 10:13], float(tw[0]),
-                            float(en[0]), float(fw[0]), x, den, H, s)
+                            float(en[0]), float(fw[0]), x, den, H, s, sm, md)
 
     def positions(self, sg: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length of the nodes and of Fuller's points (Gauss nodes, then breaks) on the
-        segment mesh ``sg`` (read-only; cached for the last mesh: it changes only when
-        adapted)."""
+        """Arc length of the nodes, of Fuller's points (Gauss nodes, then breaks) and of the
+        mirror samples on the segment mesh ``sg`` (read-only; cached for the last mesh: it
+        changes only when adapted)."""
         key = (sg.tobytes(), ell)
         if self._positions[0] != key:
             p = self.coll.ncol
@@ -170,9 +187,11 @@ class RodKernel:
                           sg[-1]) * ell
             x = ell * (sg[:-1, None] + np.diff(sg)[:, None] * self._tau_f[None, :]).ravel()
             x = np.concatenate([x, ell * sg])
-            s.setflags(write=False)
-            x.setflags(write=False)
-            self._positions = (key, (s, x))
+            sm = ell * (sg[:-1, None] + np.diff(sg)[:, None]
+                        * (np.arange(MIRROR_SAMPLES) / MIRROR_SAMPLES)).ravel()
+            for arr in (s, x, sm):
+                arr.setflags(write=False)
+            self._positions = (key, (s, x, sm))
         return self._positions[1]
 
 

@@ -351,7 +351,7 @@ def compiled(sol, lay: Layout) -> KernelResult | None:
         p = sol.params
         cached = kernel(sol.coll)(sol.u, sol.mesh, sol.length(sol.coll.bvp.segments[0].name),
                                   np.asarray(lay.stiffness(p), float),
-                                  np.asarray(lay.force(p, 0), float))
+                                  np.asarray(lay.force(p, 0), float), symmetry_axis(p["turns"]))
         sol._rod_kernel = cached
     return cached
 
@@ -522,25 +522,31 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     def tangents(s: float) -> tuple[list, list]:
         return v.scalar_at("t", s, 0)[0], v.scalar_at("t", L - s, 0)[0]
 
-    return _signed_neck(sg, R[:samples] - R[samples:], partner, tangents, L)
+    w = R[:samples] - R[samples:]
+    return _signed_neck(sg, np.einsum("ij,ij->i", w, w), partner, tangents, L)
 
 
-def mirror_distance_half(h: RodView, samples: int = 600) -> float:
+def mirror_distance_half(h: RodView, samples: int = 600,
+                         sampled: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """:func:`mirror_distance` of a symmetric solution from its computed half ``h``
     (:func:`half_view`), without building the other half.
 
     The partner of ``s`` is its image under the π rotation ``R_a`` about the axis ``a``
     through ``C = (0, 0, Z/2)`` (:mod:`rodcont.rod.symmetry`), so ``R(s) − R(L − s) =
     (I − R_a)(R(s) − C) = 2 P (R(s) − C)`` with ``P = I − a aᵀ``, and ``t(L − s) = −R_a t(s)``:
-    the same samples, minima and sign on half the data.
+    the same samples, minima and sign on half the data. ``sampled``: the arc lengths and
+    ``|2 P (R − C)|²`` of samples already computed (the compiled kernel's), instead of
+    ``samples`` uniform ones.
     """
     L, grid = h.length, h.grid
     a = symmetry_axis(h.turns)
     P2 = 2.0 * (np.eye(3) - np.outer(a, a))
-    C = np.array([0.0, 0.0, h.R[-1, 2]])  # R_z(L/2) = Z/2
-    sg, op = grid.mirror_samples(L, samples, partners=False)
-    R = h.apply("R", op, 0)[0]
-    P2l, Ral, cz = P2.tolist(), (2.0 * np.outer(a, a) - np.eye(3)).tolist(), float(C[2])
+    cz = float(h.R[-1, 2])  # C = (0, 0, R_z(L/2) = Z/2)
+    if sampled is None:
+        sg, op = grid.mirror_samples(L, samples, partners=False)
+        w = (h.apply("R", op, 0)[0] - np.array([0.0, 0.0, cz])) @ P2.T
+        sampled = sg, np.einsum("ij,ij->i", w, w)
+    P2l, Ral = P2.tolist(), (2.0 * np.outer(a, a) - np.eye(3)).tolist()
 
     def partner(s: float, nu: int) -> list:
         E = h.scalar_at("R", s, nu)
@@ -551,7 +557,7 @@ def mirror_distance_half(h: RodView, samples: int = 600) -> float:
         t = h.scalar_at("t", s, 0)[0]
         return t, [-x for x in _matvec(Ral, t)]
 
-    return _signed_neck(sg, (R - C) @ P2.T, partner, tangents, L)
+    return _signed_neck(*sampled, partner, tangents, L)
 
 
 def _matvec(A: list, x: list) -> list:
@@ -564,22 +570,23 @@ def _dot(a: list, b: list) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _signed_neck(sg: np.ndarray, w: np.ndarray, partner, tangents, L: float) -> float:
-    """The core of :func:`mirror_distance`: sampled differences ``w`` of the partners at
-    ``sg``; ``partner(s, nu)`` gives the difference and its first ``nu`` s-derivatives at one
-    point ``s`` (3-lists), ``tangents(s)`` the tangents at ``s`` and ``L − s``. The few
-    sampled minima are refined one by one in plain Python: on such small data numpy's cost
-    per call would be most of the time."""
-    dd = np.einsum("ij,ij->i", w, w)
+def _signed_neck(sg: np.ndarray, dd: np.ndarray, partner, tangents, L: float) -> float:
+    """The core of :func:`mirror_distance`: squared partner distances ``dd`` sampled at the
+    increasing ``sg``; ``partner(s, nu)`` gives the difference and its first ``nu``
+    s-derivatives at one point ``s`` (3-lists), ``tangents(s)`` the tangents at ``s`` and
+    ``L − s``. The few sampled minima are refined one by one in plain Python: on such small
+    data numpy's cost per call would be most of the time."""
     i = np.flatnonzero((dd[1:-1] < dd[:-2]) & (dd[1:-1] <= dd[2:])) + 1
     if i.size == 0:
         return float("nan")
     lo, hi = sg[i - 1], sg[i + 1]
     # start at the vertex of the parabola through the three samples (error O(h³) instead of
     # O(h)): Newton then needs two steps instead of four
-    curv = dd[i - 1] - 2 * dd[i] + dd[i + 1]
-    shift = np.divide(0.5 * (dd[i - 1] - dd[i + 1]), curv, out=np.zeros(i.size), where=curv > 0)
-    starts = np.minimum(np.maximum(sg[i] + shift * (sg[1] - sg[0]), lo), hi)
+    a, b = lo - sg[i], hi - sg[i]  # a < 0 < b
+    fa, fb = dd[i - 1] - dd[i], dd[i + 1] - dd[i]
+    num, den = fa * b * b - fb * a * a, fa * b - fb * a
+    shift = np.divide(0.5 * num, den, out=np.zeros(i.size), where=den > 0)
+    starts = np.minimum(np.maximum(sg[i] + shift, lo), hi)
     best = (np.inf, 0.0, None)
     for s, a, b in zip(starts.tolist(), lo.tolist(), hi.tolist(), strict=True):
         last = np.inf
@@ -696,9 +703,15 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
         prob.add_monitor("twist_moment_residual",
                          lambda sol: twist_moment_residual(P(sol), tw(sol)))
 
+    def neck(v, sol):
+        if not half:
+            return mirror_distance(v)
+        kr = compiled(sol, lay)
+        return mirror_distance_half(v, sampled=None if kr is None else
+                                    (kr.mirror_s, kr.mirror_dd))
+
     def mirror(sol):
-        return cached(sol, "mirror", mirror_distance_half if half else mirror_distance,
-                      with_sol=False)
+        return cached(sol, "mirror", neck)
 
     prob.add_monitor("mirror_distance", mirror)
     def wg(sol):
