@@ -111,6 +111,8 @@ class CondensedBordered:
         k = np.flatnonzero(kinds["E"])
         self.E_rows, local_r = _padded_sets(cb[k], o_index[all_r[k]], nb, r)
         self.Rm = Rm = self.E_rows.shape[1]
+        self.E_scatter = _scatter_matrix(self.E_rows, r)  # several right-hand sides
+        self.B_scatter = _scatter_matrix(self.B_cols, r)
         e_src = k
         e_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
         # G and the E K scatter: positions in the fixed sparsity of the Schur complement S
@@ -257,7 +259,7 @@ class CondensedLU:
     def _finish(self, b: np.ndarray, z: np.ndarray) -> np.ndarray:
         st = self.st
         Ez = _bmv(self.E, z)
-        rhs = b[st.O_rows] - _scatter_add(st.E_rows, Ez, st.r)
+        rhs = b[st.O_rows] - _scatter_add(st.E_rows, Ez, st.r, st.E_scatter)
         yR = self.fS.solve(rhs)
         yI = z - _bmv(self.K, yR[st.B_cols])
         y = np.empty((st.n, *b.shape[1:]))
@@ -277,7 +279,7 @@ class CondensedLU:
         st = self.st
         gI = g[st.I_cols].reshape(st.nb, st.q, *g.shape[1:])
         KTg = _bmv(np.swapaxes(self.K, 1, 2), gI)
-        rhs = g[st.R_cols] - _scatter_add(st.B_cols, KTg, st.r)
+        rhs = g[st.R_cols] - _scatter_add(st.B_cols, KTg, st.r, st.B_scatter)
         yO = self.fS.solve(rhs, transpose=True)
         w = gI - _bmv(np.swapaxes(self.E, 1, 2), yO[st.E_rows])
         yC = self.blocks.solve(w, transpose=True)
@@ -293,13 +295,19 @@ def _bmv(M: np.ndarray, x: np.ndarray) -> np.ndarray:
     return (M @ x[:, :, None])[:, :, 0] if x.ndim == 2 else M @ x
 
 
-def _scatter_add(index: np.ndarray, values: np.ndarray, r: int) -> np.ndarray:
-    """``out[index[b, i]] += values[b, i(, k)]`` over all b, i (one or k right-hand sides)."""
+def _scatter_add(index: np.ndarray, values: np.ndarray, r: int, matrix=None) -> np.ndarray:
+    """``out[index[b, i]] += values[b, i(, k)]`` over all b, i (one or k right-hand sides;
+    several by the precomputed 0/1 ``matrix`` of :func:`_scatter_matrix`: ``np.add.at`` costs
+    three times as much)."""
     if values.ndim == 2:
         return np.bincount(index.ravel(), weights=values.ravel(), minlength=r)
-    out = np.zeros((r, values.shape[2]))
-    np.add.at(out, index.ravel(), values.reshape(-1, values.shape[2]))
-    return out
+    return matrix @ values.reshape(-1, values.shape[2])
+
+
+def _scatter_matrix(index: np.ndarray, r: int) -> sps.csr_array:
+    """The (r × index.size) 0/1 matrix of :func:`_scatter_add`."""
+    n = index.size
+    return sps.csr_array((np.ones(n), (index.ravel(), np.arange(n))), shape=(r, n))
 
 
 def _padded_sets(block: np.ndarray, index: np.ndarray, nb: int, r: int
