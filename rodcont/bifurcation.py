@@ -19,6 +19,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .results import Point
 
@@ -114,35 +115,45 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     return Bases(V @ P, U @ Qt.T, sigma, None if warm is None else warm[0], warm_H)
 
 
-def reduced_matrix(fac, bases: tuple) -> np.ndarray:
-    """``G = (Vᵀ M⁻¹ U)⁻¹`` (k × k) for fixed bases: a smooth Lyapunov–Schmidt-like reduction
-    of M whose eigenvalues pass through zero, one per branch point, where M is singular."""
-    V, U = bases[0], bases[1]
-    H = V.T @ fac.solve(U)
-    return np.linalg.inv(H)
-
-
 def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
-    """Eigenvalues of the reduced matrix at p in the bases of the step's start; ordered to
-    follow the reference eigenvectors ``ref`` (k × k) when given."""
+    """Eigenvalues of the reduced matrix ``G = (Vᵀ M⁻¹ U)⁻¹`` (k × k) at p in the fixed bases
+    of the step's start — a smooth Lyapunov–Schmidt-like reduction of M whose eigenvalues pass
+    through zero, one per branch point, where M is singular — and its eigenvectors; ordered
+    by modulus, or to follow the reference eigenvectors ``ref`` when given."""
     own = p.nullspace
     if ref is None and bases is own:  # its own bases: diag(1/σ), no solve needed
-        w = 1.0 / bases.sigma
-        order = np.argsort(np.abs(w))
-        return w[order], np.eye(len(w))[:, order]
+        return 1.0 / bases.sigma, np.eye(len(bases.sigma))  # σ descending: |1/σ| ascending
     if own is not None and own.warm_H is not None and own.warm_V is bases[0]:
-        G = np.linalg.inv(own.warm_H)  # computed with the point's own bases
+        H = own.warm_H  # computed with the point's own bases
     elif p.fac is None:
         raise RuntimeError("factorisation of the point was released before its test")
     else:
-        G = reduced_matrix(p.fac, bases)
-    w, Y = np.linalg.eig(G)
+        V, U = bases[0], bases[1]
+        H = V.T @ p.fac.solve(U)
+    w, Y = _eig(H)
+    w = 1.0 / w  # G = H⁻¹: the same eigenvectors, inverse eigenvalues
     if ref is None:
         order = np.argsort(np.abs(w))
         return w[order], Y[:, order]
     overlap = np.abs(ref.conj().T @ (Y / np.linalg.norm(Y, axis=0)))
     order = np.argmax(overlap, axis=1)
     return w[order], Y[:, order]
+
+
+def _eig(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues and unit right eigenvectors of a small real matrix by LAPACK's ``dgeev``
+    (a sixth of ``np.linalg.eig``'s cost on 2 × 2); complex pairs as numpy returns them."""
+    wr, wi, _, vr, info = lapack.dgeev(np.asarray(H, float), compute_vl=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgeev failed ({info})")
+    if not np.any(wi):
+        return wr, vr
+    w = wr + 1j * wi
+    Y = vr.astype(complex)
+    for j in np.flatnonzero(wi > 0):  # columns j, j+1 hold re, im of the pair's vectors
+        Y[:, j] = vr[:, j] + 1j * vr[:, j + 1]
+        Y[:, j + 1] = vr[:, j] - 1j * vr[:, j + 1]
+    return w, Y / np.linalg.norm(Y, axis=0)
 
 
 MAX_SPLITS = 3  # halvings of a step whose reduced eigenvalues turn complex
