@@ -46,35 +46,42 @@ def cache_dir() -> Path:
 
 def compile_function(fn: ca.Function) -> ca.Function:
     """``fn`` as generated C, compiled and loaded (``ca.external``); raises ``RuntimeError``
-    with the reason if that is impossible."""
+    with the reason if that is impossible (no compiler, compiler error, unwritable cache)."""
+    try:
+        return _compile(fn)
+    except RuntimeError:
+        raise
+    except Exception as e:  # OSError (read-only cache, full disk) and the like
+        raise RuntimeError(f"{type(e).__name__}: {e}") from e
+
+
+def _compile(fn: ca.Function) -> ca.Function:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
         raise RuntimeError("no C compiler found (set $CC)")
     with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / f"{fn.name()}.c"
-        gen = ca.CodeGenerator(src.name, {"with_header": False})
+        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         gen.add(fn)
-        cwd = os.getcwd()
-        try:  # CasADi writes into the working directory
-            os.chdir(tmp)
-            gen.generate()
-        finally:
-            os.chdir(cwd)
-        code = src.read_bytes()
+        code = Path(gen.generate(tmp + os.sep)).read_bytes()
     key = hashlib.sha256(code + " ".join((cc, *FLAGS)).encode()).hexdigest()[:24]
     folder = cache_dir()
     lib = folder / f"{fn.name()}_{key}.so"
-    if not lib.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            c_file, so = Path(tmp) / "f.c", Path(tmp) / "f.so"
-            c_file.write_bytes(code)
-            run = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(so)], capture_output=True,
-                                 text=True)
-            if run.returncode != 0:
-                raise RuntimeError(f"{cc} failed: {run.stderr.strip()[:500]}")
-            os.replace(so, lib)  # atomic: concurrent runs never load a half-written file
-        log.info("compiled %s into %s", fn.name(), lib)
+    if lib.is_file():
+        try:
+            return ca.external(fn.name(), str(lib))
+        except RuntimeError as e:  # a damaged file: build it again
+            log.warning("cached %s unusable (%s); compiling it again", lib, e)
+            lib.unlink(missing_ok=True)
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        c_file, so = Path(tmp) / "f.c", Path(tmp) / "f.so"
+        c_file.write_bytes(code)
+        run = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(so)], capture_output=True,
+                             text=True)
+        if run.returncode != 0:
+            raise RuntimeError(f"{cc} failed: {run.stderr.strip()[:500]}")
+        os.replace(so, lib)  # atomic: concurrent runs never load a half-written file
+    log.info("compiled %s into %s", fn.name(), lib)
     return ca.external(fn.name(), str(lib))
 
 

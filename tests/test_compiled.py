@@ -3,6 +3,8 @@ numbers as CasADi's virtual machine, the same branches, and a clean fallback."""
 
 import logging
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -95,3 +97,29 @@ def test_compiled_rod_monitors_equal_the_virtual_machines():
         assert np.abs(getattr(a, name) - getattr(b, name)).max() <= 1e-13, name
     for name in ("twist", "energy", "fuller"):
         assert abs(getattr(a, name) - getattr(b, name)) <= 1e-13 * (1 + abs(getattr(b, name)))
+
+
+@needs_cc
+def test_a_damaged_cached_library_is_rebuilt(monkeypatch, tmp_path):
+    monkeypatch.setenv("RODCONT_CACHE", str(tmp_path))
+    first = Collocation(bratu.build(), 8, 3, ["lambda"], compiled=True)
+    assert first.compiled
+    (lib,) = tmp_path.glob("*.so")
+    lib.unlink()  # a new file (the loaded one stays mapped): as another process would leave it
+    lib.write_bytes(b"not a shared library")
+    # another process (this one has the library loaded under that name already)
+    code = ("from rodcont.collocation import Collocation; from rodcont.problems import bratu; "
+            "print(Collocation(bratu.build(), 8, 3, ['lambda'], compiled=True).compiled)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "True" and "compiling it again" in out.stderr
+    assert lib.stat().st_size > 100
+
+
+def test_an_unwritable_cache_falls_back(monkeypatch, tmp_path, caplog):
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the cache directory should be")
+    monkeypatch.setenv("RODCONT_CACHE", str(blocked / "cache"))
+    with caplog.at_level(logging.WARNING):
+        coll = Collocation(bratu.build(), 8, 3, ["lambda"], compiled=True)
+    assert not coll.compiled and "virtual machine" in caplog.text
