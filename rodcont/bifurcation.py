@@ -68,15 +68,17 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
 class Bases(NamedTuple):
     """Near-null bases of a point's bordered matrix M (:func:`nullspace_bases`).
 
-    ``V``, ``U``: right and left bases, paired: ``Vᵀ M⁻¹ U = diag(sigma)``. ``warm_V`` and
-    ``warm_H``: the right basis of the bases they were started from and ``Vw ᵀ M⁻¹ Uw`` in
-    those (the step test's reduced matrix at this point, from the same solve), if known.
+    ``V``, ``U``: right and left bases, paired: ``Vᵀ M⁻¹ U = diag(sigma)``. ``warm_V``,
+    ``warm_U`` and ``warm_H``: the bases they were started from and ``Vwᵀ M⁻¹ Uw`` in those
+    (the step test's reduced matrix at this point, from the same solve), if known. (The warm
+    arrays, not the warm ``Bases``: that would chain every point's bases to the last one.)
     """
 
     V: np.ndarray
     U: np.ndarray
     sigma: np.ndarray
     warm_V: np.ndarray | None = None
+    warm_U: np.ndarray | None = None
     warm_H: np.ndarray | None = None
 
 
@@ -112,7 +114,7 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     # the reduced matrices of the step start diagonal and keep real eigenvalues while they
     # stay near it, even when two of them are close (two close branch points)
     P, sigma, Qt = np.linalg.svd(H)
-    return Bases(V @ P, U @ Qt.T, sigma, None if warm is None else warm[0], warm_H)
+    return Bases(V @ P, U @ Qt.T, sigma, None if warm is None else warm[0], Uw, warm_H)
 
 
 def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
@@ -123,7 +125,8 @@ def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
     own = p.nullspace
     if ref is None and bases is own:  # its own bases: diag(1/σ), no solve needed
         return 1.0 / bases.sigma, np.eye(len(bases.sigma))  # σ descending: |1/σ| ascending
-    if own is not None and own.warm_H is not None and own.warm_V is bases[0]:
+    if (own is not None and own.warm_H is not None and own.warm_V is bases[0]
+            and own.warm_U is bases[1]):
         H = own.warm_H  # computed with the point's own bases
     elif p.fac is None:
         raise RuntimeError("factorisation of the point was released before its test")

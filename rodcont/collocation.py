@@ -131,9 +131,9 @@ class Collocation:
         Names of the unknown parameters, the continuation parameter first.
     compiled
         Evaluate the residual and Jacobian by generated C (:mod:`rodcont.compiled`: needs a C
-        compiler, ~0.5 s once per model and machine, ~10× faster than CasADi's virtual
-        machine); falls back to the virtual machine with a warning. ``self.compiled`` says
-        which is used.
+        compiler, ~1 s once per model, discretisation and machine, ~10× faster than CasADi's
+        virtual machine); falls back to the virtual machine with a warning.
+        ``self.compiled`` says which is used.
     """
 
     def __init__(self, bvp: BVP, ntst: int, ncol: int, free: list[str], compiled: bool = False):
@@ -171,11 +171,6 @@ class Collocation:
         self._error_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
         t0 = time.perf_counter()
         self._build()
-        self.evaluation = self.residual_jacobian  # what the Evaluator calls
-        self.compiled = compiled and self._compile()
-        for hook in bvp.on_discretise:
-            hook(self)
-        self.build_time = time.perf_counter() - t0
         if self.n_equations != self.size - 1:
             n_bc = self.n_equations - self.n_collocation
             need = self.size - 1 - self.n_collocation
@@ -185,6 +180,11 @@ class Collocation:
                 f"{sum(s.n for s in bvp.segments)}"
                 f" + free parameters besides the continuation parameter {len(self.free) - 1})"
             )
+        self.evaluation = self.residual_jacobian  # what the Evaluator calls
+        self.compiled = compiled and self._compile()
+        for hook in bvp.on_discretise:
+            hook(self)
+        self.build_time = time.perf_counter() - t0
         log.debug("built %s: %d unknowns in %.3f s", bvp.name, self.size, self.build_time)
 
     # ------------------------------------------------------------------------------------
@@ -230,6 +230,18 @@ class Collocation:
         outs = [ca.vertcat(*res_col), res_cont, ca.vertcat(*integ) if integ else ca.SX(0, 1)]
         return ca.Function(f"interval_{seg.name}", [xj, X, xj1, pv, sig0, h], outs)
 
+    def _conditions(self, starts: dict, ends: dict, params: list) -> list:
+        """The boundary conditions' expressions, from the segments' start and end values
+        (``{segment: {state: expr}}``) and the parameter expressions (shared with
+        :func:`rodcont.compiled.residual_jacobian`, which must give the same rows)."""
+        a, b = EndValues(starts), EndValues(ends)
+        pd = dict(zip(self.param_names, params, strict=True))
+        conds = []
+        for c in self.bvp.conditions:
+            g = c.fn(a, b, pd)
+            conds.extend([g] if not isinstance(g, list | tuple) else list(g))
+        return conds
+
     def _build(self) -> None:
         bvp, N, m = self.bvp, self.ntst, self.ncol
         u = ca.MX.sym("u", self.size)
@@ -253,12 +265,7 @@ class Collocation:
                 integ_total = integ_total + ca.sum2(ri)
             starts[seg.name] = {nm: xm[i, 0] for i, nm in enumerate(seg.states)}
             ends[seg.name] = {nm: xm[i, N] for i, nm in enumerate(seg.states)}
-        a, b = EndValues(starts), EndValues(ends)
-        pd = dict(zip(self.param_names, pl, strict=True))
-        conds = []
-        for c in bvp.conditions:
-            g = c.fn(a, b, pd)
-            conds.extend([g] if not isinstance(g, list | tuple) else list(g))
+        conds = self._conditions(starts, ends, pl)
         local = ca.vertcat(*col, *cont, *conds)
         integ = ca.vertcat(*([integ_total] if bvp.integrals else []))
         res = ca.vertcat(local, integ)
@@ -276,16 +283,20 @@ class Collocation:
 
     def _compile(self) -> bool:
         """Replace :attr:`evaluation` by its compiled equivalent, checked against it at a
-        reproducible random point (True if done)."""
+        reproducible random point and near the problem's own parameters (True if done)."""
         from . import compiled
 
         rng = np.random.default_rng(7)
-        probe = [rng.standard_normal(self.size), rng.standard_normal(len(self.param_names)),
-                 np.tile(np.sort(np.concatenate([[0.0, 1.0], rng.random(self.ntst - 1)])),
-                         len(self.bvp.segments))]
+        segs = len(self.bvp.segments)
+        probes = [
+            [rng.standard_normal(self.size), rng.standard_normal(len(self.param_names)),
+             np.tile(np.sort(np.concatenate([[0.0, 1.0], rng.random(self.ntst - 1)])), segs)],
+            [0.1 * rng.standard_normal(self.size), self.param_vector(self.bvp.parameters),
+             np.tile(self._unit_grid, segs)]]
         try:
             fn = compiled.compile_function(compiled.residual_jacobian(self))
-            compiled.check_equal(self.residual_jacobian, fn, probe)
+            for probe in probes:
+                compiled.check_equal(self.residual_jacobian, fn, probe)
         except Exception as e:  # speed only: the virtual machine gives the same numbers
             log.warning("compiled evaluation unavailable (%s); using CasADi's virtual machine",
                         e)
@@ -407,7 +418,8 @@ class Collocation:
         return self._error_terms(u, mesh)[0]
 
     def adapted_mesh(self, u: np.ndarray, mesh: np.ndarray) -> np.ndarray:
-        """Mesh equidistributing ∫ |x^{(m+1)}|^{1/(m+1)} dσ (AUTO's criterion), per segment."""
+        """Mesh equidistributing ∫ ‖x^{(m+1)}‖^{1/(m+1)} dσ (AUTO's criterion; the Euclidean
+        norm over the states), per segment."""
         md = self._mesh_data(mesh)
         nt = self.ntst
         new = np.empty_like(mesh)
@@ -493,10 +505,10 @@ class Collocation:
         return md
 
     def _error_terms(self, u: np.ndarray, mesh: np.ndarray) -> tuple[float, np.ndarray]:
-        """Error estimate and the mesh density ``max_states |x^{(m+1)}|^{1/(m+1)}`` per
-        interval, ``(S, NTST)``, in one compiled call (:meth:`_error_function`). One cached
-        entry: the continuation estimates the error of a point, then may adapt the mesh to it.
-        """
+        """Error estimate and the mesh density ``‖x^{(m+1)}‖₂^{1/(m+1)}`` (Euclidean norm over
+        the states) per interval, ``(S, NTST)``, in one compiled call (:meth:`_error_function`).
+        One cached entry: the continuation estimates the error of a point, then may adapt the
+        mesh to it."""
         u = np.asarray(u, float)
         key = (u[: self.n_states_total].tobytes(), np.asarray(mesh, float).tobytes())
         if self._error_cache is None or self._error_cache[0] != key:
@@ -512,7 +524,8 @@ class Collocation:
         ``2 |Δ x^{(m)}| / (h_j + h_{j+1})``, AUTO's estimate of ``|x^{(m+1)}|``) for every
         segment, the largest ``C_m h_j^{m+1} |x^{(m+1)}|`` and the per-interval density of
         :meth:`adapted_mesh`. As SX arithmetic it costs one call instead of a dozen numpy ones
-        per point; ``fmax`` skips NaN."""
+        per point. ``fmax`` skips NaN in the error; a NaN in the density leaves the mesh as it
+        is (:meth:`adapted_mesh`)."""
         m, nt, B = self.ncol, self.ntst, self.basis
         u = ca.SX.sym("u", self.size)
         mesh = ca.SX.sym("mesh", len(self.layout) * (nt + 1))

@@ -2,16 +2,18 @@
 compiler, cached on disk.
 
 CasADi's SX virtual machine runs the residual and Jacobian of the rod at NTST = 20, NCOL = 4
-(65k instructions) in ~190 µs, a third of a Newton iteration. Generated C of the whole
+(65k instructions) in ~190 µs, about half a Newton iteration. Generated C of the whole
 expanded function compiles slowly (7 s at ``-O1``: 1.5 MB of straight-line code), so
 :func:`residual_jacobian` builds an equivalent function from *one* mesh interval's residual and
 local Jacobian, mapped over the intervals (a C loop), and assembles the global nonzeros by a
-fixed gather: 160 kB of C, compiled in ~0.3 s, evaluated in ~20 µs, equal to the SX function to
+fixed gather: 160 kB of C, compiled in ~0.4 s, evaluated in ~20 µs, equal to the SX function to
 rounding (checked when built). Shared libraries are cached under ``$RODCONT_CACHE`` (default
-``~/.cache/rodcont``) by a hash of their source, so a model is compiled once per machine.
+``$XDG_CACHE_HOME/rodcont`` or ``~/.cache/rodcont``; a private temporary directory if that is
+not writable) by a hash of their source, the compiler and the platform, so a model is compiled
+once per machine; delete the directory to clear it.
 
-Without a C compiler (``$CC``, else ``cc``) or when anything fails, the SX function is used and
-a warning says why: compilation only changes speed.
+Without a C compiler (``$CC``, else ``cc`` or ``gcc``) or when anything fails, the SX function
+is used and a warning says why: compilation only changes speed.
 """
 
 from __future__ import annotations
@@ -19,8 +21,11 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import platform
+import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
 from collections import defaultdict
 from pathlib import Path
@@ -28,20 +33,37 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .bvp import EndValues
-
 log = logging.getLogger(__name__)
 
 FLAGS = ("-O1", "-shared", "-fPIC")
+COMPILE_TIMEOUT_S = 600
 
 
 def cache_dir() -> Path:
-    """Where compiled functions are kept (``$RODCONT_CACHE``, else ``~/.cache/rodcont``)."""
+    """Where compiled functions are kept: ``$RODCONT_CACHE``, else ``$XDG_CACHE_HOME/rodcont``
+    or ``~/.cache/rodcont``."""
     env = os.environ.get("RODCONT_CACHE")
     if env:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "rodcont"
+
+
+def _writable_cache() -> Path:
+    """:func:`cache_dir`, or a private directory under the system's temporary one when it
+    cannot be created or written (a read-only home)."""
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if os.access(folder, os.W_OK):
+            return folder
+    except OSError:
+        pass
+    if "RODCONT_CACHE" in os.environ:  # asked for explicitly: say so instead
+        raise RuntimeError(f"cache directory {folder} (RODCONT_CACHE) is not writable")
+    private = Path(tempfile.gettempdir()) / f"rodcont-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    private.mkdir(mode=0o700, parents=True, exist_ok=True)
+    return private
 
 
 def compile_function(fn: ca.Function) -> ca.Function:
@@ -51,35 +73,51 @@ def compile_function(fn: ca.Function) -> ca.Function:
         return _compile(fn)
     except RuntimeError:
         raise
-    except Exception as e:  # OSError (read-only cache, full disk) and the like
+    except Exception as e:  # OSError (full disk) and the like
         raise RuntimeError(f"{type(e).__name__}: {e}") from e
 
 
-def _compile(fn: ca.Function) -> ca.Function:
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
+def _compiler() -> list[str]:
+    cc = os.environ.get("CC")
+    if cc:
+        return shlex.split(cc)  # e.g. "ccache gcc"
+    found = shutil.which("cc") or shutil.which("gcc")
+    if not found:
         raise RuntimeError("no C compiler found (set $CC)")
+    return [found]
+
+
+def _first_line(e: Exception) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def _compile(fn: ca.Function) -> ca.Function:
+    cc = _compiler()
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         gen.add(fn)
         code = Path(gen.generate(tmp + os.sep)).read_bytes()
-    key = hashlib.sha256(code + " ".join((cc, *FLAGS)).encode()).hexdigest()[:24]
-    folder = cache_dir()
+    ident = " ".join([*cc, *FLAGS, sys.platform, platform.machine(), ca.__version__])
+    key = hashlib.sha256(code + ident.encode()).hexdigest()[:24]
+    folder = _writable_cache()
     lib = folder / f"{fn.name()}_{key}.so"
     if lib.is_file():
         try:
             return ca.external(fn.name(), str(lib))
         except RuntimeError as e:  # a damaged file: build it again
-            log.warning("cached %s unusable (%s); compiling it again", lib, e)
+            log.warning("cached %s unusable (%s); compiling it again", lib, _first_line(e))
             lib.unlink(missing_ok=True)
-    folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         c_file, so = Path(tmp) / "f.c", Path(tmp) / "f.so"
         c_file.write_bytes(code)
-        run = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(so)], capture_output=True,
-                             text=True)
+        try:
+            run = subprocess.run([*cc, *FLAGS, str(c_file), "-o", str(so)], capture_output=True,
+                                 text=True, timeout=COMPILE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise RuntimeError(f"{cc[0]} took more than {COMPILE_TIMEOUT_S} s") from None
         if run.returncode != 0:
-            raise RuntimeError(f"{cc} failed: {run.stderr.strip()[:500]}")
+            raise RuntimeError(f"{cc[0]} failed: {run.stderr.strip()[:500]}")
         os.replace(so, lib)  # atomic: concurrent runs never load a half-written file
     log.info("compiled %s into %s", fn.name(), lib)
     return ca.external(fn.name(), str(lib))
@@ -135,13 +173,7 @@ def residual_jacobian(coll) -> ca.Function:
         n_src += N * Jl.nnz()
         row_col += n * m * N
         row_cont += n * N
-    a, b = EndValues(starts), EndValues(ends)
-    pd = dict(zip(coll.param_names, pl, strict=True))
-    conds = []
-    for c in bvp.conditions:
-        g = c.fn(a, b, pd)
-        conds.extend([g] if not isinstance(g, list | tuple) else list(g))
-    cond = ca.vertcat(*conds)
+    cond = ca.vertcat(*coll._conditions(starts, ends, pl))
     n_local = n_col_rows + row_cont + cond.numel()
     if cond.numel():
         Jc = ca.jacobian(cond, u)
@@ -195,14 +227,23 @@ def _local_columns(coll, lay, j: int, lc: np.ndarray) -> np.ndarray:
 
 def check_equal(reference: ca.Function, candidate: ca.Function, args: list[np.ndarray],
                 rtol: float = 1e-12) -> float:
-    """Largest difference of the outputs relative to their size; raises ``RuntimeError`` above
-    ``rtol``."""
+    """Largest entry-wise difference of the outputs relative to each entry (entries below a
+    thousandth of the output's largest compared at that size: sums that cancel keep rounding
+    of the size of their terms); NaN and inf must sit in the same places. Raises
+    ``RuntimeError`` above ``rtol``; returns the largest relative difference."""
     worst = 0.0
-    for a, b in zip(reference(*args), candidate(*args), strict=True):
+    for a, b in zip(reference.call(list(args)), candidate.call(list(args)), strict=True):
         a, b = np.asarray(ca.DM(a).nonzeros()), np.asarray(ca.DM(b).nonzeros())
         if a.shape != b.shape:
             raise RuntimeError(f"output sizes differ: {a.shape} vs {b.shape}")
-        worst = max(worst, float(np.abs(a - b).max() / (1.0 + np.abs(a).max())) if a.size else 0)
+        fa, fb = np.isfinite(a), np.isfinite(b)
+        same_special = (a == b) | (np.isnan(a) & np.isnan(b))
+        if np.any(fa != fb) or np.any(~fa & ~same_special):
+            raise RuntimeError("compiled function has NaN or inf where the reference has not")
+        if fa.any():
+            a, b = a[fa], b[fa]
+            floor = 1e-3 * np.abs(a).max() + 1e-300
+            worst = max(worst, float((np.abs(a - b) / np.maximum(np.abs(a), floor)).max()))
     if worst > rtol:
         raise RuntimeError(f"compiled function differs from the reference by {worst:.2e}")
     return worst

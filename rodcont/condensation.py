@@ -295,7 +295,8 @@ def _bmv(M: np.ndarray, x: np.ndarray) -> np.ndarray:
     return (M @ x[:, :, None])[:, :, 0] if x.ndim == 2 else M @ x
 
 
-def _scatter_add(index: np.ndarray, values: np.ndarray, r: int, matrix=None) -> np.ndarray:
+def _scatter_add(index: np.ndarray, values: np.ndarray, r: int,
+                 matrix: sps.csr_array) -> np.ndarray:
     """``out[index[b, i]] += values[b, i(, k)]`` over all b, i (one or k right-hand sides;
     several by the precomputed 0/1 ``matrix`` of :func:`_scatter_matrix`: ``np.add.at`` costs
     three times as much)."""

@@ -14,6 +14,7 @@ from .collocation import Collocation
 from .config import ConfigError
 from .continuation import Continuer, Event, Settings
 from .correctors import make_corrector
+from .linalg import single_threaded_blas
 from .problems import resolve
 from .results import ResultWriter, load_point, versions
 
@@ -181,6 +182,7 @@ def _restart_point(cont: Continuer, path: str):
                           f"discretisation {cont.coll.size} (same ntst/ncol/free needed)")
     cont.use_mesh(d["mesh"])
     t = np.array(d["tangent"]) * (1 if cont.set.ds > 0 else -1)
-    pt = cont._finish(np.array(d["u"]), t, None, 0, 0.0, 0)
+    with single_threaded_blas():  # as in Continuer.start: the tests' first bases
+        pt = cont._finish(np.array(d["u"]), t, None, 0, 0.0, 0)
     pt.tangent = t / cont.wnorm(t)
     return pt

@@ -99,3 +99,26 @@ def test_subspace_bases_are_paired():
     np.testing.assert_allclose(sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=1e-8)
     # the σ returned are that diagonal: the point's reduced matrix diag(1/σ) without a solve
     np.testing.assert_allclose(np.diag(H), sigma, rtol=1e-12)
+
+
+def test_small_eigensolver_and_the_warm_reduced_matrix():
+    """The subspace test's 2 × 2 eigensolver (LAPACK dgeev) on real and complex spectra, and
+    the step's reduced matrix that rides along in the bases' solve equals an explicit one."""
+    from rodcont.bifurcation import _eig, nullspace_bases
+    from rodcont.linalg import DenseLU
+
+    rng = np.random.default_rng(8)
+    for H in (np.array([[1.0, 0.3], [0.2, -0.5]]), np.array([[0.0, -2.0], [1.0, 0.1]]),
+              rng.standard_normal((4, 4))):
+        w, Y = _eig(H)
+        ref = np.linalg.eigvals(H)
+        assert np.allclose(np.sort_complex(w), np.sort_complex(ref), rtol=1e-12, atol=0)
+        np.testing.assert_allclose(np.linalg.norm(Y, axis=0), 1.0, rtol=1e-12)
+        assert np.abs(H @ Y - Y * w).max() <= 1e-12 * np.abs(H).max()
+    M = rng.standard_normal((30, 30))
+    a = nullspace_bases(DenseLU(np.asfortranarray(M)), None, 2, 30)
+    M2 = M + 1e-3 * rng.standard_normal((30, 30))  # the next point's matrix
+    b = nullspace_bases(DenseLU(np.asfortranarray(M2)), a, 2, 30)
+    assert b.warm_V is a.V and b.warm_U is a.U
+    explicit = a.V.T @ np.linalg.solve(M2, a.U)
+    np.testing.assert_allclose(b.warm_H, explicit, rtol=1e-10, atol=1e-12 * np.abs(explicit).max())

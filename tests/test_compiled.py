@@ -123,3 +123,82 @@ def test_an_unwritable_cache_falls_back(monkeypatch, tmp_path, caplog):
     with caplog.at_level(logging.WARNING):
         coll = Collocation(bratu.build(), 8, 3, ["lambda"], compiled=True)
     assert not coll.compiled and "virtual machine" in caplog.text
+
+
+def _multi():
+    """Three segments, lengths depending on parameters, integrals over some segments,
+    conditions coupling them, a parameter used nowhere (from a review's probe)."""
+    import casadi as ca
+
+    from rodcont.bvp import BVP
+
+    b = BVP("multi")
+    for n, v in [("lam", 1.0), ("L", 2.0), ("c", 0.3), ("k", 0.7), ("unused", 0.1)]:
+        b.add_parameter(n, v)
+    b.add_segment("A", ["x", "y"],
+                  lambda s, x, p: [x["y"], -p["lam"] * ca.sin(x["x"]) + s * p["k"]],
+                  length=lambda p: p["L"])
+    b.add_segment("B", ["u", "v", "w"],
+                  lambda s, x, p: [x["v"], x["w"] * p["c"], -x["u"] + p["lam"]], length=1.5)
+    b.add_segment("C", ["z"], lambda s, x, p: [p["k"] * x["z"] ** 2],
+                  length=lambda p: p["L"] * p["c"])
+    b.add_conditions("bc", lambda a, e, p: [a["x"], e["A", "x"] - a["B", "u"] * p["k"],
+                                            a["B", "v"] - e["y"], e["B", "w"] ** 2 - p["c"],
+                                            a["z"] - e["u"], a["w"] * p["L"]])
+    b.add_integral("i1", lambda s, x, p: x["y"] ** 2 * p["k"] if "y" in x else x["u"] * p["L"],
+                   segments=["A", "B"])
+    b.add_integral("i2", lambda s, x, p: x["z"] * p["c"] + s if "z" in x else p["L"] * 0.1)
+    b.add_integral("i3", lambda s, x, p: x["v"] * p["lam"] * s, segments=["B"])
+    return b
+
+
+@needs_cc
+@pytest.mark.parametrize("free", [["lam", "L", "c", "k"], ["c", "unused", "lam", "k"],
+                                  ["L", "k", "lam", "c"]])
+def test_compiled_multi_segment_problem(free):
+    cc, cv = Collocation(_multi(), 7, 3, free, compiled=True), Collocation(_multi(), 7, 3, free)
+    assert cc.compiled
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        u, p = rng.standard_normal(cc.size), rng.standard_normal(len(cc.param_names))
+        mesh = np.tile(np.sort(np.r_[0, 1, rng.random(6)]), 3)
+        F0, J0 = (np.array(a) for a in Evaluator(cv, p, mesh)(u))
+        F1, J1 = Evaluator(cc, p, mesh)(u)
+        # measured: dF = 0, dJ <= 4.4e-16
+        assert np.abs(F1 - F0).max() <= 1e-14 * (1 + np.abs(F0).max())
+        assert np.abs(J1 - J0).max() <= 1e-14 * (1 + np.abs(J0).max())
+
+
+def test_check_equal_sees_nan_and_small_entries():
+    import casadi as ca
+
+    from rodcont.compiled import check_equal
+
+    x = ca.SX.sym("x", 2)
+    ref = ca.Function("r", [x], [ca.vertcat(x[0], 1e-6 * x[1], ca.sqrt(x[0]))])
+    assert check_equal(ref, ref, [np.array([4.0, 1.0])]) == 0.0
+    off = ca.Function("o", [x], [ca.vertcat(x[0], 1.1e-6 * x[1], ca.sqrt(x[0]))])
+    with pytest.raises(RuntimeError, match="differs"):  # 10 % on an entry 1e-6 of the largest
+        check_equal(ref, off, [np.array([4.0, 1.0])])
+    nan = ca.Function("n", [x], [ca.vertcat(x[0], 1e-6 * x[1], ca.sqrt(x[0]) * np.nan)])
+    with pytest.raises(RuntimeError, match="NaN"):
+        check_equal(ref, nan, [np.array([4.0, 1.0])])
+    # NaN in both at the same place (sqrt of a negative): equal
+    assert check_equal(ref, ref, [np.array([-4.0, 1.0])]) == 0.0
+
+
+def test_rod_kernel_falls_back_when_it_cannot_compile(monkeypatch, caplog):
+    from rodcont.rod import kernel as rk
+
+    def fail(fn):
+        raise OSError("read-only file system")
+
+    monkeypatch.setattr(rk, "compile_function", fail)
+    prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0})
+    with caplog.at_level(logging.WARNING):
+        coll = Collocation(prob, 8, 3, ["turns"] + prob.free, compiled=shutil.which("cc")
+                           is not None)
+    k = rk.kernel(coll)
+    assert not k.compiled and k.fn is not None
+    if coll.compiled:
+        assert "rod monitors not compiled" in caplog.text

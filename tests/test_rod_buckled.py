@@ -234,3 +234,21 @@ def test_compiled_monitors_equal_the_numpy_reference_anisotropic_rod():
     br = cont.switch([p for p in straight.special if p.type == "BP"][0])[0]
     assert len(br.points) > 40
     _assert_kernel_close(_kernel_vs_numpy(prob, cont, br.points[1::3]))
+
+
+def test_scalar_evaluation_of_the_view_equals_the_vectorised_one(half):
+    """RodView.scalar_at (plain Python, used to refine the mirror distance) against
+    RodView.at (numpy) at breaks, inside pieces and beyond the ends: rounding only, amplified
+    by 1/h per derivative on pieces of h ~ 1e-2 (measured 0, 3e-13, 1e-10 relative for the
+    value and the first two derivatives; the second only steers Newton's steps)."""
+    prob, cont, _, br = half
+    v = monitors.half_view(cont.solution(br.points[len(br.points) // 2]), prob.layout)
+    b = v.grid.breaks
+    pts = [b[0], b[3], 0.5 * (b[5] + b[6]), b[-1], b[-1] + 1e-3, b[0] - 1e-3]
+    for name in ("R", "t"):
+        ref = v.at(name, v.grid.locate(np.array(pts)), 2)  # (3, n, 3)
+        for k, s in enumerate(pts):
+            got = np.array(v.scalar_at(name, s, 2))
+            scale = np.abs(ref[:, k]).max(axis=1, keepdims=True) + 1.0
+            tol = np.array([[1e-13], [1e-11], [1e-8]])
+            assert np.all(np.abs(got - ref[:, k]) <= tol * scale), (name, s)

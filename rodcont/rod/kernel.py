@@ -5,8 +5,9 @@ about twenty small array operations per monitor, ~1.3 ms per continuation point 
 than a Newton iteration. All of it is fixed arithmetic on the unknowns of one segment: the
 nodal fields of the view (``NCOL + 1`` equispaced nodes per interval), the centreline by the
 collocation's own quadrature of ``d3``, and the Gauss rules of the monitors on every interval.
-:class:`RodKernel` builds that arithmetic once per discretisation as an SX function of
-``(u, mesh, ℓ, K, F)``; one call gives the nodal fields and the integrals. The numpy functions
+:class:`RodKernel` builds that arithmetic once per discretisation as a CasADi function of
+``(u, mesh, ℓ, K, F, axis)``; one call gives the nodal fields, the integrals and the half
+rod's mirror samples. The numpy functions
 of :mod:`~rodcont.rod.monitors` stay the reference: tests compare the two to rounding.
 """
 
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from weakref import WeakKeyDictionary
 
 import casadi as ca
 import numpy as np
@@ -30,7 +30,6 @@ MIRROR_SAMPLES = 30
 """Samples per interval of the half rod's partner distance (600 on NTST = 20: as dense as the
 numpy monitor's uniform 600, and denser where the adapted mesh is fine)."""
 
-_KERNELS: WeakKeyDictionary = WeakKeyDictionary()  # Collocation -> {segment: RodKernel}
 
 
 @dataclass
@@ -67,8 +66,8 @@ class RodKernel:
     Fuller's writhe. Built from two functions of one interval mapped over the mesh (the
     centreline increments, then everything else from the interval's start on the centreline):
     expanded for CasADi's virtual machine, or generated as C when the discretisation is
-    compiled (:mod:`rodcont.compiled`; 53k instructions as straight-line C would take
-    seconds to compile).
+    compiled (:mod:`rodcont.compiled`: loops over the intervals, where the expanded 53k
+    instructions as straight-line C would take seconds to compile).
     """
 
     def __init__(self, coll, si: int = 0):
@@ -137,13 +136,16 @@ class RodKernel:
         idx = coll._coeffs[si]  # (nt, p + 1, n): positions of the interval values in u
 
         def values(names):  # (p + 1, nt c): interval j's block in columns j c … (j + 1) c
-            return ca.horzcat(*[ca.horzcat(*[u[idx[j, :, col[k]].tolist()] for k in names])
-                                for j in range(nt)])
+            at = idx[:, :, [col[k] for k in names]]  # (nt, p + 1, c)
+            # one gather in column-major order (column j c + k, then the row), then reshaped
+            return ca.reshape(u[np.transpose(at, (0, 2, 1)).ravel().tolist()], p + 1,
+                              nt * len(names))
 
         Vq, VM = values(("q0", "q1", "q2", "q3")), values(("Mx", "My", "Mz"))
         dR = step.map(nt, "serial")(Vq, hs)  # (1, 3 nt)
-        Rs = _interval_starts(dR, nt)
-        zend = Rs[0, 3 * nt - 1] + dR[0, 3 * nt - 1]  # R_z at the segment's end
+        ends = ca.cumsum(ca.reshape(dR, 3, nt), 1)  # R at the end of every interval
+        Rs = ca.reshape(ca.horzcat(ca.MX.zeros(3, 1), ends[:, : nt - 1]), 1, 3 * nt)
+        zend = ends[2, nt - 1]  # R_z at the segment's end
         X, tw, en, fw, dg, db, H, md = local.map(nt, "serial")(Vq, VM, hs, Rs, Km, Fm, am,
                                                                 zend)
         # X: (13, nt (p + 1)): nodes τ = 0 … (p − 1)/p of every interval, then the last τ = 1
@@ -156,15 +158,15 @@ class RodKernel:
             ["u", "mesh", "ell", "K", "F", "axis"],
             ["nodes", "twist", "energy", "fuller", "fuller_den", "hamiltonian", "mirror_dd"])
         self.compiled = False
-        fn = self.function.expand()
+        fn = None
         if getattr(coll, "compiled", False):
             try:
                 fn = compile_function(self.function)
                 self.compiled = True
-            except RuntimeError as e:
+            except Exception as e:  # speed only: the virtual machine gives the same numbers
                 log.warning("rod monitors not compiled (%s); using CasADi's virtual machine", e)
-        self.fn = fn
-        self._call = _BufferedFunction(fn)
+        self.fn = fn if fn is not None else self.function.expand()
+        self._call = _BufferedFunction(self.fn)
         self._positions: tuple = (None, None)
 
     def __call__(self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F,
@@ -195,20 +197,10 @@ class RodKernel:
         return self._positions[1]
 
 
-def _interval_starts(dR, nt: int):
-    """``R_j = Σ_{i<j} ΔR_i`` as the (1, 3 nt) row of the mapped layout, from the increments
-    ``dR`` in that layout (interval-major, components within)."""
-    acc = ca.MX.zeros(1, 3)
-    out = []
-    for j in range(nt):
-        out.append(acc)
-        acc = acc + dR[:, 3 * j : 3 * j + 3]
-    return ca.horzcat(*out)
-
-
 def kernel(coll, si: int = 0) -> RodKernel:
-    """The (cached) :class:`RodKernel` of segment ``si`` of a discretisation."""
-    per = _KERNELS.setdefault(coll, {})
+    """The :class:`RodKernel` of segment ``si`` of a discretisation (kept on it: the kernel
+    refers to the discretisation, so a cache beside it would keep both alive)."""
+    per = coll.__dict__.setdefault("_rod_kernels", {})
     if si not in per:
         per[si] = RodKernel(coll, si)
     return per[si]
