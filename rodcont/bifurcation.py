@@ -82,14 +82,17 @@ class Bases(NamedTuple):
     warm_H: np.ndarray | None = None
 
 
-def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None = None
-                    ) -> Bases:
+def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None = None,
+                    refresh_left: bool = True) -> Bases:
     """Right and left bases (V, U) of the k smallest singular directions of the bordered
     matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
     warm-started from the previous point (one round; two from a random start); paired so that
     ``Vᵀ M⁻¹ U`` is diagonal (the point's reduced matrix in its own bases is then
     ``diag(1/σ)``). Warm bases with a left basis ``Uw`` ride along in the last solve: the step
-    test's ``Vwᵀ M⁻¹ Uw`` needs no solve of its own.
+    test's ``Vwᵀ M⁻¹ Uw`` needs no solve of its own. Without ``refresh_left`` the warm left
+    basis is kept (one normal solve instead of a transposed and a normal one): the
+    continuation refreshes it at every other point, which the close-pair tests pass with
+    every fourth.
 
     The test needs bases near the small singular directions, not converged ones: any fixed
     bases not orthogonal to the null vectors make the reduced eigenvalues pass through zero at
@@ -103,8 +106,14 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     Uw = warm[1] if warm is not None and len(warm) > 1 else None
     warm_H = None
     for r in range(rounds):
-        U, _ = np.linalg.qr(fac.solve(V, transpose=True))
-        if r == rounds - 1 and Uw is not None:
+        if refresh_left or Uw is None or r < rounds - 1:
+            U, _ = np.linalg.qr(fac.solve(V, transpose=True))
+        else:  # keep the warm left basis this time: V alone follows M
+            U = Uw
+        if r == rounds - 1 and Uw is not None and U is Uw:
+            V, H = np.linalg.qr(fac.solve(Uw))
+            warm_H = warm[0].T @ (V @ H)
+        elif r == rounds - 1 and Uw is not None:
             X = fac.solve(np.hstack([U, Uw]))
             warm_H = warm[0].T @ X[:, k:]
             V, H = np.linalg.qr(X[:, :k])  # H = Vᵀ M⁻¹ U

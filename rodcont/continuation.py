@@ -207,7 +207,8 @@ class Continuer:
             pt.fac = fac  # the subspace test needs it; released once the step is tested
             if bases:
                 pt.nullspace = bifurcation.nullspace_bases(
-                    fac, warm, self.set.nullspace_dimension, self.coll.size)
+                    fac, warm, self.set.nullspace_dimension, self.coll.size,
+                    refresh_left=step % 2 == 0)
         return pt
 
     def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
