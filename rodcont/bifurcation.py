@@ -336,7 +336,25 @@ def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list
     else:
         alpha = c / (-b - np.copysign(np.sqrt(disc), b))  # the root away from the old branch
     d = alpha * t + phi
-    d /= cont.wnorm(d)
+    d /= cont.wnorm(d) * _orientation(cont, d)
     log.info("%s: branching equation a=%.3g b=%.3g c=%.3g -> alpha=%.3g", bp.label, a, b, c,
              alpha)
     return [d, -d] if both else [d]
+
+
+def _orientation(cont: Continuer, d: np.ndarray) -> float:
+    """±1 making the side of a branch point deterministic: the kernel vector's sign comes
+    from inverse iteration from a fixed random vector, so it can flip with any change of the
+    discretisation (a moved mesh, another NTST). The largest free-parameter component of the
+    direction (the continuation parameter excepted) is made positive, which does not depend
+    on the mesh; without one, the weighted mean of the states (∫ (1 + σ) x dσ over every
+    state, nonzero on symmetric and antisymmetric modes alike)."""
+    n = cont.coll.n_states_total
+    p = d[n + 1 :]
+    if p.size and np.abs(p).max() > 1e-6 * np.abs(d).max():
+        return float(np.sign(p[np.argmax(np.abs(p))]))
+    nodes = cont.coll._mesh_data(cont.mesh).nodes  # σ of the nodes, per segment, u order
+    ramp = np.concatenate([np.repeat(nodes[si], lay.n)  # node-major, the states within
+                           for si, lay in enumerate(cont.coll.layout)])
+    value = float(cont.W[:n] @ ((1.0 + ramp) * d[:n]))
+    return -1.0 if value < 0 else 1.0

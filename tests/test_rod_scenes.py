@@ -145,3 +145,27 @@ def test_planar_elastica_scene_reproduces_the_core_branch_points():
     bps = [p.params["P"] for p in br.special if p.type == "BP"]
     # 20 x 6 mesh: measured 9.9e-14 (P ~ 40-80, discretisation and location): 1e-11
     np.testing.assert_allclose(bps, elastica.branch_points(), rtol=0, atol=1e-11)
+
+
+def test_branch_switching_side_does_not_depend_on_the_mesh():
+    """The kernel vector's sign comes from inverse iteration from a fixed random vector: the
+    side of the pitchfork followed flipped between NTST = 12 and 16 (and 20 and 24, and on the
+    anisotropic rod) before its largest free-parameter component was made positive."""
+    from rodcont.bifurcation import switching_directions
+
+    sides = []
+    for ntst in (12, 16):
+        prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0},
+                                  turns=critical_turns(10.0, 1.0, 1.5, 1.0) - 0.05)
+        coll = Collocation(prob, ntst, 4, ["turns"] + prob.free)
+        nc = critical_turns(10.0, 1.0, 1.5, 1.0)
+        cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
+                         Settings("turns", ds=0.05, ds_max=0.1, max_steps=20,
+                                  bounds={"turns": (-1, nc + 0.03)}), prob.parameters)
+        br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+        bp = [p for p in br.special if p.type == "BP"][0]
+        (d,) = switching_directions(cont, bp)
+        forces = d[coll.n_states_total + 1 :]  # force_x, force_y
+        assert forces[np.argmax(np.abs(forces))] > 0
+        sides.append(np.sign(forces))
+    assert np.array_equal(sides[0], sides[1])
