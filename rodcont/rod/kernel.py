@@ -7,8 +7,8 @@ nodal fields of the view (``NCOL + 1`` equispaced nodes per interval), the centr
 collocation's own quadrature of ``d3``, and the Gauss rules of the monitors on every interval.
 :class:`RodKernel` builds that arithmetic once per discretisation as a CasADi function of
 ``(u, mesh, ℓ, K, F, axis)``; one call gives the nodal fields, the integrals and the half
-rod's mirror samples. The numpy functions
-of :mod:`~rodcont.rod.monitors` stay the reference: tests compare the two to rounding.
+rod's mirror samples. The numpy functions of :mod:`~rodcont.rod.monitors` stay the
+reference: tests compare the two to rounding.
 """
 
 from __future__ import annotations
