@@ -106,19 +106,16 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     Uw = warm[1] if warm is not None and len(warm) > 1 else None
     warm_H = None
     for r in range(rounds):
-        if refresh_left or Uw is None or r < rounds - 1:
-            U, _ = np.linalg.qr(fac.solve(V, transpose=True))
-        else:  # keep the warm left basis this time: V alone follows M
-            U = Uw
-        if r == rounds - 1 and Uw is not None and U is Uw:
-            V, H = np.linalg.qr(fac.solve(Uw))
-            warm_H = warm[0].T @ (V @ H)
-        elif r == rounds - 1 and Uw is not None:
-            X = fac.solve(np.hstack([U, Uw]))
-            warm_H = warm[0].T @ X[:, k:]
-            V, H = np.linalg.qr(X[:, :k])  # H = Vᵀ M⁻¹ U
+        last = r == rounds - 1
+        if last and Uw is not None and not refresh_left:
+            U = Uw  # keep the warm left basis this time: V alone follows M
         else:
-            V, H = np.linalg.qr(fac.solve(U))
+            U, _ = np.linalg.qr(fac.solve(V, transpose=True))
+        ride = last and Uw is not None and U is not Uw  # Uw rides along in the same solve
+        X = fac.solve(np.hstack([U, Uw]) if ride else U)
+        if last and Uw is not None:
+            warm_H = warm[0].T @ X[:, k:] if ride else warm[0].T @ X
+        V, H = np.linalg.qr(X[:, :k])  # H = Vᵀ M⁻¹ U
     # pair the two bases (singular vectors of H): Vᵀ M⁻¹ U is then diagonal at this point, so
     # the reduced matrices of the step start diagonal and keep real eigenvalues while they
     # stay near it, even when two of them are close (two close branch points)

@@ -230,6 +230,20 @@ class Collocation:
         outs = [ca.vertcat(*res_col), res_cont, ca.vertcat(*integ) if integ else ca.SX(0, 1)]
         return ca.Function(f"interval_{seg.name}", [xj, X, xj1, pv, sig0, h], outs)
 
+    def _interval_args(self, u: ca.MX, mesh: ca.MX, pvec: ca.MX, si: int
+                       ) -> tuple[list, dict, dict]:
+        """Arguments of segment ``si``'s interval function mapped over the mesh
+        (``x_j``, ``X_j``, ``x_{j+1}``, parameters, ``σ_j``, ``h_j``), and its start and end
+        values by state: the layout of ``u`` for both residual builders (here and
+        :func:`rodcont.compiled.residual_jacobian`)."""
+        N, m, seg, lay = self.ntst, self.ncol, self.bvp.segments[si], self.layout[si]
+        xm = ca.reshape(u[lay.mesh_slice], seg.n, N + 1)
+        Xs = ca.reshape(u[lay.stage_slice], seg.n, N * m)
+        sg = mesh[si * (N + 1) : (si + 1) * (N + 1)]
+        args = [xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T, (sg[1:] - sg[:-1]).T]
+        return (args, {nm: xm[i, 0] for i, nm in enumerate(seg.states)},
+                {nm: xm[i, N] for i, nm in enumerate(seg.states)})
+
     def _conditions(self, starts: dict, ends: dict, params: list) -> list:
         """The boundary conditions' expressions, from the segments' start and end values
         (``{segment: {state: expr}}``) and the parameter expressions (shared with
@@ -243,7 +257,7 @@ class Collocation:
         return conds
 
     def _build(self) -> None:
-        bvp, N, m = self.bvp, self.ntst, self.ncol
+        bvp, N = self.bvp, self.ntst
         u = ca.MX.sym("u", self.size)
         p_all = ca.MX.sym("p", len(self.param_names))
         mesh = ca.MX.sym("mesh", len(bvp.segments) * (N + 1))
@@ -251,20 +265,13 @@ class Collocation:
         pvec = ca.vertcat(*pl)
         col, cont, integ_total = [], [], 0
         starts, ends = {}, {}
-        for si, (seg, lay) in enumerate(zip(bvp.segments, self.layout, strict=True)):
-            n = seg.n
-            xm = ca.reshape(u[lay.mesh_slice], n, N + 1)
-            Xs = ca.reshape(u[lay.stage_slice], n, N * m)
-            sg = mesh[si * (N + 1) : (si + 1) * (N + 1)]
-            h = (sg[1:] - sg[:-1]).T
-            fmap = self._interval_function(seg, self.param_names).map(N)
-            rc, rk, ri = fmap(xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T, h)
+        for si, seg in enumerate(bvp.segments):
+            args, starts[seg.name], ends[seg.name] = self._interval_args(u, mesh, pvec, si)
+            rc, rk, ri = self._interval_function(seg, self.param_names).map(N)(*args)
             col.append(ca.vec(rc))
             cont.append(ca.vec(rk))
             if bvp.integrals:
                 integ_total = integ_total + ca.sum2(ri)
-            starts[seg.name] = {nm: xm[i, 0] for i, nm in enumerate(seg.states)}
-            ends[seg.name] = {nm: xm[i, N] for i, nm in enumerate(seg.states)}
         conds = self._conditions(starts, ends, pl)
         local = ca.vertcat(*col, *cont, *conds)
         integ = ca.vertcat(*([integ_total] if bvp.integrals else []))

@@ -149,17 +149,12 @@ def residual_jacobian(coll) -> ca.Function:
         r = ca.vertcat(rc, rk, ri)
         Jl = ca.jacobian(r, ca.vertcat(xj, ca.vec(X), xj1, pv))
         local = ca.Function(f"local_{si}", [xj, X, xj1, pv, sig0, h], [r, Jl])
-        xm = ca.reshape(u[lay.mesh_slice], n, N + 1)
-        Xs = ca.reshape(u[lay.stage_slice], n, N * m)
-        sg = mesh[si * (N + 1) : (si + 1) * (N + 1)]
-        R, JL = local.map(N, "serial")(xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T,
-                                       (sg[1:] - sg[:-1]).T)
+        args, starts[seg.name], ends[seg.name] = coll._interval_args(u, mesh, pvec, si)
+        R, JL = local.map(N, "serial")(*args)
         col.append(ca.vec(R[: n * m, :]))
         cont.append(ca.vec(R[n * m : n * m + n, :]))
         if nint:
             integ = integ + ca.sum2(R[n * m + n :, :])
-        starts[seg.name] = {nm: xm[i, 0] for i, nm in enumerate(seg.states)}
-        ends[seg.name] = {nm: xm[i, N] for i, nm in enumerate(seg.states)}
         # where every local nonzero goes: interval j's block is nonzeros j·nnz … of JL
         lr, lc = np.array(Jl.sparsity().get_triplet())
         for j in range(N):

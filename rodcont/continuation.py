@@ -100,6 +100,19 @@ class Stats:
     continuation_s: float = 0.0
 
 
+def not_observable(name: str, parameters, monitors) -> str | None:
+    """Why ``name`` cannot bound a run or be an event (None if it can): it must be a
+    parameter or a per-point monitor; labels-only monitors are never evaluated at ordinary
+    points."""
+    per_point = list(parameters) + [m.name for m in monitors if not m.at_labels_only]
+    if name in per_point:
+        return None
+    if any(m.name == name for m in monitors):
+        return (f"{name!r} is computed at labelled points only and cannot bound a run or be "
+                f"an event; per-point ones: {per_point}")
+    return f"{name!r} is neither a parameter nor a per-point monitor; known: {per_point}"
+
+
 class Continuer:
     """Follows branches of one discretised problem.
 
@@ -135,15 +148,10 @@ class Continuer:
         self._warned_error = False
         self._set_weights()
         self.monitor_names = [m.name for m in coll.bvp.monitors if not m.at_labels_only]
-        labels_only = [m.name for m in coll.bvp.monitors if m.at_labels_only]
         for name in list(settings.bounds) + [e.monitor for e in settings.events]:
-            if name in labels_only:  # never evaluated at ordinary points: nothing to test
-                raise ValueError(f"monitor {name!r} is computed at labelled points only and "
-                                 f"cannot be a bound or an event; per-point ones: "
-                                 f"{coll.param_names + self.monitor_names}")
-            if name not in coll.param_names and name not in self.monitor_names:
-                raise ValueError(f"unknown parameter or monitor {name!r} in bounds/events; "
-                                 f"known: {coll.param_names + self.monitor_names}")
+            why = not_observable(name, coll.param_names, coll.bvp.monitors)
+            if why:
+                raise ValueError(f"bounds/events: {why}")
 
     # ------------------------------------------------------------------------------------
     def _set_weights(self) -> None:
@@ -250,6 +258,15 @@ class Continuer:
         if np.sign(pt.tangent[self.ipar]) != np.sign(direction) and pt.tangent[self.ipar] != 0:
             pt.tangent = -pt.tangent
             pt.tests["fold"] = float(pt.tangent[self.ipar])
+        return pt
+
+    @blas_single_threaded
+    def point(self, u: np.ndarray, mesh: np.ndarray, tangent: np.ndarray) -> Point:
+        """A point from a saved solution (a restart): tested and monitored on ``mesh``, which
+        becomes the current one, with the given tangent (normalised)."""
+        self.use_mesh(mesh)
+        pt = self._finish(np.asarray(u, float), tangent, None, 0, 0.0, 0)
+        pt.tangent = tangent / self.wnorm(tangent)
         return pt
 
     def _label(self, br: Branch, pt: Point, kind: str) -> None:

@@ -12,9 +12,8 @@ import numpy as np
 from .bvp import BVP
 from .collocation import Collocation
 from .config import ConfigError
-from .continuation import Continuer, Event, Settings
+from .continuation import Continuer, Event, Settings, not_observable
 from .correctors import make_corrector
-from .linalg import single_threaded_blas
 from .problems import resolve
 from .results import ResultWriter, load_point, versions
 
@@ -55,17 +54,12 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
         raise ConfigError(f"continuation.parameter: {par!r} is not a parameter of "
                           f"{prob.name!r} (has {list(prob.parameters)})")
     bounds = {k: (float(v[0]), float(v[1])) for k, v in c["bounds"].items()}
-    per_point = list(prob.parameters) + [m.name for m in prob.monitors if not m.at_labels_only]
-    at_labels = [m.name for m in prob.monitors if m.at_labels_only]
     keys = [(f"continuation.bounds.{k}", k) for k in bounds] + [
         (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
     for key, name in keys:
-        if name in at_labels:
-            raise ConfigError(f"{key}: {name!r} is computed at labelled points only and cannot "
-                              f"bound a run or be an event; per-point ones: {per_point}")
-        if name not in per_point:
-            raise ConfigError(f"{key}: {name!r} is neither a parameter nor a monitor of "
-                              f"{prob.name!r}; per-point ones: {per_point}")
+        why = not_observable(name, prob.parameters, prob.monitors)
+        if why:
+            raise ConfigError(f"{key}: {why} (problem {prob.name!r})")
     direction = c["direction"]
     if c["start"] is not None:
         prob.parameters[par] = float(c["start"])
@@ -135,8 +129,7 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         main = cont.follow(start, label_start=True)
         _switch(cfg, cont, st, [main])
     finally:
-        writer.timing.update({"build_s": build_s, "compiled": coll.compiled,
-                              "continuation_s": cont.stats.continuation_s,
+        writer.timing.update({"continuation_s": cont.stats.continuation_s,
                               "steps": cont.stats.steps,
                               "newton_iterations": cont.stats.newton_iterations,
                               "failed_steps": cont.stats.failed_steps})
@@ -180,9 +173,5 @@ def _restart_point(cont: Continuer, path: str):
     if len(d["u"]) != cont.coll.size:
         raise ConfigError(f"continuation.restart: {path} has {len(d['u'])} unknowns, this "
                           f"discretisation {cont.coll.size} (same ntst/ncol/free needed)")
-    cont.use_mesh(d["mesh"])
     t = np.array(d["tangent"]) * (1 if cont.set.ds > 0 else -1)
-    with single_threaded_blas():  # as in Continuer.start: the tests' first bases
-        pt = cont._finish(np.array(d["u"]), t, None, 0, 0.0, 0)
-    pt.tangent = t / cont.wnorm(t)
-    return pt
+    return cont.point(np.array(d["u"]), d["mesh"], t)

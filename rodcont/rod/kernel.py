@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -93,7 +94,7 @@ class RodKernel:
         mn = ca.horzcat(*[ca.sum2(Mn * ca.horzcat(*d)) for d in Dn])  # body moments
         Kinv = 1.0 / K
         Hn = 0.5 * ca.mtimes(mn * mn, Kinv) + ca.mtimes(tn, F)
-        W = _node_weights(p)
+        W = node_weights(p)
 
         def gauss(nq):  # values and d/ds at nq Gauss points from the nodal values
             xg, wg = gauss_legendre(nq)
@@ -206,7 +207,13 @@ def kernel(coll, si: int = 0) -> RodKernel:
     return per[si]
 
 
-def _node_weights(p: int) -> np.ndarray:
-    from .monitors import _node_weights as w  # one definition of the view's interpolation
-
-    return w(p)
+@cache
+def node_weights(p: int) -> np.ndarray:
+    """``W[r]`` maps the values at ``p + 1`` equispaced nodes on ``[0, 1]`` to the monomial
+    coefficients (highest power first) of the ``r``-th derivative of their interpolant,
+    ``r = 0, 1, 2``; ``W[0]`` is the inverse Vandermonde matrix."""
+    Vinv = np.linalg.inv(np.vander(np.linspace(0, 1, p + 1), p + 1))
+    D = np.diag(np.arange(p, 0, -1, dtype=float), -1)  # d/dτ on highest-first coefficients
+    W = np.stack([Vinv, D @ Vinv, D @ D @ Vinv])
+    W.setflags(write=False)
+    return W

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from bisect import bisect_right
 from dataclasses import dataclass, replace
-from functools import cache, cached_property, lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
@@ -31,7 +31,7 @@ from scipy.interpolate import PPoly
 from scipy.sparse import csr_array
 
 from ..bvp import BVP
-from .kernel import KernelResult, kernel
+from .kernel import KernelResult, kernel, node_weights
 from .model import body_moment, directors_np
 from .symmetry import mirror_half_rod, symmetry_axis
 from .writhe import (
@@ -65,21 +65,9 @@ def fast_field(s: np.ndarray, values: np.ndarray, degree: int) -> PPoly:
         raise ValueError(f"{len(s)} nodes do not form pieces of degree {p}")
     idx = np.arange(K)[:, None] * p + np.arange(p + 1)[None, :]  # (K, p+1)
     h = s[idx[:, -1]] - s[idx[:, 0]]
-    coef = np.einsum("ij,kjd->ikd", _node_weights(p)[0], Y[idx])  # (p+1, K, d), highest first
+    coef = np.einsum("ij,kjd->ikd", node_weights(p)[0], Y[idx])  # (p+1, K, d), highest first
     coef /= h[None, :, None] ** np.arange(p, -1, -1)[:, None, None]
     return PPoly(coef, s[::p].copy(), extrapolate=True)
-
-
-@cache
-def _node_weights(p: int) -> np.ndarray:
-    """``W[r]`` maps the values at ``p + 1`` equispaced nodes on ``[0, 1]`` to the monomial
-    coefficients (highest power first) of the ``r``-th derivative of their interpolant,
-    ``r = 0, 1, 2``; ``W[0]`` is the inverse Vandermonde matrix."""
-    Vinv = np.linalg.inv(np.vander(np.linspace(0, 1, p + 1), p + 1))
-    D = np.diag(np.arange(p, 0, -1, dtype=float), -1)  # d/dτ on highest-first coefficients
-    W = np.stack([Vinv, D @ Vinv, D @ D @ Vinv])
-    W.setflags(write=False)
-    return W
 
 
 class PieceGrid:
@@ -129,7 +117,7 @@ class PieceGrid:
         ``((nu + 1) n, nodes)`` on the nodal values: for hundreds of points a sparse product
         beats gathering the nodal values of every point's piece."""
         j, V = self.locate(x)
-        B = (V[None] @ _node_weights(self.degree)[: nu + 1]) * self.scale[: nu + 1, j, None]
+        B = (V[None] @ node_weights(self.degree)[: nu + 1]) * self.scale[: nu + 1, j, None]
         cols = np.broadcast_to(self.index[j], B.shape).ravel()
         rows = np.arange(0, B.size + 1, B.shape[-1])
         return csr_array((B.ravel(), cols, rows), shape=(B.size // B.shape[-1], self.nodes))
@@ -228,7 +216,7 @@ class RodView:
         """
         if name not in self._coef:  # (3, K, p+1, d): τ-monomials of the field, d/ds, d²/ds²
             Y = getattr(self, name)[self.grid.index]
-            self._coef[name] = (_node_weights(self.degree)[:, None] @ Y) \
+            self._coef[name] = (node_weights(self.degree)[:, None] @ Y) \
                 * self.grid.scale[:, :, None, None]
         j, V = loc
         return np.einsum("nk,rnkd->rnd", V, self._coef[name][: nu + 1, j])
@@ -240,7 +228,7 @@ class RodView:
         key = ("pieces", name)
         if key not in self._coef:
             Y = getattr(self, name)[self.grid.index]  # (K, p+1, d)
-            self._coef[key] = (_node_weights(self.degree)[0] @ Y).tolist()
+            self._coef[key] = (node_weights(self.degree)[0] @ Y).tolist()
         return self._coef[key]
 
     def scalar_at(self, name: str, s: float, nu: int) -> list:
@@ -373,9 +361,9 @@ def view(sol, lay: Layout, numpy: bool = False) -> RodView:
     p = sol.params
     n = p["turns"]
     L = lay.length
-    if lay.formulation == "full" and not numpy and compiled(sol, lay) is not None:
-        v = _segment_view(sol, lay, compiled(sol, lay))
-        sol._rod_view = v
+    kr = compiled(sol, lay) if lay.formulation == "full" and not numpy else None
+    if kr is not None:
+        v = sol._rod_view = _segment_view(sol, lay, kr)
         return v
     if lay.formulation == "half":
         h = half_view(sol, lay, numpy)
