@@ -129,9 +129,11 @@ def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
     through zero, one per branch point, where M is singular — and its eigenvectors; ordered
     by modulus, or to follow the reference eigenvectors ``ref`` when given."""
     own = p.nullspace
-    if ref is None and bases is own:  # its own bases: diag(1/σ), no solve needed
-        return 1.0 / bases.sigma, np.eye(len(bases.sigma))  # σ descending: |1/σ| ascending
-    if (own is not None and own.warm_H is not None and own.warm_V is bases[0]
+    if bases is own:  # its own bases: diag(1/σ), no solve needed
+        if ref is None:
+            return 1.0 / bases.sigma, np.eye(len(bases.sigma))  # σ descending: |1/σ| ascending
+        H = np.diag(bases.sigma)
+    elif (own is not None and own.warm_H is not None and own.warm_V is bases[0]
             and own.warm_U is bases[1]):
         H = own.warm_H  # computed with the point's own bases
     elif p.fac is None:

@@ -83,6 +83,7 @@ SCHEMA: dict[str, Any] = {
         "tolerance": (NUM, 1e-8),
         "max_iterations": ((int,), 8),
         "compile": ((bool,), True),
+        "chord": ((bool,), True),
     },
     "output": {
         "dir": ((str, type(None)), None),

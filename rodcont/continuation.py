@@ -6,6 +6,7 @@ follow any number of branches (the first one and those switched onto at branch p
 
 from __future__ import annotations
 
+import bisect
 import logging
 import time
 from collections.abc import Callable
@@ -21,6 +22,8 @@ from .results import Branch, Point, ResultWriter
 from .solution import Solution
 
 log = logging.getLogger(__name__)
+
+FACTOR_TESTS = ("LP", "BP")  # tests read from the factorisation: the tangent, det, bases
 
 
 class ContinuationError(RuntimeError):
@@ -72,6 +75,12 @@ class Settings:
         double points (symmetry) are seen; costs about 6 k extra solves per point.
     locate_tolerance
         Arclength tolerance for locating special points [EPSS].
+    chord
+        Corrector steps after the first reuse its factorisation while they contract
+        (:class:`~rodcont.correctors.NewtonCorrector`): one factorisation per point instead
+        of two. The point's tangent and tests then come from its predicted point; they are
+        recomputed at the point itself where a fold or branch-point test changes sign, and
+        before a mesh adaptation. Located points always use full Newton.
     """
 
     parameter: str
@@ -90,6 +99,7 @@ class Settings:
     step_growth: float = 1.5
     bp_test: str = "determinant"
     nullspace_dimension: int = 2
+    chord: bool = True
 
 
 @dataclass
@@ -220,14 +230,14 @@ class Continuer:
         return pt
 
     def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
-                      near: tuple[float, Point] | None = None, bases: bool = True
-                      ) -> tuple[CorrectorResult, Point | None]:
+                      near: tuple[float, Point] | None = None, bases: bool = True,
+                      chord: bool = False) -> tuple[CorrectorResult, Point | None]:
         """Predictor A + s t_A (or, given ``near = (s_P, P)``, a converged point P of the
         hyperplane s_P: P + (s − s_P) t_A), corrector on the hyperplane <u − u_A, t_A>_W = s;
         with ``refactor`` the tests use a factorisation at the converged point itself."""
         wt = self.W * A.tangent
         s0, P0 = near if near is not None else (0.0, A)
-        res = self.corr.correct(P0.u + (s - s0) * A.tangent, A.u, wt, s)
+        res = self.corr.correct(P0.u + (s - s0) * A.tangent, A.u, wt, s, chord=chord)
         self.stats.newton_iterations += res.iterations
         if not res.converged:
             return res, None
@@ -239,6 +249,7 @@ class Continuer:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
         pt.s = A.s + s
+        pt.exact = refactor or res.exact
         return res, pt
 
     # ------------------------------------------------------------------------------------
@@ -302,11 +313,21 @@ class Continuer:
         if label_start:
             self._label(br, A, "EP")
         br.points.append(A)
-        self.writer.add_point(br, A)
+        written = 0
+
+        def write(last_s: float) -> None:  # rows up to arclength last_s, in order
+            nonlocal written
+            while written < len(br.points) and br.points[written].s <= last_s:
+                self.writer.add_point(br, br.points[written])
+                written += 1
+
         ds = abs(self.set.ds)
         fresh = parent is not None  # tests at a branch point itself are meaningless
+        before = None  # the previous step's start and whether it skipped BP tests
         try:
             for _ in range(self.set.max_steps):
+                if before is not None:  # a zero found late is inserted after before's point
+                    write(before[0].s)
                 B, ds_used = self._step(A, ds)
                 if B is None:
                     br.stop_reason = (f"step size below ds_min={self.set.ds_min:g} at "
@@ -314,14 +335,14 @@ class Continuer:
                     self._label(br, A, "MX")
                     break
                 self.stats.steps += 1
-                stop = self._detect(br, A, B, ds_used, skip_bp=fresh)
+                stop = self._detect(br, A, B, ds_used, fresh, before)
+                before = (A, fresh)
                 A.fac = None
                 fresh = False
                 if stop is not None:
                     br.stop_reason = stop
                     break
                 br.points.append(B)
-                self.writer.add_point(br, B)
                 if progress:
                     progress(B)
                 if B.step % 50 == 0:
@@ -339,6 +360,7 @@ class Continuer:
             br.stop_reason = f"interrupted: {type(e).__name__}: {e}"
             raise
         finally:
+            write(np.inf)
             self.stats.continuation_s += time.perf_counter() - t0
             self.writer.close_branch(br)
         log.info("branch %d: %d points, stopped: %s", br.id, len(br.points), br.stop_reason)
@@ -346,7 +368,7 @@ class Continuer:
 
     def _step(self, A: Point, ds: float) -> tuple[Point | None, float]:
         while ds >= self.set.ds_min:
-            res, B = self._correct_from(A, ds)
+            res, B = self._correct_from(A, ds, chord=self.set.chord)
             if B is not None and self._acceptable(A, B):
                 return B, ds
             self.stats.failed_steps += 1
@@ -392,7 +414,8 @@ class Continuer:
         t /= self.wnorm(t)
         if self.set.bp_test != "subspace":
             # the determinant's sign is continuous in the mesh: keep the point's test values
-            # and interpolate its tangent (no refactorisation)
+            # and interpolate its tangent (no refactorisation; if approximate, they are made
+            # exact on the new mesh when needed)
             return Point(**{**B.__dict__, "u": u, "tangent": t, "mesh": new.copy(), "fac": None})
         # the reduced matrices of the subspace test need a converged point on the new mesh;
         # its bases start from B's right basis carried over (one round instead of two)
@@ -410,26 +433,64 @@ class Continuer:
         return pt
 
     # ------------------------------------------------------------------------------------
-    def _detect(self, br: Branch, A: Point, B: Point, ds: float, skip_bp: bool) -> str | None:
-        """Find, locate and record special points between A and B; return a stop reason."""
-        found: list[tuple[float, str, Point, bool]] = []
-        tests = bifurcation.crossing_tests(self, A, B, skip_bp)
-        for kind, fn, stop, span in tests:
-            log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
-            a, b, length, offset = (A, B, ds, 0.0) if span is None else span
-            s, pt = bifurcation.locate(self, a, b, length, fn, refactor=kind in ("BP", "LP"),
-                                       warm=kind != "BP")
-            if pt is not None:
-                found.append((offset + s, kind, pt, stop))
+    def _detect(self, br: Branch, A: Point, B: Point, ds: float, skip_bp: bool,
+                before: tuple[Point, bool] | None = None) -> str | None:
+        """Find, locate and record special points between A and B; return a stop reason.
+
+        A point corrected by chord steps has its tangent and tests from its predicted point
+        (``exact`` False), which may lie on the other side of a zero when the point is within
+        about the predictor's error of it. Where such a fold or branch-point test changes
+        sign, A and B are re-tested at themselves first; a zero that A's approximate test
+        hid (between ``before``'s point and A: the previous step) is then located too, and
+        inserted before A."""
+        found = self._crossings(A, B, ds, skip_bp, 0.0)
+        if found is None:  # an approximate test changed sign: test again, exactly
+            hidden = not A.exact  # the last step tested A's approximation
+            self._make_exact(A)
+            self._make_exact(B)
+            found = self._crossings(A, B, ds, skip_bp, 0.0)
+            if hidden and before is not None:
+                P, skip = before
+                self._make_exact(P)
+                back = float((self.W * P.tangent) @ (A.u - P.u))
+                found += self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
         found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
         for s, kind, pt, stop in found:
             pt.ds = s
             self._label(br, pt, kind)
-            br.points.append(pt)
-            self.writer.add_point(br, pt)
+            bisect.insort(br.points, pt, key=lambda p: p.s)  # a zero before A goes before A
             if stop:
                 return f"{pt.label} reached"
         return None
+
+    def _crossings(self, A: Point, B: Point, ds: float, skip_bp: bool, offset: float,
+                   kinds: tuple[str, ...] | None = None) -> list | None:
+        """The special points located between A and B as (arclength from the step's start,
+        kind, point, stop); None, before locating anything, if a fold or branch-point test
+        changes sign and A or B has approximate tests."""
+        tests = bifurcation.crossing_tests(self, A, B, skip_bp)
+        if kinds is not None:
+            tests = [t for t in tests if t[0] in kinds]
+        if not (A.exact and B.exact) and any(t[0] in FACTOR_TESTS for t in tests):
+            return None
+        found = []
+        for kind, fn, stop, span in tests:
+            log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
+            a, b, length, off = (A, B, ds, 0.0) if span is None else span
+            s, pt = bifurcation.locate(self, a, b, length, fn, refactor=kind in FACTOR_TESTS,
+                                       warm=kind != "BP")
+            if pt is not None:
+                found.append((offset + off + s, kind, pt, stop))
+        return found
+
+    def _make_exact(self, P: Point) -> None:
+        """Give P (in place) its tangent and tests from a factorisation at P itself."""
+        if P.exact:
+            return
+        Q = self._finish(P.u, P.tangent, None, P.iterations, P.ds, P.step, P.nullspace,
+                         monitors=False)
+        P.tangent, P.tests, P.bp_sign, P.logdet = Q.tangent, Q.tests, Q.bp_sign, Q.logdet
+        P.nullspace, P.fac, P.exact = Q.nullspace, Q.fac, True
 
     @blas_single_threaded
     def switch(self, bp: Point, both: bool = False) -> list[Branch]:

@@ -28,6 +28,7 @@ class CorrectorResult:
     iterations: int
     message: str = ""
     factor: Any = None  # factorisation of the bordered matrix near u
+    exact: bool = True  # factor at the last iterate (False: at the first, a chord step since)
 
 
 class NewtonCorrector:
@@ -38,6 +39,14 @@ class NewtonCorrector:
     points are re-tested on a factorisation at the converged point), or when the next step
     quadratic convergence predicts (|Δu_k|² / |Δu_{k−1}|) is, or, from the third iteration,
     when the residual stalls at rounding level (ill-conditioned near a branch point).
+
+    With ``chord`` (:meth:`correct`), the second iteration reuses the first one's factorisation
+    (a chord step; the later ones are Newton steps again): one factorisation fewer per point,
+    the same number of iterations (the second step is the Newton step to first order, so the
+    same test accepts it), and one factorisation per point in all from a tangent predictor.
+    The test then predicts the chord's next step (rate × |Δu₂|, rate = |Δu₂| / |Δu₁|); one more
+    chord step, not counted, brings the point to the accuracy a Newton step leaves (error
+    ~ rate² |Δu₂|). The factorisation returned is then the first iterate's (``exact`` False).
     """
 
     name = "newton"
@@ -48,10 +57,12 @@ class NewtonCorrector:
     def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedSolver) -> None:
         self.coll, self.ev, self.bm = coll, evaluator, bordered
 
-    def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
+    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False) -> CorrectorResult:
+        """Correct ``u_pred`` onto ``F = 0`` and the hyperplane ``<u − u_prev, wt> = ds``."""
         u = u_pred.copy()
         G = np.empty(self.coll.size)
         fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
+        fresh = True  # fac is at the current iterate (a Newton step, not a chord step)
         scale = 1.0 + _inf_norm(u_pred)  # size of u for the relative step test
 
         def residual():  # G = [F(u); <u − u_prev, wt> − ds], the Jacobian nonzeros, max|G|
@@ -64,7 +75,7 @@ class NewtonCorrector:
             Jnz, gnorm = residual()
             if not math.isfinite(gnorm):
                 return CorrectorResult(u, False, it, "residual not finite")
-            if it > 2 and fac is not None and gnorm <= 100 * self.tol and (
+            if it > 2 and fresh and fac is not None and gnorm <= 100 * self.tol and (
                     gnorm > 0.25 * gnorm_old or it == self.max_it):
                 # Near a branch point the bordered matrix is ill-conditioned: the residual
                 # stalls at rounding level while the step wanders. Accept the point.
@@ -77,11 +88,15 @@ class NewtonCorrector:
                 u -= du
                 Jnz, gnorm = residual()
                 halvings += 1
-            try:
-                fac = self.bm.factor(Jnz, wt, G)
-            except SingularMatrix as e:
-                return CorrectorResult(u, False, it, f"singular Newton matrix ({e})")
-            du = -(fac.solve(G) if fac.presolved is None else fac.presolved)
+            fresh = not (chord and it == 2 and halvings == 0)
+            if fresh:
+                try:
+                    fac = self.bm.factor(Jnz, wt, G)
+                except SingularMatrix as e:
+                    return CorrectorResult(u, False, it, f"singular Newton matrix ({e})")
+                du = -(fac.solve(G) if fac.presolved is None else fac.presolved)
+            else:
+                du = -fac.solve(G)
             u += du
             gnorm_old = gnorm
             step = _inf_norm(du)
@@ -91,7 +106,12 @@ class NewtonCorrector:
             # (|Δu_k|² / |Δu_{k−1}|), is below the tolerance
             if step <= self.tol * scale or (it > 1 and step * step <= self.tol * scale
                                             * last_step and step < 1e-3 * scale):
-                return CorrectorResult(u, True, it, "converged", fac)
+                if not fresh:  # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
+                    residual()
+                    polish = fac.solve(G)
+                    if np.all(np.isfinite(polish)):
+                        u -= polish
+                return CorrectorResult(u, True, it, "converged", fac, exact=fresh)
             last_step = step
 
         return CorrectorResult(u, False, self.max_it, f"no convergence in {self.max_it} iterations")
@@ -128,7 +148,8 @@ class IpoptCorrector:
         opts.update(self.extra)
         self.solver = ca.nlpsol("corrector", "ipopt", {"x": u, "p": prm, "f": 0, "g": g}, opts)
 
-    def correct(self, u_pred, u_prev, wt, ds) -> CorrectorResult:
+    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False) -> CorrectorResult:
+        del chord  # IPOPT factorises by itself
         prm = np.concatenate([u_prev, wt, [ds], self.ev.p_fixed, self.ev.mesh])
         sol = self.solver(x0=u_pred, p=prm, lbg=0, ubg=0)
         st = self.solver.stats()

@@ -46,6 +46,7 @@ class Point:
     nullspace: tuple | None = None  # bifurcation.Bases: near-null bases (subspace BP test)
     fac: Any = None  # factorisation, kept only while the point is tested
     multiplicity: int = 1
+    exact: bool = True  # tangent and tests from a factorisation at the point (not a chord's)
 
 
 @dataclass

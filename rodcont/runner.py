@@ -83,6 +83,7 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
         theta=float(c["theta"]), adapt_every=adapt_every,
         error_tolerance=float(d["error_tolerance"]), locate_tolerance=float(c["locate_tolerance"]),
         bp_test=c["bp_test"], nullspace_dimension=c["nullspace_dimension"],
+        chord=cfg["solver"]["chord"],
     )
 
 

@@ -119,6 +119,7 @@ def test_user_problem_file(tmp_path):
     ("discretization.ntst=ten", "discretization.ntst"),
     ("continuation.ds_min=1.0", "ds_min"),
     ("solver.corrector=magic", "solver.corrector"),
+    ("solver.chord=sometimes", "solver.chord"),
     ("continuation.parameter=mu", "continuation.parameter"),
     ("problem=nosuch", "nosuch"),
     ("problem=missing.py:f", "missing.py"),
