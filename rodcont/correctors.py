@@ -20,6 +20,8 @@ from .linalg import BorderedSolver, SingularMatrix
 
 log = logging.getLogger(__name__)
 
+POLISH = 1e-3  # a chord point's estimated error (rate |Δu₂|) above this times tol is polished
+
 
 @dataclass
 class CorrectorResult:
@@ -44,9 +46,11 @@ class NewtonCorrector:
     (a chord step; the later ones are Newton steps again): one factorisation fewer per point,
     the same number of iterations (the second step is the Newton step to first order, so the
     same test accepts it), and one factorisation per point in all from a tangent predictor.
-    The test then predicts the chord's next step (rate × |Δu₂|, rate = |Δu₂| / |Δu₁|); one more
-    chord step, not counted, brings the point to the accuracy a Newton step leaves (error
-    ~ rate² |Δu₂|). The factorisation returned is then the first iterate's (``exact`` False).
+    The test then predicts the chord's next step (rate × |Δu₂|, rate = |Δu₂| / |Δu₁|), which is
+    also the accepted point's error; where that exceeds :data:`POLISH` × tol, one more chord
+    step, not counted, brings it to the accuracy a Newton step leaves (~ rate² |Δu₂|): about
+    half the points on the rod's buckled branch need it. The factorisation returned is then
+    the first iterate's (``exact`` False).
     """
 
     name = "newton"
@@ -106,7 +110,8 @@ class NewtonCorrector:
             # (|Δu_k|² / |Δu_{k−1}|), is below the tolerance
             if step <= self.tol * scale or (it > 1 and step * step <= self.tol * scale
                                             * last_step and step < 1e-3 * scale):
-                if not fresh:  # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
+                if not fresh and step * step > POLISH * self.tol * scale * last_step:
+                    # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
                     residual()
                     polish = fac.solve(G)
                     if np.all(np.isfinite(polish)):

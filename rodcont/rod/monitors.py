@@ -221,15 +221,17 @@ class RodView:
         j, V = loc
         return np.einsum("nk,rnkd->rnd", V, self._coef[name][: nu + 1, j])
 
-    def pieces(self, name: str) -> list:
-        """Monomial coefficients (highest power of τ first) of a field on every piece, as
-        nested lists ``[piece][power][component]`` (cached): for evaluation at a few points
-        in plain Python, where numpy's per-call cost would dominate."""
-        key = ("pieces", name)
-        if key not in self._coef:
-            Y = getattr(self, name)[self.grid.index]  # (K, p+1, d)
-            self._coef[key] = (node_weights(self.degree)[0] @ Y).tolist()
-        return self._coef[key]
+    def piece(self, name: str, j: int) -> list:
+        """Monomial coefficients (highest power of τ first) of a field on piece ``j``, as
+        nested lists ``[power][component]`` (cached): for evaluation at a few points in plain
+        Python, where numpy's per-call cost would dominate (only the pieces asked for are
+        converted: a refinement visits one or two)."""
+        key = (name, j)
+        rows = self._coef.get(key)
+        if rows is None:
+            Y = getattr(self, name)[self.grid.index[j]]  # (p + 1, d)
+            rows = self._coef[key] = (node_weights(self.degree)[0] @ Y).tolist()
+        return rows
 
     def scalar_at(self, name: str, s: float, nu: int) -> list:
         """A field and its first ``nu ≤ 2`` s-derivatives at one point ``s`` in plain Python
@@ -239,7 +241,7 @@ class RodView:
         j = min(max(bisect_right(g.break_list, s) - 1, 0), len(g.h_list) - 1)
         h = g.h_list[j]
         tau = (s - g.break_list[j]) / h
-        rows = self.pieces(name)[j]
+        rows = self.piece(name, j)
         d = len(rows[0])
         v, d1, d2 = [0.0] * d, [0.0] * d, [0.0] * d
         for c in rows:  # Horner, with the derivatives
@@ -501,17 +503,14 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     sg, op = grid.mirror_samples(L, samples)
     R = v.apply("R", op, 0)[0]
 
-    def partner(s: float, nu: int) -> list:
-        a, b = v.scalar_at("R", s, nu), v.scalar_at("R", L - s, nu)
+    def partner(s: float) -> tuple[list, list, list]:
+        a, b = v.scalar_at("R", s, 2), v.scalar_at("R", L - s, 2)
         sign = (1.0, -1.0, 1.0)  # d/ds of R(L − s) flips once per derivative
-        return [[x - sign[k] * y for x, y in zip(a[k], b[k], strict=True)]
-                for k in range(nu + 1)]
-
-    def tangents(s: float) -> tuple[list, list]:
-        return v.scalar_at("t", s, 0)[0], v.scalar_at("t", L - s, 0)[0]
+        w = [[x - sign[k] * y for x, y in zip(a[k], b[k], strict=True)] for k in range(3)]
+        return w, a[1], b[1]  # the strands' tangents: R' at s and at L − s
 
     w = R[:samples] - R[samples:]
-    return _signed_neck(sg, np.einsum("ij,ij->i", w, w), partner, tangents, L)
+    return _signed_neck(sg, np.einsum("ij,ij->i", w, w), partner, L)
 
 
 def mirror_distance_half(h: RodView, samples: int = 600,
@@ -536,16 +535,12 @@ def mirror_distance_half(h: RodView, samples: int = 600,
         sampled = sg, np.einsum("ij,ij->i", w, w)
     P2l, Ral = P2.tolist(), (2.0 * np.outer(a, a) - np.eye(3)).tolist()
 
-    def partner(s: float, nu: int) -> list:
-        E = h.scalar_at("R", s, nu)
+    def partner(s: float) -> tuple[list, list, list]:
+        E = h.scalar_at("R", s, 2)
         E[0][2] -= cz
-        return [_matvec(P2l, e) for e in E]  # P is symmetric
+        return [_matvec(P2l, e) for e in E], E[1], [-x for x in _matvec(Ral, E[1])]  # P = Pᵀ
 
-    def tangents(s: float) -> tuple[list, list]:
-        t = h.scalar_at("t", s, 0)[0]
-        return t, [-x for x in _matvec(Ral, t)]
-
-    return _signed_neck(*sampled, partner, tangents, L)
+    return _signed_neck(*sampled, partner, L)
 
 
 def _matvec(A: list, x: list) -> list:
@@ -558,46 +553,45 @@ def _dot(a: list, b: list) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _signed_neck(sg: np.ndarray, dd: np.ndarray, partner, tangents, L: float) -> float:
+def _signed_neck(sg: np.ndarray, dd: np.ndarray, partner, L: float) -> float:
     """The core of :func:`mirror_distance`: squared partner distances ``dd`` sampled at the
-    increasing ``sg``; ``partner(s, nu)`` gives the difference and its first ``nu``
-    s-derivatives at one point ``s`` (3-lists), ``tangents(s)`` the tangents at ``s`` and
-    ``L − s``. The few sampled minima are refined one by one in plain Python: on such small
-    data numpy's cost per call would be most of the time."""
+    increasing ``sg``; ``partner(s)`` gives the difference ``w`` and its first two
+    s-derivatives at one point ``s``, and the two strands' tangents ``R'`` there (3-lists).
+    The few sampled minima are refined one by one in plain Python: on such small data
+    numpy's cost per call would be most of the time.
+
+    Newton on ``g = w·w'`` starts at the vertex of the parabola through the three samples
+    (error O(h³)) and stops once its step is below 1e-7 L: the next one, by quadratic
+    convergence, would be ~1e-14 L, and the distance, stationary there, is then exact to
+    rounding. ``w`` at the last point comes from the Taylor polynomial of the last evaluation
+    (error ~ step³ |w⁽³⁾|), the sign's tangents from that evaluation (≤ 1e-7 L away)."""
     i = np.flatnonzero((dd[1:-1] < dd[:-2]) & (dd[1:-1] <= dd[2:])) + 1
     if i.size == 0:
         return float("nan")
     lo, hi = sg[i - 1], sg[i + 1]
-    # start at the vertex of the parabola through the three samples (error O(h³) instead of
-    # O(h)): Newton then needs two steps instead of four
     a, b = lo - sg[i], hi - sg[i]  # a < 0 < b
     fa, fb = dd[i - 1] - dd[i], dd[i + 1] - dd[i]
     num, den = fa * b * b - fb * a * a, fa * b - fb * a
     shift = np.divide(0.5 * num, den, out=np.zeros(i.size), where=den > 0)
     starts = np.minimum(np.maximum(sg[i] + shift, lo), hi)
-    best = (np.inf, 0.0, None)
+    best: tuple = (np.inf, None, None, None)
     for s, a, b in zip(starts.tolist(), lo.tolist(), hi.tolist(), strict=True):
-        last = np.inf
         for _ in range(30):  # Newton on g = w.w', kept in the bracket
-            w0, w1, w2 = partner(s, 2)
+            (w0, w1, w2), t1, t2 = partner(s)
             g, dg = _dot(w0, w1), _dot(w1, w1) + _dot(w0, w2)
             s_new = min(max(s - (g / dg if dg > 0 else 0.0), a), b)
-            size = abs(s_new - s)
-            s = s_new
-            # converged when this step, or the next one quadratic convergence predicts, is
-            # below the tolerance (the distance is stationary there: its error is ~ size²)
-            if size < 1e-14 * L or (last < np.inf and size * size < 1e-14 * L * last):
+            step, s = s_new - s, s_new
+            if abs(step) < 1e-7 * L:
                 break
-            last = size
-        (w0,) = partner(s, 0)
-        d = _dot(w0, w0) ** 0.5
+        w = [x + step * (y + 0.5 * step * z) for x, y, z in zip(w0, w1, w2, strict=True)]
+        d = _dot(w, w) ** 0.5
         if d < best[0]:
-            best = (d, s, w0)
-    d, s, w0 = best
-    if w0 is None:  # no finite distance (NaN data)
+            best = (d, w, t1, t2)
+    d, w, t1, t2 = best
+    if w is None:  # no finite distance (NaN data)
         return float("nan")
-    (a0, a1, a2), (b0, b1, b2) = tangents(s)
-    chi = _dot(w0, [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    (a0, a1, a2), (b0, b1, b2) = t1, t2
+    chi = _dot(w, [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     return float(d) * (1.0 if chi >= 0 else -1.0)
 
 
