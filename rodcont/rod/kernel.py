@@ -55,7 +55,7 @@ class KernelResult:
     hamiltonian: np.ndarray
     s: np.ndarray  # arc length of the nodes
     mirror_s: np.ndarray  # MIRROR_SAMPLES points per interval (τ = 0, 1/n, …; not the end)
-    mirror_dd: np.ndarray  # |2 P (R − C)|² there (meaningful on the half rod)
+    mirror_dd: np.ndarray  # |2 P (R − C)|² there (half rod; none on a full rod)
 
 
 class RodKernel:
@@ -121,8 +121,11 @@ class RodKernel:
         denb = 1.0 + tn[:, 2] / ca.sqrt(ca.sum2(tn * tn))  # at the nodes; breaks kept below
         # the half rod's partner differences 2 P (R − C) (P = I − a aᵀ, C = cz e_z; see
         # monitors.mirror_distance_half), squared, at MIRROR_SAMPLES points of the interval
-        Ls = ca.DM(B.values(np.arange(MIRROR_SAMPLES) / MIRROR_SAMPLES))
-        D = ca.mtimes(Ls, PR) - ca.repmat(ca.horzcat(0, 0, cz), MIRROR_SAMPLES, 1)
+        # (none on a full rod, whose partners are not at fixed places of the intervals)
+        half = getattr(getattr(coll.bvp, "layout", None), "formulation", None) == "half"
+        self.samples = ns = MIRROR_SAMPLES if half else 0
+        Ls = ca.DM(B.values(np.arange(ns) / MIRROR_SAMPLES))
+        D = ca.mtimes(Ls, PR) - ca.repmat(ca.horzcat(0, 0, cz), ns, 1)
         W = 2.0 * (D - ca.mtimes(ca.mtimes(D, a.T), a))
         fields = ca.horzcat(Rn, tn, qn, Mn)  # (p + 1, 13)
         local = ca.Function("monitors", [Pq, PM, h, R0, K, F, a, cz],
@@ -191,7 +194,7 @@ class RodKernel:
             x = ell * (sg[:-1, None] + np.diff(sg)[:, None] * self._tau_f[None, :]).ravel()
             x = np.concatenate([x, ell * sg])
             sm = ell * (sg[:-1, None] + np.diff(sg)[:, None]
-                        * (np.arange(MIRROR_SAMPLES) / MIRROR_SAMPLES)).ravel()
+                        * (np.arange(self.samples) / MIRROR_SAMPLES)).ravel()
             for arr in (s, x, sm):
                 arr.setflags(write=False)
             self._positions = (key, (s, x, sm))

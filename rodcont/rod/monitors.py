@@ -100,7 +100,6 @@ class PieceGrid:
         self.index = np.arange(K)[:, None] * p + np.arange(p + 1)[None, :]  # nodes of each piece
         self.scale = self.h[None, :] ** -np.arange(3.0)[:, None]  # d/ds = h⁻¹ d/dτ, (3, K)
         self.break_list, self.h_list = self.breaks.tolist(), self.h.tolist()  # scalar lookups
-        self._powers = np.arange(p, -1, -1)
         self._memo: dict[tuple, Any] = {}
 
     def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -110,14 +109,21 @@ class PieceGrid:
         # np.minimum/np.maximum: np.clip costs ~10 us a call, as much as the rest together
         j = np.minimum(np.maximum(np.searchsorted(self.breaks, x, side="right") - 1, 0),
                        self.h.size - 1)
-        return j, ((x - self.breaks[j]) / self.h[j])[:, None] ** self._powers
+        tau = (x - self.breaks[j]) / self.h[j]
+        V = np.empty((tau.size, self.degree + 1))  # powers by products: a third of pow's cost
+        V[:, -1] = 1.0
+        for k in range(self.degree - 1, -1, -1):
+            np.multiply(V[:, k + 1], tau, out=V[:, k])
+        return j, V
 
     def operator(self, x: np.ndarray, nu: int = 0) -> csr_array:
         """Values and first ``nu`` arc-length derivatives at ``x`` as one sparse matrix
         ``((nu + 1) n, nodes)`` on the nodal values: for hundreds of points a sparse product
         beats gathering the nodal values of every point's piece."""
         j, V = self.locate(x)
-        B = (V[None] @ node_weights(self.degree)[: nu + 1]) * self.scale[: nu + 1, j, None]
+        B = V[None] @ node_weights(self.degree)[: nu + 1]
+        if nu:  # the values' scale is 1
+            B[1:] *= self.scale[1 : nu + 1, j, None]
         cols = np.broadcast_to(self.index[j], B.shape).ravel()
         rows = np.arange(0, B.size + 1, B.shape[-1])
         return csr_array((B.ravel(), cols, rows), shape=(B.size // B.shape[-1], self.nodes))
