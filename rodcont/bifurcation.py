@@ -251,11 +251,11 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
         # start from the converged point nearest in s: late trials then converge at once
         near = min(known, key=lambda k: abs(k[0] - s)) if warm else None
         res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors, near=near,
-                                    bases=False)
+                                    bases=False, chord=cont.set.chord, polish=0.0)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
             res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors,
-                                        bases=False)
+                                        bases=False, chord=cont.set.chord, polish=0.0)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "

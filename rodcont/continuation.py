@@ -16,7 +16,7 @@ import numpy as np
 
 from . import bifurcation
 from .collocation import Collocation, Evaluator
-from .correctors import CorrectorResult
+from .correctors import POLISH, CorrectorResult
 from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
 from .results import Branch, Point, ResultWriter
 from .solution import Solution
@@ -231,13 +231,15 @@ class Continuer:
 
     def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
                       near: tuple[float, Point] | None = None, bases: bool = True,
-                      chord: bool = False) -> tuple[CorrectorResult, Point | None]:
+                      chord: bool = False, polish: float = POLISH
+                      ) -> tuple[CorrectorResult, Point | None]:
         """Predictor A + s t_A (or, given ``near = (s_P, P)``, a converged point P of the
         hyperplane s_P: P + (s − s_P) t_A), corrector on the hyperplane <u − u_A, t_A>_W = s;
-        with ``refactor`` the tests use a factorisation at the converged point itself."""
+        with ``refactor`` the tests use a factorisation at the converged point itself;
+        ``chord`` and ``polish`` as :meth:`~rodcont.correctors.NewtonCorrector.correct`."""
         wt = self.W * A.tangent
         s0, P0 = near if near is not None else (0.0, A)
-        res = self.corr.correct(P0.u + (s - s0) * A.tangent, A.u, wt, s, chord=chord)
+        res = self.corr.correct(P0.u + (s - s0) * A.tangent, A.u, wt, s, chord, polish)
         self.stats.newton_iterations += res.iterations
         if not res.converged:
             return res, None

@@ -61,8 +61,11 @@ class NewtonCorrector:
     def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedSolver) -> None:
         self.coll, self.ev, self.bm = coll, evaluator, bordered
 
-    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False) -> CorrectorResult:
-        """Correct ``u_pred`` onto ``F = 0`` and the hyperplane ``<u − u_prev, wt> = ds``."""
+    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False,
+                polish: float = POLISH) -> CorrectorResult:
+        """Correct ``u_pred`` onto ``F = 0`` and the hyperplane ``<u − u_prev, wt> = ds``
+        (``polish``: a chord point whose estimated error exceeds ``polish`` × tol gets the
+        polishing step; 0 for every chord point)."""
         u = u_pred.copy()
         G = np.empty(self.coll.size)
         fac, gnorm_old, du, last_step = None, np.inf, None, np.inf
@@ -110,7 +113,7 @@ class NewtonCorrector:
             # (|Δu_k|² / |Δu_{k−1}|), is below the tolerance
             if step <= self.tol * scale or (it > 1 and step * step <= self.tol * scale
                                             * last_step and step < 1e-3 * scale):
-                if not fresh and step * step > POLISH * self.tol * scale * last_step:
+                if not fresh and step * step > polish * self.tol * scale * last_step:
                     # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
                     residual()
                     polish = fac.solve(G)
@@ -153,8 +156,9 @@ class IpoptCorrector:
         opts.update(self.extra)
         self.solver = ca.nlpsol("corrector", "ipopt", {"x": u, "p": prm, "f": 0, "g": g}, opts)
 
-    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False) -> CorrectorResult:
-        del chord  # IPOPT factorises by itself
+    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False,
+                polish: float = POLISH) -> CorrectorResult:
+        del chord, polish  # IPOPT factorises by itself
         prm = np.concatenate([u_prev, wt, [ds], self.ev.p_fixed, self.ev.mesh])
         sol = self.solver(x0=u_pred, p=prm, lbg=0, ubg=0)
         st = self.solver.stats()

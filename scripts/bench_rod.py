@@ -4,9 +4,11 @@ AUTO-07p's figures (../shared/anchors/auto07p.md: 84 + 296 steps in 106 + 513 ms
 
 Cases: the anisotropic full rod (AUTO's model) and the isotropic half rod (the default scene),
 each with all rod monitors and with only the stop event's (the mirror distance), evaluated by
-generated C (``solver.compile``, the YAML runs' default) and by CasADi's virtual machine. One
-more row takes steps sized so that the anisotropic run has AUTO's number of points. Medians of
-``--repeat`` runs; JSON (``--json``) and a Markdown table (``--table``, also on stdout).
+generated C (``solver.compile``, the YAML runs' default) and by CasADi's virtual machine, with
+the chord corrector (``solver.chord``, the default). Three more rows take steps sized so that
+the anisotropic run has AUTO's number of points: stop event only, all monitors, and full
+Newton (``solver.chord: false``). Medians of ``--repeat`` runs; JSON (``--json``) and a
+Markdown table (``--table``, also on stdout).
 
     python scripts/bench_rod.py [--repeat 3] [--json F.json] [--table F.md]
 """
@@ -34,7 +36,8 @@ DEFAULT_STEPS = {"straight": 0.5, "buckled": 0.5}  # ds_max of the two branches
 AUTO_COUNT_STEPS = {"straight": 0.145, "buckled": 0.299}
 
 
-def one_run(case: str, monitors: bool, compiled: bool = False, steps=None) -> dict:
+def one_run(case: str, monitors: bool, compiled: bool = False, steps=None,
+            chord: bool = True) -> dict:
     steps = steps or DEFAULT_STEPS
     rod = {"twist_stiffness": K3}
     if case == "anisotropic":
@@ -49,7 +52,7 @@ def one_run(case: str, monitors: bool, compiled: bool = False, steps=None) -> di
     bp_test = "subspace" if case == "anisotropic" else "determinant"
     ds = steps["straight"]
     st = Settings("turns", ds=ds, ds_max=ds, max_steps=200, bounds={"turns": (-1, nc + 0.1)},
-                  bp_test=bp_test)
+                  bp_test=bp_test, chord=chord)
     cont = Continuer(coll, make_corrector("newton", 1e-8, 8), st, prob.parameters)
     coll.second_derivative()  # built with the model, as `rodcont run` does when it switches
     build = time.perf_counter() - t0
@@ -67,17 +70,18 @@ def one_run(case: str, monitors: bool, compiled: bool = False, steps=None) -> di
             "straight_points": len(straight.points), "buckled_points": len(buckled.points),
             "bps": sum(p.type == "BP" for p in straight.special),
             "folds": sum(p.type == "LP" for p in buckled.special),
-            "stop": buckled.stop_reason, "compiled": coll.compiled,
+            "stop": buckled.stop_reason, "compiled": coll.compiled, "chord": chord,
             "newton_iterations": cont.stats.newton_iterations}
 
 
 def row_of(case: str, monitors: bool, compiled: bool, repeat: int, steps=None,
-           label: str = "") -> dict:
-    runs = [one_run(case, monitors, compiled, steps) for _ in range(repeat)]
+           label: str = "", chord: bool = True) -> dict:
+    runs = [one_run(case, monitors, compiled, steps, chord) for _ in range(repeat)]
     med = {k: statistics.median(r[k] for r in runs) for k in
            ("build_s", "straight_s", "buckled_s")}
     r0 = runs[0]
-    row = {"case": case, "monitors": monitors, "compiled": r0["compiled"], "steps": label
+    row = {"case": case, "monitors": monitors, "compiled": r0["compiled"], "chord": chord,
+           "steps": label
            or "default", **med,
            **{k: r0[k] for k in ("straight_points", "buckled_points", "bps", "folds", "stop",
                                  "newton_iterations")}}
@@ -98,13 +102,14 @@ def table(rows: list[dict]) -> str:
     out = [f"AUTO-07p 20x4: straight {auto_pp[0]:.2f} ms/step, buckled {auto_pp[1]:.2f} ms/step, "
            f"whole run {AUTO['straight_ms'] + AUTO['buckled_ms']:.0f} ms for "
            f"{AUTO['straight_steps'] + AUTO['buckled_steps']} steps", "",
-           "| case | monitors | evaluation | steps | points | BP | LP | straight ms/pt | "
-           "buckled ms/pt | x AUTO per point | x AUTO whole run |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "| case | monitors | evaluation | corrector | steps | points | BP | LP | "
+           "straight ms/pt | buckled ms/pt | x AUTO per point | x AUTO whole run |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(
             f"| {r['case']} | {'all' if r['monitors'] else 'stop event only'} | "
-            f"{'compiled' if r['compiled'] else 'virtual machine'} | {r['steps']} | "
+            f"{'compiled' if r['compiled'] else 'virtual machine'} | "
+            f"{'chord' if r['chord'] else 'Newton'} | {r['steps']} | "
             f"{r['straight_points']}+{r['buckled_points']} | {r['bps']} | {r['folds']} | "
             f"{r['straight_ms_per_point']:.2f} | {r['buckled_ms_per_point']:.2f} | "
             f"{r['ratio_per_point_vs_auto']:.2f} | {r['ratio_whole_run_vs_auto']:.2f} |")
@@ -120,8 +125,11 @@ def main() -> None:
     rows = [row_of(case, mon, comp, args.repeat)
             for case in ("anisotropic", "isotropic_half") for mon in (True, False)
             for comp in (True, False)]
+    for mon in (False, True):
+        rows.append(row_of("anisotropic", mon, True, args.repeat, AUTO_COUNT_STEPS,
+                           "AUTO's point count"))
     rows.append(row_of("anisotropic", False, True, args.repeat, AUTO_COUNT_STEPS,
-                       "AUTO's point count"))
+                       "AUTO's point count", chord=False))
     text = table(rows)
     print(text)
     for path, content in ((args.json, json.dumps(
