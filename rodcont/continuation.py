@@ -76,11 +76,12 @@ class Settings:
     locate_tolerance
         Arclength tolerance for locating special points [EPSS].
     chord
-        Corrector steps after the first reuse its factorisation while they contract
+        The corrector's second iteration reuses the first one's factorisation
         (:class:`~rodcont.correctors.NewtonCorrector`): one factorisation per point instead
-        of two. The point's tangent and tests then come from its predicted point; they are
-        recomputed at the point itself where a fold or branch-point test changes sign, and
-        before a mesh adaptation. Located points always use full Newton.
+        of two. The point's tangent and tests then come from its predicted point; where a
+        fold or branch-point test changes sign they are recomputed at the points themselves
+        (:meth:`Continuer._detect`), and located points are always tested on a
+        factorisation at themselves.
     """
 
     parameter: str
@@ -453,9 +454,18 @@ class Continuer:
             found = self._crossings(A, B, ds, skip_bp, 0.0)
             if hidden and before is not None:
                 P, skip = before
+                log.debug("re-testing behind step %d (its test was approximate)", A.step)
+                if not np.array_equal(P.mesh, self.mesh):  # A was adapted: P onto A's mesh
+                    u, t = self.coll.remesh([P.u, P.tangent], P.mesh, self.mesh)
+                    P = Point(**{**P.__dict__, "u": u, "tangent": t / self.wnorm(t),
+                                 "mesh": self.mesh.copy(), "fac": None, "exact": False})
                 self._make_exact(P)
                 back = float((self.W * P.tangent) @ (A.u - P.u))
-                found += self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
+                hidden_zeros = self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
+                if hidden_zeros:
+                    log.debug("%s hidden by step %d's approximate test: located before it",
+                              "/".join(k for _, k, _, _ in hidden_zeros), A.step)
+                found += hidden_zeros
         found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
         for s, kind, pt, stop in found:
             pt.ds = s

@@ -6,6 +6,7 @@ past a zero has its approximate test on the wrong side: the zero is then found b
 from __future__ import annotations
 
 import csv
+import logging
 import math
 
 import numpy as np
@@ -107,3 +108,36 @@ def test_solver_chord_key_reaches_the_settings():
         cfg = config.validate({**base, "solver": {"chord": value}})
         assert settings_from(cfg, build_problem(cfg)).chord is value
     assert config.validate(base)["solver"]["chord"] is True  # the default
+
+
+def test_hidden_zero_behind_an_adapted_point_is_located_on_its_mesh(caplog):
+    """As above, with the mesh adapted at the point that hides the zero (step 10): the point
+    before it, on the old mesh, is carried onto the new one before the zero is located
+    between them (full Newton locates it one step earlier, on the old mesh). Both are within
+    1e-7 of the linear stability condition."""
+    F, K3 = 1000.0, 1.5
+    nc = critical_turns(F, 1.0, K3, 1.0)
+    sg = np.linspace(0.0, 1.0, 21)
+    graded = sg + 0.004 * np.sin(2 * np.pi * sg)  # a valid mesh, ≠ the uniform one
+    found = {}
+    for chord in (False, True):
+        prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F})
+        prob.parameters["turns"] = nc - 0.1
+        coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
+        coll.adapted_mesh = lambda u, mesh: graded  # the one adaptation: at step 10
+        ds = 0.01 * math.sqrt((2 * math.pi * K3) ** 2 + 2.0)
+        st = Settings("turns", ds=ds, ds_max=ds, max_steps=40, adapt_every=10,
+                      bounds={"turns": (0.0, nc + 0.05)}, chord=chord)
+        cont = Continuer(coll, NewtonCorrector(1e-10, 8), st, prob.parameters)
+        caplog.clear()
+        with caplog.at_level(logging.DEBUG, logger="rodcont.continuation"):
+            br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+        bps = [p for p in br.special if p.type == "BP"]
+        assert len(bps) == 1
+        # Newton locates it at step 10, before the adaptation; the chord run behind step 10
+        assert np.array_equal(bps[0].mesh, graded) == chord
+        found[chord] = bps[0].params["turns"]
+        hidden = [r for r in caplog.records if "hidden by step 10" in r.getMessage()]
+        assert len(hidden) == int(chord)
+    for chord in (False, True):
+        assert abs(found[chord] - nc) <= 1e-7  # measured 4.20e-8 (Newton), 4.25e-8 (chord)
