@@ -37,7 +37,7 @@ class NewtonCorrector:
     """Damped Newton with a direct solve of the bordered system.
 
     Converged when ``max|Δu| ≤ tol (1 + max|u_pred|)`` (AUTO's EPSU/EPSL in one number; 1e-8 by
-    default: convergence is quadratic, so the point itself is accurate to ~tol², and located
+    default: convergence is quadratic, so the point itself is far more accurate, and located
     points are re-tested on a factorisation at the converged point), or when the next step
     quadratic convergence predicts (|Δu_k|² / |Δu_{k−1}|) is, or, from the third iteration,
     when the residual stalls at rounding level (ill-conditioned near a branch point).
