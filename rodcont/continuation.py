@@ -335,6 +335,8 @@ class Continuer:
                 if B is None:
                     br.stop_reason = (f"step size below ds_min={self.set.ds_min:g} at "
                                       f"{self.set.parameter}={A.params[self.set.parameter]:.10g}")
+                    if not A.exact:  # no next step will re-test A
+                        self._record(br, self._look_back(A, before), A, abs(A.ds))
                     self._label(br, A, "MX")
                     break
                 self.stats.steps += 1
@@ -358,6 +360,8 @@ class Continuer:
                 A = B
             else:
                 br.stop_reason = f"max_steps={self.set.max_steps} reached"
+                if not A.exact:
+                    self._record(br, self._look_back(A, before), A, abs(A.ds))
                 self._label(br, A, "EP")
         except BaseException as e:  # solver error or Ctrl-C: say so, keep what was computed
             br.stop_reason = f"interrupted: {type(e).__name__}: {e}"
@@ -370,8 +374,12 @@ class Continuer:
         return br
 
     def _step(self, A: Point, ds: float) -> tuple[Point | None, float]:
+        # the subspace test re-converges an adapted point (exactly), which would leave no
+        # approximate test to reveal a zero it hid: such a step ends with Newton
+        chord = self.set.chord and not (self.set.bp_test == "subspace" and self.set.adapt_every
+                                        and (A.step + 1) % self.set.adapt_every == 0)
         while ds >= self.set.ds_min:
-            res, B = self._correct_from(A, ds, chord=self.set.chord)
+            res, B = self._correct_from(A, ds, chord=chord)
             if B is not None and self._acceptable(A, B):
                 return B, ds
             self.stats.failed_steps += 1
@@ -442,33 +450,47 @@ class Continuer:
 
         A point corrected by chord steps has its tangent and tests from its predicted point
         (``exact`` False), which may lie on the other side of a zero when the point is within
-        about the predictor's error of it. Where such a fold or branch-point test changes
-        sign, A and B are re-tested at themselves first; a zero that A's approximate test
-        hid (between ``before``'s point and A: the previous step) is then located too, and
-        inserted before A."""
+        about the predictor's error of it. Where such a fold or branch-point test, or a
+        stopping one, changes sign, A and B are re-tested at themselves first; a zero that
+        A's approximate test hid (between ``before``'s point and A: the previous step) is then
+        located too, and inserted before A."""
         found = self._crossings(A, B, ds, skip_bp, 0.0)
         if found is None:  # an approximate test changed sign: test again, exactly
             hidden = not A.exact  # the last step tested A's approximation
             self._make_exact(A)
             self._make_exact(B)
             found = self._crossings(A, B, ds, skip_bp, 0.0)
-            if hidden and before is not None:
-                P, skip = before
-                log.debug("re-testing behind step %d (its test was approximate)", A.step)
-                if not np.array_equal(P.mesh, self.mesh):  # A was adapted: P onto A's mesh
-                    u, t = self.coll.remesh([P.u, P.tangent], P.mesh, self.mesh)
-                    P = Point(**{**P.__dict__, "u": u, "tangent": t / self.wnorm(t),
-                                 "mesh": self.mesh.copy(), "fac": None, "exact": False})
-                self._make_exact(P)
-                back = float((self.W * P.tangent) @ (A.u - P.u))
-                hidden_zeros = self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
-                if hidden_zeros:
-                    log.debug("%s hidden by step %d's approximate test: located before it",
-                              "/".join(k for _, k, _, _ in hidden_zeros), A.step)
-                found += hidden_zeros
-        found = bifurcation.merge_coincident(found, abs(ds))  # sorted by arclength
-        for s, kind, pt, stop in found:
-            pt.ds = s
+            if hidden:
+                found += self._look_back(A, before)
+        return self._record(br, found, A, abs(ds))
+
+    def _look_back(self, A: Point, before: tuple[Point, bool] | None) -> list:
+        """Folds and branch points that A's approximate tests hid in the step that ended at
+        A (from ``before``'s point, carried onto A's mesh if A was adapted); A is made
+        exact. Entries as :meth:`_crossings`, their arclength from A (negative)."""
+        if before is None:
+            return []
+        P, skip = before
+        log.debug("re-testing behind step %d (its test was approximate)", A.step)
+        self._make_exact(A)
+        if not np.array_equal(P.mesh, self.mesh):  # A was adapted: P onto A's mesh
+            u, t = self.coll.remesh([P.u, P.tangent], P.mesh, self.mesh)
+            P = Point(**{**P.__dict__, "u": u, "tangent": t / self.wnorm(t),
+                         "mesh": self.mesh.copy(), "fac": None, "exact": False})
+        self._make_exact(P)
+        back = float((self.W * P.tangent) @ (A.u - P.u))
+        hidden = self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
+        P.fac = None
+        if hidden:
+            log.debug("%s hidden by step %d's approximate test: located before it",
+                      "/".join(k for _, k, _, _ in hidden), A.step)
+        return hidden
+
+    def _record(self, br: Branch, found: list, A: Point, ds: float = 0.0) -> str | None:
+        """Label and insert (in arclength order) the special points ``found`` around the
+        step's start A; the reason to stop if one of them is a stop."""
+        for s, kind, pt, stop in bifurcation.merge_coincident(found, ds):  # by arclength
+            pt.s = A.s + s
             self._label(br, pt, kind)
             bisect.insort(br.points, pt, key=lambda p: p.s)  # a zero before A goes before A
             if stop:
@@ -477,13 +499,15 @@ class Continuer:
 
     def _crossings(self, A: Point, B: Point, ds: float, skip_bp: bool, offset: float,
                    kinds: tuple[str, ...] | None = None) -> list | None:
-        """The special points located between A and B as (arclength from the step's start,
-        kind, point, stop); None, before locating anything, if a fold or branch-point test
-        changes sign and A or B has approximate tests."""
+        """The special points located between A and B as (arclength from the step's start
+        offset by ``offset``, kind, point, stop), each point's ``ds`` its arclength from A;
+        None, before locating anything, if A or B has approximate tests and a fold,
+        branch-point or stopping test changes sign (a stop would end the branch before the
+        next step could re-test B)."""
         tests = bifurcation.crossing_tests(self, A, B, skip_bp)
         if kinds is not None:
             tests = [t for t in tests if t[0] in kinds]
-        if not (A.exact and B.exact) and any(t[0] in FACTOR_TESTS for t in tests):
+        if not (A.exact and B.exact) and any(t[0] in FACTOR_TESTS or t[2] for t in tests):
             return None
         found = []
         for kind, fn, stop, span in tests:
@@ -492,6 +516,7 @@ class Continuer:
             s, pt = bifurcation.locate(self, a, b, length, fn, refactor=kind in FACTOR_TESTS,
                                        warm=kind != "BP")
             if pt is not None:
+                pt.ds = off + s
                 found.append((offset + off + s, kind, pt, stop))
         return found
 

@@ -116,9 +116,9 @@ class NewtonCorrector:
                 if not fresh and step * step > polish * self.tol * scale * last_step:
                     # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
                     residual()
-                    polish = fac.solve(G)
-                    if np.all(np.isfinite(polish)):
-                        u -= polish
+                    last = fac.solve(G)
+                    if np.all(np.isfinite(last)):
+                        u -= last
                 return CorrectorResult(u, True, it, "converged", fac, exact=fresh)
             last_step = step
 

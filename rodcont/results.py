@@ -3,7 +3,8 @@
 Output folder layout::
 
     summary.json            metadata, timing, branches, special points (rewritten as it grows)
-    branch_<id>.csv         one row per point (written and flushed at every point)
+    branch_<id>.csv         one row per point, in arclength order (flushed row by row, each
+                            two steps after its point: a zero found late is inserted in order)
     solutions/<LABEL>.npz   full solution of every labelled point (restart from any label)
     branch_<id>.npz         all points of a branch (written when the branch ends)
 """

@@ -61,27 +61,40 @@ def test_chord_step_as_accurate_as_newton_with_one_factorisation_less():
         assert rn.exact and rc.exact == (iterations > 2)  # a Newton step last: fresh factors
 
 
+F_LONG, K3_LONG = 1000.0, 1.5
+NC_LONG = critical_turns(F_LONG, 1.0, K3_LONG, 1.0)
+SG = np.linspace(0.0, 1.0, 21)
+GRADED = SG + 0.004 * np.sin(2 * np.pi * SG)  # a valid mesh, ≠ the uniform one
+
+
+def _long_rod_straight(chord: bool, out=None, graded: bool = False, **settings):
+    """The f L²/K0 = 1000 straight rod from n_c − 0.1 in steps of 0.01 turn: its tenth point
+    lands 1e-4 turn past the first branch point, where the determinant at the point's
+    predicted point still has the old sign. ``graded``: the one mesh adaptation (at step 10)
+    moves to a fixed graded mesh."""
+    prob = scenes.twisted_rod(rod={"twist_stiffness": K3_LONG}, load={"tension": F_LONG})
+    prob.parameters["turns"] = NC_LONG - 0.1
+    coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
+    if graded:
+        coll.adapted_mesh = lambda u, mesh: GRADED
+    ds = 0.01 * math.sqrt((2 * math.pi * K3_LONG) ** 2 + 2.0)  # 0.01 turn in the arclength norm
+    kw = {"max_steps": 40, "bounds": {"turns": (0.0, NC_LONG + 0.05)}, **settings}
+    st = Settings("turns", ds=ds, ds_max=ds, chord=chord, **kw)
+    writer = ResultWriter(out, {}) if out is not None else None
+    cont = Continuer(coll, NewtonCorrector(1e-10, 8), st, prob.parameters, writer)
+    return cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+
+
 def test_branch_point_hidden_by_an_approximate_test_is_found_behind_the_point(tmp_path):
-    """Long rod (f L²/K0 = 1000), steps of 0.01 turn from n_c − 0.1: the tenth point lands
-    1e-4 turn past the branch point, where the determinant at its predicted point still has the
-    old sign. The change is seen at the next step; both ends are re-tested exactly, and the
-    zero is located behind the tenth point, where it is inserted (in the branch and in its
-    CSV, which stay in arclength order). Without the re-test the branch point was reported
-    8e-4 turn off; against the linear stability condition it is found to 1e-7 as with full
-    Newton."""
-    F, K3 = 1000.0, 1.5
-    nc = critical_turns(F, 1.0, K3, 1.0)
+    """The tenth point's approximate test hides the branch point; the change is seen at the
+    next step, both ends are re-tested exactly, and the zero is located behind the tenth
+    point, where it is inserted (in the branch and in its CSV, which stay in arclength
+    order). Without the re-test the branch point was reported 8e-4 turn off, without the
+    look back it was missed; against the linear stability condition it is found to 1e-7 as
+    with full Newton."""
     found = {}
     for chord in (False, True):
-        prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F})
-        prob.parameters["turns"] = nc - 0.1
-        coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
-        ds = 0.01 * math.sqrt((2 * math.pi * K3) ** 2 + 2.0)  # 0.01 turn in the arclength norm
-        st = Settings("turns", ds=ds, ds_max=ds, max_steps=40, bounds={"turns": (0.0, nc + 0.05)},
-                      chord=chord)
-        writer = ResultWriter(tmp_path / f"chord{int(chord)}", {})
-        cont = Continuer(coll, NewtonCorrector(1e-10, 8), st, prob.parameters, writer)
-        br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+        br = _long_rod_straight(chord, tmp_path / f"chord{int(chord)}")
         bps = [p for p in br.special if p.type == "BP"]
         assert len(bps) == 1
         found[chord] = (br, bps[0])
@@ -92,11 +105,35 @@ def test_branch_point_hidden_by_an_approximate_test_is_found_behind_the_point(tm
     br, bp = found[True]
     i = br.points.index(bp)
     hider = br.points[i + 1]  # the point whose approximate test hid the zero
-    assert hider.params["turns"] - nc == pytest.approx(1e-4, abs=5e-5)
+    assert hider.params["turns"] - NC_LONG == pytest.approx(1e-4, abs=5e-5)
     assert hider.step == bp.step and hider.exact  # located from the step before; re-tested
+    assert 0 < bp.ds < hider.ds  # its arclength from the step's start
     for chord in (False, True):
-        assert abs(found[chord][1].params["turns"] - nc) <= 1e-7  # measured 4.2e-8 both
+        assert abs(found[chord][1].params["turns"] - NC_LONG) <= 1e-7  # measured 4.2e-8 both
     assert abs(bp.params["turns"] - found[False][1].params["turns"]) <= 1e-12
+
+
+@pytest.mark.parametrize("case, settings", [
+    ("a stop in the same step", {"bounds": {"turns": (0.0, NC_LONG + 5e-5)}}),
+    ("the branch ending at the hider", {"max_steps": 10}),
+    ("the subspace test, the hider adapted", {"bp_test": "subspace", "adapt_every": 10}),
+])
+def test_hidden_branch_point_found_where_no_next_step_would_re_test(case, settings):
+    """Three ways the next step's look back would never come (found by review): a bound
+    crossed in the step that reaches the hider (both ends are then re-tested before the stop
+    is located), the branch's last step ending at the hider (re-tested when the branch ends),
+    and the subspace test re-converging the hider on an adapted mesh (that step is corrected
+    by Newton). The branch point is found as with full Newton."""
+    graded = "adapted" in case
+    turns = {}
+    for chord in (False, True):
+        br = _long_rod_straight(chord, graded=graded, **settings)
+        bps = [p for p in br.special if p.type == "BP"]
+        assert len(bps) == 1, (case, chord)
+        turns[chord] = bps[0].params["turns"]
+        assert [p.s for p in br.points] == sorted(p.s for p in br.points)
+    assert abs(turns[True] - turns[False]) <= 1e-10  # measured <= 1.5e-14
+    assert abs(turns[True] - NC_LONG) <= 1e-7
 
 
 def test_solver_chord_key_reaches_the_settings():
@@ -115,29 +152,17 @@ def test_hidden_zero_behind_an_adapted_point_is_located_on_its_mesh(caplog):
     before it, on the old mesh, is carried onto the new one before the zero is located
     between them (full Newton locates it one step earlier, on the old mesh). Both are within
     1e-7 of the linear stability condition."""
-    F, K3 = 1000.0, 1.5
-    nc = critical_turns(F, 1.0, K3, 1.0)
-    sg = np.linspace(0.0, 1.0, 21)
-    graded = sg + 0.004 * np.sin(2 * np.pi * sg)  # a valid mesh, ≠ the uniform one
     found = {}
     for chord in (False, True):
-        prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F})
-        prob.parameters["turns"] = nc - 0.1
-        coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
-        coll.adapted_mesh = lambda u, mesh: graded  # the one adaptation: at step 10
-        ds = 0.01 * math.sqrt((2 * math.pi * K3) ** 2 + 2.0)
-        st = Settings("turns", ds=ds, ds_max=ds, max_steps=40, adapt_every=10,
-                      bounds={"turns": (0.0, nc + 0.05)}, chord=chord)
-        cont = Continuer(coll, NewtonCorrector(1e-10, 8), st, prob.parameters)
         caplog.clear()
         with caplog.at_level(logging.DEBUG, logger="rodcont.continuation"):
-            br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+            br = _long_rod_straight(chord, graded=True, adapt_every=10)
         bps = [p for p in br.special if p.type == "BP"]
         assert len(bps) == 1
         # Newton locates it at step 10, before the adaptation; the chord run behind step 10
-        assert np.array_equal(bps[0].mesh, graded) == chord
+        assert np.array_equal(bps[0].mesh, GRADED) == chord
         found[chord] = bps[0].params["turns"]
         hidden = [r for r in caplog.records if "hidden by step 10" in r.getMessage()]
         assert len(hidden) == int(chord)
     for chord in (False, True):
-        assert abs(found[chord] - nc) <= 1e-7  # measured 4.20e-8 (Newton), 4.25e-8 (chord)
+        assert abs(found[chord] - NC_LONG) <= 1e-7  # measured 4.20e-8 (Newton), 4.25e-8

@@ -71,7 +71,7 @@ class RodKernel:
     instructions as straight-line C would take seconds to compile).
     """
 
-    def __init__(self, coll, si: int = 0):
+    def __init__(self, coll, si: int = 0, half: bool = False):
         self.coll, self.si = coll, si
         nt, p = coll.ntst, coll.ncol
         seg = coll.bvp.segments[si]
@@ -121,8 +121,7 @@ class RodKernel:
         denb = 1.0 + tn[:, 2] / ca.sqrt(ca.sum2(tn * tn))  # at the nodes; breaks kept below
         # the half rod's partner differences 2 P (R − C) (P = I − a aᵀ, C = cz e_z; see
         # monitors.mirror_distance_half), squared, at MIRROR_SAMPLES points of the interval
-        # (none on a full rod, whose partners are not at fixed places of the intervals)
-        half = getattr(getattr(coll.bvp, "layout", None), "formulation", None) == "half"
+        # (only on the half rod: a full rod's partners are not at fixed places of the intervals)
         self.samples = ns = MIRROR_SAMPLES if half else 0
         Ls = ca.DM(B.values(np.arange(ns) / MIRROR_SAMPLES))
         D = ca.mtimes(Ls, PR) - ca.repmat(ca.horzcat(0, 0, cz), ns, 1)
@@ -201,12 +200,14 @@ class RodKernel:
         return self._positions[1]
 
 
-def kernel(coll, si: int = 0) -> RodKernel:
+def kernel(coll, si: int = 0, half: bool = False) -> RodKernel:
     """The :class:`RodKernel` of segment ``si`` of a discretisation (kept on it: the kernel
-    refers to the discretisation, so a cache beside it would keep both alive)."""
+    refers to the discretisation, so a cache beside it would keep both alive); ``half``: the
+    symmetric half rod, whose mirror samples it computes too (one formulation per
+    discretisation: the first call fixes it)."""
     per = coll.__dict__.setdefault("_rod_kernels", {})
     if si not in per:
-        per[si] = RodKernel(coll, si)
+        per[si] = RodKernel(coll, si, half)
     return per[si]
 
 

@@ -345,9 +345,10 @@ def compiled(sol, lay: Layout) -> KernelResult | None:
     cached = getattr(sol, "_rod_kernel", None)
     if cached is None:
         p = sol.params
-        cached = kernel(sol.coll)(sol.u, sol.mesh, sol.length(sol.coll.bvp.segments[0].name),
-                                  np.asarray(lay.stiffness(p), float),
-                                  np.asarray(lay.force(p, 0), float), symmetry_axis(p["turns"]))
+        k = kernel(sol.coll, half=lay.formulation == "half")
+        cached = k(sol.u, sol.mesh, sol.length(sol.coll.bvp.segments[0].name),
+                   np.asarray(lay.stiffness(p), float), np.asarray(lay.force(p, 0), float),
+                   symmetry_axis(p["turns"]))
         sol._rod_kernel = cached
     return cached
 
@@ -589,6 +590,9 @@ def _signed_neck(sg: np.ndarray, dd: np.ndarray, partner, L: float) -> float:
             step, s = s_new - s, s_new
             if abs(step) < 1e-7 * L:
                 break
+        else:  # not converged (e.g. bouncing between the bracket's ends): evaluate at s
+            (w0, w1, w2), t1, t2 = partner(s)
+            step = 0.0
         w = [x + step * (y + 0.5 * step * z) for x, y, z in zip(w0, w1, w2, strict=True)]
         d = _dot(w, w) ** 0.5
         if d < best[0]:
@@ -627,7 +631,7 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
     half = lay.formulation == "half"
     k = 2.0 if half else 1.0
     if len(prob.segments) == 1:
-        prob.on_discretise.append(kernel)  # compiled with the model (~35 ms)
+        prob.on_discretise.append(lambda coll: kernel(coll, half=half))  # with the model
 
     def P(sol):
         return half_view(sol, lay) if half else view(sol, lay)
