@@ -253,15 +253,20 @@ class CondensedLU:
             return self._solve_transposed(b)
         st = self.st
         gC = b[st.C_rows].reshape(st.nb, st.q, *b.shape[1:])
-        z = self.blocks.solve(gC) if np.any(gC) else gC
-        return self._finish(b, z)
+        if not np.any(gC):  # e.g. the tangent's: only the border row
+            return self._finish(b, None)
+        return self._finish(b, self.blocks.solve(gC))
 
-    def _finish(self, b: np.ndarray, z: np.ndarray) -> np.ndarray:
+    def _finish(self, b: np.ndarray, z: np.ndarray | None) -> np.ndarray:
+        """The rest of a solve from z = A⁻¹ b_C (None: b_C = 0)."""
         st = self.st
-        Ez = _bmv(self.E, z)
-        rhs = b[st.O_rows] - _scatter_add(st.E_rows, Ez, st.r, st.E_scatter)
+        rhs = b[st.O_rows]
+        if z is not None:
+            rhs = rhs - _scatter_add(st.E_rows, _bmv(self.E, z), st.r, st.E_scatter)
         yR = self.fS.solve(rhs)
-        yI = z - _bmv(self.K, yR[st.B_cols])
+        yI = -_bmv(self.K, yR[st.B_cols])
+        if z is not None:
+            yI += z
         y = np.empty((st.n, *b.shape[1:]))
         y[st.R_cols] = yR
         y[st.I_cols] = yI.reshape(st.nb * st.q, *b.shape[1:])
