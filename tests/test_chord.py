@@ -6,12 +6,15 @@ past a zero has its approximate test on the wrong side: the zero is then found b
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from rodcont import config, runner
 from rodcont.collocation import Collocation
 from rodcont.continuation import Continuer, Settings
 from rodcont.correctors import NewtonCorrector
@@ -20,6 +23,8 @@ from rodcont.results import ResultWriter
 from rodcont.rod import scenes
 from rodcont.rod.stability import critical_turns
 from rodcont.runner import initial_guess
+
+CONFIGS = Path(__file__).parent.parent / "configs"
 
 
 def _counting(bm):
@@ -166,3 +171,26 @@ def test_hidden_zero_behind_an_adapted_point_is_located_on_its_mesh(caplog):
         assert len(hidden) == int(chord)
     for chord in (False, True):
         assert abs(found[chord] - NC_LONG) <= 1e-7  # measured 4.20e-8 (Newton), 4.25e-8
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in CONFIGS.glob("*.yaml")))
+def test_shipped_config_has_newtons_special_points(name, tmp_path):
+    """Every shipped scene, chord against full Newton: the same labelled points, and the
+    folds' and branch points' continuation parameter within 1e-9 (measured ≤ 9e-11, the
+    elastica's secondary branch point; the rods' ≤ 5e-12: the noise of locating a
+    near-singular point at tol = 1e-8). End points at a step count may differ by more: the
+    arclength sequence drifts apart with the approximate tangents."""
+    special = {}
+    for chord in (False, True):
+        cfg = config.load(CONFIGS / f"{name}.yaml")
+        cfg["solver"]["chord"] = chord
+        cfg["output"]["plot"] = False
+        runner.run(cfg, tmp_path / str(chord))
+        summary = json.loads((tmp_path / str(chord) / "summary.json").read_text())
+        special[chord] = summary["special_points"]
+        par = cfg["continuation"]["parameter"]
+    a, b = special[False], special[True]
+    assert [p["label"] for p in a] == [p["label"] for p in b]
+    for p, q in zip(a, b, strict=True):
+        if p["type"] in ("LP", "BP"):
+            assert abs(p["parameters"][par] - q["parameters"][par]) <= 1e-9, p["label"]
