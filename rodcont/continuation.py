@@ -355,7 +355,7 @@ class Continuer:
                              self.set.parameter, B.params[self.set.parameter], ds_used)
                 self._check_error(B)
                 ds = self._next_ds(ds_used, B.iterations)
-                if self.set.adapt_every and B.step % self.set.adapt_every == 0:
+                if self._adapts(B.step):
                     B = self._adapt(B)
                 A = B
             else:
@@ -376,8 +376,8 @@ class Continuer:
     def _step(self, A: Point, ds: float) -> tuple[Point | None, float]:
         # the subspace test re-converges an adapted point (exactly), which would leave no
         # approximate test to reveal a zero it hid: such a step ends with Newton
-        chord = self.set.chord and not (self.set.bp_test == "subspace" and self.set.adapt_every
-                                        and (A.step + 1) % self.set.adapt_every == 0)
+        chord = self.set.chord and not (self.set.bp_test == "subspace"
+                                        and self._adapts(A.step + 1))
         while ds >= self.set.ds_min:
             res, B = self._correct_from(A, ds, chord=chord)
             if B is not None and self._acceptable(A, B):
@@ -410,6 +410,17 @@ class Continuer:
                         "%d: increase ntst/ncol (results beyond this point may be inaccurate)",
                         pt.error, self.set.error_tolerance, pt.step)
 
+    def _adapts(self, step: int) -> bool:
+        """Whether the mesh is adapted at the point of this step."""
+        return bool(self.set.adapt_every) and step % self.set.adapt_every == 0
+
+    def _carried(self, P: Point) -> Point:
+        """A copy of P with its point and tangent interpolated from its mesh onto the current
+        one (tests kept, factorisation dropped)."""
+        u, t = self.coll.remesh([P.u, P.tangent], P.mesh, self.mesh)
+        return Point(**{**P.__dict__, "u": u, "tangent": t / self.wnorm(t),
+                        "mesh": self.mesh.copy(), "fac": None})
+
     def _adapt(self, B: Point) -> Point:
         """Redistribute the mesh and interpolate the point and its tangent. For the subspace
         test the point is re-converged and re-tested on the new mesh, so that the next step
@@ -420,14 +431,14 @@ class Continuer:
         if np.abs(new - self.mesh).max() < 1e-3 / self.coll.ntst:
             return B
         old = self.mesh
-        u, t = self.coll.remesh([B.u, B.tangent], old, new)
         self.use_mesh(new)
-        t /= self.wnorm(t)
+        C = self._carried(B)
         if self.set.bp_test != "subspace":
             # the determinant's sign is continuous in the mesh: keep the point's test values
             # and interpolate its tangent (no refactorisation; if approximate, they are made
             # exact on the new mesh when needed)
-            return Point(**{**B.__dict__, "u": u, "tangent": t, "mesh": new.copy(), "fac": None})
+            return C
+        u, t = C.u, C.tangent
         # the reduced matrices of the subspace test need a converged point on the new mesh;
         # its bases start from B's right basis carried over (one round instead of two)
         V = np.column_stack(self.coll.remesh(list(B.nullspace[0].T), old, new))
@@ -474,9 +485,8 @@ class Continuer:
         log.debug("re-testing behind step %d (its test was approximate)", A.step)
         self._make_exact(A)
         if not np.array_equal(P.mesh, self.mesh):  # A was adapted: P onto A's mesh
-            u, t = self.coll.remesh([P.u, P.tangent], P.mesh, self.mesh)
-            P = Point(**{**P.__dict__, "u": u, "tangent": t / self.wnorm(t),
-                         "mesh": self.mesh.copy(), "fac": None, "exact": False})
+            P = self._carried(P)
+            P.exact = False  # its tests are the old mesh's
         self._make_exact(P)
         back = float((self.W * P.tangent) @ (A.u - P.u))
         hidden = self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
