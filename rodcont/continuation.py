@@ -270,8 +270,10 @@ class Continuer:
             )
         pt = self._finish(res.u, e, res.factor, res.iterations, 0.0, 0)
         if np.sign(pt.tangent[self.ipar]) != np.sign(direction) and pt.tangent[self.ipar] != 0:
-            pt.tangent = -pt.tangent
-            pt.tests["fold"] = float(pt.tangent[self.ipar])
+            # the branch-point tests (det sign, the subspace bases) depend on the border's
+            # orientation: retest with the reversed tangent as border, as every later point
+            # is tested with its predecessor's tangent (else a false BP on the first step)
+            pt = self._finish(res.u, -pt.tangent, None, res.iterations, 0.0, 0)
         return pt
 
     @blas_single_threaded
