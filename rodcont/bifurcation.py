@@ -220,8 +220,8 @@ def _minus(cont: Continuer, name: str, value: float) -> TestFn:
 
 
 def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
-           max_iterations: int = 60, refactor: bool = True, warm: bool = True
-           ) -> tuple[float, Point | None]:
+           max_iterations: int = 60, refactor: bool = True, warm: bool = True,
+           singular: bool = False) -> tuple[float, Point | None]:
     """Zero of ``fn`` between A (s = 0) and B (s = ds) by regula falsi with the
     Anderson–Björck weighting (superlinear, the bracket kept).
 
@@ -235,6 +235,12 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
     With ``warm``, each trial starts from the converged point nearest in s (the last trials then
     converge in one iteration); not at branch points, where a hyperplane near the crossing cuts
     both branches and a start off the arriving tangent may converge onto the other one.
+
+    With ``singular`` (branch points) the system is singular at the zero itself: a trial at a
+    distance δ from it is conditioned like 1/δ, and the corrector's accepted points there lose
+    accuracy the tighter the tolerance asks (seen: state errors 1e-6 at δ ~ 1e-9). The search
+    then stops at :data:`NODE_SPACING` × |ds| and the point is interpolated from four
+    well-conditioned ones around the zero (:func:`_zero_from_nodes`).
     """
     monitors = getattr(fn, "needs_monitors", False)
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
@@ -244,6 +250,8 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
     s_prev, stalled = hi, 0
     known = [(0.0, A), (ds, B)]  # converged points on the hyperplanes of A
     scale = max(abs(flo), abs(fhi))
+    h = NODE_SPACING * abs(ds)
+    tol = max(cont.set.locate_tolerance, 0.1 * h) if singular else cont.set.locate_tolerance
     for _ in range(max_iterations):
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
@@ -283,13 +291,60 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
         else:
             break
         stalled = stalled + 1 if abs(fs) > 0.5 * best_f_before else 0
-        if (hi - lo <= cont.set.locate_tolerance or abs(fs) <= 1e-15 * scale
-                or abs(s - s_prev) <= cont.set.locate_tolerance or stalled >= 3):
+        if (hi - lo <= tol or abs(fs) <= 1e-15 * scale
+                or abs(s - s_prev) <= tol or stalled >= 3):
             break  # bracket or step below tolerance, or the test at its noise level
         s_prev = s
+    if singular and h > 0:
+        found = _zero_from_nodes(cont, A, fn, best_s, h, known, refactor)
+        if found is not None:
+            best_s, best = found
     if not best.monitors:
         best.monitors = cont._monitors(best.u, best.mesh)
     return best_s, best
+
+
+NODE_SPACING = 3e-3  # of the span: nodes around a singular zero (see _zero_from_nodes)
+
+
+def _zero_from_nodes(cont: Continuer, A: Point, fn: TestFn, s0: float, h: float,
+                     known: list, refactor: bool) -> tuple[float, Point] | None:
+    """The zero of ``fn`` near ``s0`` and the point there, by cubic interpolation through four
+    points at ``s0 + h (−3/2, −1/2, 1/2, 3/2)``: none of them is closer than ~h/2 to the
+    singular point, so each is converged to the tolerance, and the interpolation error is
+    O(h⁴) in the zero and in the state (the branch is smooth through a branch point)."""
+    xs = np.array([-1.5, -0.5, 0.5, 1.5])
+    nodes, values = [], []
+    for x in xs:
+        s = s0 + x * h
+        near = min(known, key=lambda k: abs(k[0] - s))
+        _, P = cont._correct_from(A, s, refactor=refactor, monitors=False, near=near,
+                                  bases=False, chord=cont.set.chord, polish=0.0)
+        if P is None:
+            log.debug("node at s=%.6g of a singular zero did not converge", s)
+            return None
+        values.append(fn(P))
+        P.fac = None
+        nodes.append(P)
+    roots = np.roots(np.polyfit(xs, values, 3))
+    real = roots[np.abs(roots.imag) <= 1e-9 * np.maximum(1.0, np.abs(roots))].real
+    real = real[np.abs(real) <= 1.5]
+    if real.size == 0:
+        log.debug("no zero of the cubic through the nodes near s=%.6g", s0)
+        return None
+    x = float(real[np.argmin(np.abs(real))])
+    w = np.array([np.prod([(x - xs[j]) / (xs[i] - xs[j]) for j in range(4) if j != i])
+                  for i in range(4)])  # Lagrange weights at x
+    u = sum(wi * P.u for wi, P in zip(w, nodes, strict=True))
+    t = sum(wi * P.tangent for wi, P in zip(w, nodes, strict=True))
+    t = t / cont.wnorm(t)
+    ref = nodes[int(np.argmin(np.abs(xs - x)))]
+    params = cont.coll.all_params(u, cont.p_fixed)
+    pt = Point(**{**ref.__dict__, "u": u, "tangent": t, "params": params, "monitors": {},
+                  "error": cont.coll.error_estimate(u, ref.mesh), "fac": None,
+                  "nullspace": None, "exact": True,
+                  "tests": {**ref.tests, "fold": float(t[cont.ipar])}})
+    return s0 + x * h, pt
 
 
 def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list[np.ndarray]:

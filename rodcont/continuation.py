@@ -526,7 +526,7 @@ class Continuer:
             log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
             a, b, length, off = (A, B, ds, 0.0) if span is None else span
             s, pt = bifurcation.locate(self, a, b, length, fn, refactor=kind in FACTOR_TESTS,
-                                       warm=kind != "BP")
+                                       warm=kind != "BP", singular=kind == "BP")
             if pt is not None:
                 pt.ds = off + s
                 found.append((offset + off + s, kind, pt, stop))
