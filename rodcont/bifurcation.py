@@ -34,28 +34,39 @@ TestFn = Callable[[Point], float]
 Span = tuple[Point, Point, float, float]  # (start, end, arclength of end, offset of start)
 
 
+class StopRule(NamedTuple):
+    """What a stopping test stands for: a bound on, or a stopping event of, ``name``."""
+
+    kind: str  # "bound" or "event"
+    name: str
+    value: float
+    event: object = None
+
+
 def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
-                   ) -> list[tuple[str, TestFn, bool, Span | None]]:
+                   ) -> list[tuple[str, TestFn, StopRule | None, Span | None]]:
     """The test functions that change sign between A and B, as (kind, fn, stop, span): the
-    zero is to be located between the ends of ``span`` (None: between A and B)."""
+    zero is to be located between the ends of ``span`` (None: between A and B); ``stop`` says
+    which bound or event ends the branch there (None: it does not)."""
     st = cont.set
-    cands: list[tuple[str, TestFn, bool, Span | None]] = []
+    cands: list[tuple[str, TestFn, StopRule | None, Span | None]] = []
     if st.detect_folds and A.tangent[cont.ipar] != 0:
-        cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), False, None))
+        cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), None, None))
     sub = []
     if st.detect_branch_points and not skip_bp and A.nullspace is not None:
         sub = _subspace_crossings(cont, A, B)
-        cands += [("BP", fn, False, span) for fn, span in sub]
+        cands += [("BP", fn, None, span) for fn, span in sub]
     if st.detect_branch_points and not skip_bp and not sub:
         ref = A.logdet
         # relative |det| (capped: only its sign and the secant through it matter)
-        cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), False,
+        cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), None,
                       None))
     for ev in st.events:
-        cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), ev.stop, None))
+        rule = StopRule("event", ev.monitor, ev.value, ev) if ev.stop else None
+        cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), rule, None))
     for name, (lo, hi) in st.bounds.items():
-        cands.append(("EP", _minus(cont, name, lo), True, None))
-        cands.append(("EP", _minus(cont, name, hi), True, None))
+        cands.append(("EP", _minus(cont, name, lo), StopRule("bound", name, lo), None))
+        cands.append(("EP", _minus(cont, name, hi), StopRule("bound", name, hi), None))
     out = []
     for kind, fn, stop, span in cands:
         a, b = (A, B) if span is None else span[:2]

@@ -10,7 +10,7 @@ import bisect
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import POLISH, CorrectorResult
 from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
-from .results import Branch, Point, ResultWriter
+from .results import Branch, Point, ResultWriter, Stop
 from .solution import Solution
 
 log = logging.getLogger(__name__)
@@ -103,6 +103,42 @@ class Settings:
     chord: bool = True
 
 
+@dataclass(frozen=True)
+class SwitchSettings:
+    """Settings of the branches followed from a branch point (:meth:`Continuer.switch`);
+    those left ``None`` are the run's.
+
+    Attributes
+    ----------
+    ds, ds_max, max_steps
+        First and largest step and the number of steps on each switched branch.
+    bounds
+        Replace the run's bounds on the switched branches.
+    side
+        ``"positive"``: the crossing branch's direction oriented as
+        :func:`~rodcont.bifurcation.switching_directions` makes it deterministic (its largest
+        free-parameter component positive, else the states' weighted mean); ``"negative"``:
+        the opposite side; ``"both"``: one branch each way.
+    """
+
+    ds: float | None = None
+    ds_max: float | None = None
+    max_steps: int | None = None
+    bounds: dict[str, tuple[float, float]] | None = None
+    side: str = "positive"
+
+    def __post_init__(self):
+        if self.side not in ("positive", "negative", "both"):
+            raise ValueError(f"switch side must be 'positive', 'negative' or 'both', got "
+                             f"{self.side!r}")
+
+    def applied_to(self, run: Settings) -> Settings:
+        """A copy of the run's settings with these in place."""
+        changes = {k: getattr(self, k) for k in ("ds", "ds_max", "max_steps", "bounds")
+                   if getattr(self, k) is not None}
+        return replace(run, **changes)
+
+
 @dataclass
 class Stats:
     steps: int = 0
@@ -159,8 +195,14 @@ class Continuer:
         self._warned_error = False
         self._set_weights()
         self.monitor_names = [m.name for m in coll.bvp.monitors if not m.at_labels_only]
+        if settings.parameter != coll.free[0]:
+            raise ValueError(f"Settings.parameter {settings.parameter!r} must be the "
+                             f"discretisation's first free parameter (free: {coll.free})")
+        self._check_observable(settings)
+
+    def _check_observable(self, settings: Settings) -> None:
         for name in list(settings.bounds) + [e.monitor for e in settings.events]:
-            why = not_observable(name, coll.param_names, coll.bvp.monitors)
+            why = not_observable(name, self.coll.param_names, self.coll.bvp.monitors)
             if why:
                 raise ValueError(f"bounds/events: {why}")
 
@@ -220,8 +262,7 @@ class Continuer:
                    monitors=self._monitors(u, self.mesh, params=params) if monitors else {},
                    ds=ds,
                    iterations=iterations, error=err,
-                   tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
-                   bp_sign=sign, logdet=logdet)
+                   tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet})
         if self.set.bp_test == "subspace":
             pt.fac = fac  # the subspace test needs it; released once the step is tested
             if bases:
@@ -326,7 +367,7 @@ class Continuer:
                 self.writer.add_point(br, br.points[written])
                 written += 1
 
-        ds = abs(self.set.ds)
+        ds = min(abs(self.set.ds), self.set.ds_max)
         fresh = parent is not None  # tests at a branch point itself are meaningless
         before = None  # the previous step's start and whether it skipped BP tests
         try:
@@ -335,11 +376,12 @@ class Continuer:
                     write(before[0].s)
                 B, ds_used = self._step(A, ds)
                 if B is None:
-                    br.stop_reason = (f"step size below ds_min={self.set.ds_min:g} at "
-                                      f"{self.set.parameter}={A.params[self.set.parameter]:.10g}")
+                    msg = (f"step size below ds_min={self.set.ds_min:g} at "
+                           f"{self.set.parameter}={A.params[self.set.parameter]:.10g}")
                     if not A.exact:  # no next step will re-test A
                         self._record(br, self._look_back(A, before), A, abs(A.ds))
                     self._label(br, A, "MX")
+                    br.stop = Stop("min_step", msg, A.label)
                     break
                 self.stats.steps += 1
                 stop = self._detect(br, A, B, ds_used, fresh, before)
@@ -347,7 +389,7 @@ class Continuer:
                 A.fac = None
                 fresh = False
                 if stop is not None:
-                    br.stop_reason = stop
+                    br.stop = stop
                     break
                 br.points.append(B)
                 if progress:
@@ -361,12 +403,12 @@ class Continuer:
                     B = self._adapt(B)
                 A = B
             else:
-                br.stop_reason = f"max_steps={self.set.max_steps} reached"
                 if not A.exact:
                     self._record(br, self._look_back(A, before), A, abs(A.ds))
                 self._label(br, A, "EP")
+                br.stop = Stop("max_steps", f"max_steps={self.set.max_steps} reached", A.label)
         except BaseException as e:  # solver error or Ctrl-C: say so, keep what was computed
-            br.stop_reason = f"interrupted: {type(e).__name__}: {e}"
+            br.stop = Stop("interrupted", f"interrupted: {type(e).__name__}: {e}")
             raise
         finally:
             write(np.inf)
@@ -458,8 +500,9 @@ class Continuer:
 
     # ------------------------------------------------------------------------------------
     def _detect(self, br: Branch, A: Point, B: Point, ds: float, skip_bp: bool,
-                before: tuple[Point, bool] | None = None) -> str | None:
-        """Find, locate and record special points between A and B; return a stop reason.
+                before: tuple[Point, bool] | None = None) -> Stop | None:
+        """Find, locate and record special points between A and B; return the stop if one of
+        them ends the branch.
 
         A point corrected by chord steps has its tangent and tests from its predicted point
         (``exact`` False), which may lie on the other side of a zero when the point is within
@@ -498,21 +541,23 @@ class Continuer:
                       "/".join(k for _, k, _, _ in hidden), A.step)
         return hidden
 
-    def _record(self, br: Branch, found: list, A: Point, ds: float = 0.0) -> str | None:
+    def _record(self, br: Branch, found: list, A: Point, ds: float = 0.0) -> Stop | None:
         """Label and insert (in arclength order) the special points ``found`` around the
-        step's start A; the reason to stop if one of them is a stop."""
-        for s, kind, pt, stop in bifurcation.merge_coincident(found, ds):  # by arclength
+        step's start A; the stop if one of them ends the branch."""
+        for s, kind, pt, rule in bifurcation.merge_coincident(found, ds):  # by arclength
             pt.s = A.s + s
             self._label(br, pt, kind)
             bisect.insort(br.points, pt, key=lambda p: p.s)  # a zero before A goes before A
-            if stop:
-                return f"{pt.label} reached"
+            if rule is not None:
+                return Stop(rule.kind, f"{pt.label} reached ({rule.kind} {rule.name} = "
+                            f"{rule.value:.10g})", pt.label, rule.name, rule.value, rule.event)
         return None
 
     def _crossings(self, A: Point, B: Point, ds: float, skip_bp: bool, offset: float,
                    kinds: tuple[str, ...] | None = None) -> list | None:
         """The special points located between A and B as (arclength from the step's start
-        offset by ``offset``, kind, point, stop), each point's ``ds`` its arclength from A;
+        offset by ``offset``, kind, point, stop rule or None), each point's ``ds`` its
+        arclength from A;
         None, before locating anything, if A or B has approximate tests and a fold,
         branch-point or stopping test changes sign (a stop would end the branch before the
         next step could re-test B)."""
@@ -538,18 +583,42 @@ class Continuer:
             return
         Q = self._finish(P.u, P.tangent, None, P.iterations, P.ds, P.step, P.nullspace,
                          monitors=False)
-        P.tangent, P.tests, P.bp_sign, P.logdet = Q.tangent, Q.tests, Q.bp_sign, Q.logdet
+        P.tangent, P.tests = Q.tangent, Q.tests
         P.nullspace, P.fac, P.exact = Q.nullspace, Q.fac, True
 
     @blas_single_threaded
-    def switch(self, bp: Point, both: bool = False) -> list[Branch]:
-        """Follow the branch(es) crossing at the located branch point ``bp``."""
-        self.use_mesh(bp.mesh)
-        branches = []
-        for d in bifurcation.switching_directions(self, bp, both):
-            d = d.copy()
-            d[self.ipar] = 0.0 if abs(d[self.ipar]) < 1e-9 else d[self.ipar]  # pitchfork: no LP
-            start = Point(**{**bp.__dict__, "tangent": d, "label": "", "type": "", "s": 0.0,
-                             "step": 0, "monitors": dict(bp.monitors)})
-            branches.append(self.follow(start, parent=bp.label, label_start=False))
+    def switch(self, bp: Point, both: bool = False,
+               settings: SwitchSettings | None = None) -> list[Branch]:
+        """Follow the branch(es) crossing at the located branch point ``bp``.
+
+        Parameters
+        ----------
+        bp
+            A located branch point (type ``BP``) of a branch of this Continuer.
+        both
+            Shorthand for ``SwitchSettings(side="both")``.
+        settings
+            Steps, bounds and side of the switched branches; the run's :class:`Settings`
+            object itself is never changed.
+        """
+        sw = settings or SwitchSettings()
+        if both:
+            sw = replace(sw, side="both")
+        run_settings = self.set
+        self.set = sw.applied_to(run_settings)
+        try:
+            self._check_observable(self.set)
+            self.use_mesh(bp.mesh)
+            dirs = bifurcation.switching_directions(self, bp, sw.side == "both")
+            if sw.side == "negative":
+                dirs = [-d for d in dirs]
+            branches = []
+            for d in dirs:
+                d = d.copy()
+                d[self.ipar] = 0.0 if abs(d[self.ipar]) < 1e-9 else d[self.ipar]  # no LP
+                start = Point(**{**bp.__dict__, "tangent": d, "label": "", "type": "",
+                                 "s": 0.0, "step": 0, "monitors": dict(bp.monitors)})
+                branches.append(self.follow(start, parent=bp.label, label_start=False))
+        finally:
+            self.set = run_settings
         return branches

@@ -41,13 +41,44 @@ class Point:
     tests: dict[str, float]
     label: str = ""
     type: str = ""
-    bp_sign: float = 0.0
-    logdet: float = 0.0
     s: float = 0.0  # arclength from the branch start
     nullspace: tuple | None = None  # bifurcation.Bases: near-null bases (subspace BP test)
     fac: Any = None  # factorisation, kept only while the point is tested
     multiplicity: int = 1
     exact: bool = True  # tangent and tests from a factorisation at the point (not a chord's)
+
+    @property
+    def bp_sign(self) -> float:
+        """Sign of det [F_u; (W t)ᵀ] (the branch-point test), from ``tests``."""
+        return self.tests.get("bp_sign", 0.0)
+
+    @property
+    def logdet(self) -> float:
+        """log |det [F_u; (W t)ᵀ]|, from ``tests``."""
+        return self.tests.get("bp_logdet", 0.0)
+
+
+@dataclass
+class Stop:
+    """Why a branch ended (a status, as scipy's ``solve_bvp`` reports one).
+
+    ``kind``: ``"bound"`` (a parameter or monitor left its ``bounds``), ``"event"`` (an event
+    with ``stop``), ``"max_steps"``, ``"min_step"`` (the step fell below ``ds_min``) or
+    ``"interrupted"`` (an exception or Ctrl-C). ``label``: the located point where it ended
+    (``""`` if none); ``name``/``value``: the bound's or event's parameter or monitor and its
+    value there; ``event``: the :class:`~rodcont.continuation.Event` that fired.
+    """
+
+    kind: str
+    message: str
+    label: str = ""
+    name: str | None = None
+    value: float | None = None
+    event: Any = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "label": self.label, "name": self.name, "value": self.value,
+                "message": self.message}
 
 
 @dataclass
@@ -58,7 +89,12 @@ class Branch:
     parent: str | None = None
     points: list[Point] = field(default_factory=list)
     special: list[Point] = field(default_factory=list)
-    stop_reason: str = ""
+    stop: Stop | None = None
+
+    @property
+    def stop_reason(self) -> str:
+        """The stop's message (``""`` while the branch runs)."""
+        return self.stop.message if self.stop is not None else ""
 
 
 class ResultWriter:
@@ -120,6 +156,7 @@ class ResultWriter:
     def close_branch(self, br: Branch) -> None:
         info = next(b for b in self.branches if b["id"] == br.id)
         info["stop_reason"] = br.stop_reason
+        info["stop"] = br.stop.as_dict() if br.stop is not None else None
         if self.out is None:
             return
         fh, _, _ = self._csv.pop(br.id)

@@ -12,7 +12,7 @@ import numpy as np
 from .bvp import BVP
 from .collocation import Collocation
 from .config import ConfigError
-from .continuation import Continuer, Event, Settings, not_observable
+from .continuation import Continuer, Event, Settings, SwitchSettings, not_observable
 from .correctors import make_corrector
 from .problems import resolve
 from .results import ResultWriter, load_point, versions
@@ -147,14 +147,12 @@ def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
     sw = cfg["continuation"]["switch"]
     if not sw["at"]:
         return
-    if sw["max_steps"] is not None:
-        st.max_steps = sw["max_steps"]
-    if sw["ds"] is not None:
-        st.ds = float(sw["ds"])
-    if sw["ds_max"] is not None:
-        st.ds_max = float(sw["ds_max"])
-    if sw["bounds"]:
-        st.bounds = {k: (float(v[0]), float(v[1])) for k, v in sw["bounds"].items()}
+    switch = SwitchSettings(
+        ds=None if sw["ds"] is None else float(sw["ds"]),
+        ds_max=None if sw["ds_max"] is None else float(sw["ds_max"]),
+        max_steps=sw["max_steps"],
+        bounds={k: (float(v[0]), float(v[1])) for k, v in sw["bounds"].items()} or None,
+        side="both" if sw["both_directions"] else "positive")
     special = {p.label: p for b in branches for p in b.special}
     for label in sw["at"]:
         if label not in special:
@@ -163,7 +161,7 @@ def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
         if special[label].type != "BP":
             raise ConfigError(f"continuation.switch.at: {label} is a {special[label].type}, "
                               "not a branch point")
-        cont.switch(special[label], both=sw["both_directions"])
+        cont.switch(special[label], settings=switch)
 
 
 def _restart_point(cont: Continuer, path: str):

@@ -100,8 +100,9 @@ def test_correctors_agree(continuer):
 def test_ncol2_coarse_mesh_does_not_drift_silently(continuer, caplog, ntst, adapt):
     # AUTO-07p with NCOL = 2, NTST <= 20: the symmetric branch drifts off symmetry, meets a
     # spurious fold near P = 86 and never reaches P = 100, without warning.
+    # 50 steps: the switched branch's first step is its ds_max = 2 (it took ds = 5 before)
     cont, start = continuer(elastica.build(), ntst, 2, ["P", "Q"], ds=5, ds_max=5,
-                            max_steps=40, bounds={"P": (-1, 100)}, adapt_every=adapt)
+                            max_steps=50, bounds={"P": (-1, 100)}, adapt_every=adapt)
     with caplog.at_level("WARNING"):
         triv = cont.follow(start)
         bp1 = [p for p in triv.special if p.type == "BP"][0]

@@ -55,7 +55,7 @@ def test_buckled_branch_has_two_folds_and_ends_at_self_contact(half):
     assert len(lps) == 2  # subcritical: back to n < n_c, then forward again
     assert lps[0].params["turns"] > NC > lps[1].params["turns"]
     uz = _special(br, "UZ")
-    assert len(uz) == 1 and br.stop_reason == "UZ1 reached"
+    assert len(uz) == 1 and br.stop_reason.startswith("UZ1 reached (event ")
     m = uz[0].monitors
     # the rod passes through itself at the planar figure-eight: n = 1, no torque, no twist
     # measured 2.2e-16, 1.2e-15, 1.2e-16 (the event is located to its noise level)

@@ -24,7 +24,7 @@ def test_default_config_runs_straight_bp_buckled_to_self_contact(default_run):
     assert {"BP1", "LP1", "LP2", "UZ1"} <= set(labels)
     bp = next(p for p in summary["special_points"] if p["label"] == "BP1")
     assert abs(bp["parameters"]["turns"] - critical_turns(10.0, 1.0, 1.5, 1.0)) < 1e-7
-    assert summary["branches"][-1]["stop_reason"] == "UZ1 reached"
+    assert summary["branches"][-1]["stop_reason"].startswith("UZ1 reached (event ")
     t = summary["timing"]
     assert t["build_s"] + t["continuation_s"] < 30  # "well under a minute" (measured ~2 s)
 
