@@ -173,6 +173,24 @@ class BVP:
         self.conditions.append(Condition(name, fn))
         return self
 
+    def glue(self, first: str, second: str, states: Sequence[str] | None = None,
+             name: str | None = None) -> BVP:
+        """Continuity from the end of segment ``first`` to the start of ``second``:
+        ``x_first(σ=1) = x_second(σ=0)`` for ``states`` (default: every state the two share).
+
+        A jump is not continuity: write it with :meth:`add_conditions`, e.g.
+        ``lambda a, b, p: [b["left", "F"] - a["right", "F"] - p["dF"]]``.
+        """
+        s1, s2 = self.segment(first), self.segment(second)
+        shared = [x for x in s1.states if x in s2.states] if states is None else list(states)
+        missing = [x for x in shared if x not in s1.states or x not in s2.states]
+        if missing or not shared:
+            raise ProblemError(f"glue({first!r}, {second!r}): states {missing or shared} are "
+                               f"not in both segments ({s1.states} / {s2.states})")
+        return self.add_conditions(
+            name or f"glue {first}->{second}",
+            lambda a, b, p: [b[first, x] - a[second, x] for x in shared])
+
     def add_integral(
         self, name: str, fn: IntegrandFn, segments: Sequence[str] | None = None
     ) -> BVP:

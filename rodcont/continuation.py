@@ -18,6 +18,7 @@ from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import POLISH, CorrectorResult
 from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
+from .profiles import profile_of
 from .results import Branch, Point, ResultWriter, Stop
 from .solution import Solution
 
@@ -331,7 +332,8 @@ class Continuer:
         pt.label = self.writer.new_label(kind)
         pt.monitors.update(self._monitors(pt.u, pt.mesh, labels_only=True))
         br.special.append(pt)
-        self.writer.add_special(br, pt)
+        profile = profile_of(self.coll, pt.u, pt.mesh, pt.params) if self.writer.out else None
+        self.writer.add_special(br, pt, profile.arrays() if profile else None)
         log.info("%s at %s = %.12g (branch %d, step %d)", pt.label, self.set.parameter,
                  pt.params[self.set.parameter], br.id, pt.step)
 

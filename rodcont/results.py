@@ -143,14 +143,16 @@ class ResultWriter:
         w.writerow([_fmt(row.get(c, "")) for c in cols])
         fh.flush()
 
-    def add_special(self, br: Branch, pt: Point) -> None:
+    def add_special(self, br: Branch, pt: Point, arrays: dict[str, Any] | None = None) -> None:
+        """Record a labelled point; its solution file gets ``arrays`` too (the profile)."""
         rec = {"label": pt.label, "type": pt.type, "branch": br.id, "step": pt.step,
                "parameters": dict(pt.params), "monitors": dict(pt.monitors),
                "error_estimate": pt.error, "multiplicity": pt.multiplicity}
         self.special.append(rec)
         if self.out is not None:
             np.savez(self.out / "solutions" / f"{pt.label}.npz", **_point_arrays(pt),
-                     branch=br.id, free=np.array(br.free), parameter=br.parameter)
+                     branch=br.id, free=np.array(br.free), parameter=br.parameter,
+                     **(arrays or {}))
         self.write_summary()
 
     def close_branch(self, br: Branch) -> None:

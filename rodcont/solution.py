@@ -8,6 +8,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 
 from .collocation import Collocation
+from .profiles import Profile, profile_of
 
 _SAMPLE_BASIS: WeakKeyDictionary[Collocation, dict[int, np.ndarray]] = WeakKeyDictionary()
 """Basis values at the equispaced sample points, per discretisation and points per interval."""
@@ -36,6 +37,11 @@ class Solution:
         self.p_fixed = np.asarray(p_fixed)
         self.params = coll.all_params(self.u, self.p_fixed) if params is None else params
         self._segnames = [s.name for s in coll.bvp.segments]
+
+    def profile(self) -> Profile:
+        """The states as a callable of arc length, per segment
+        (:class:`~rodcont.profiles.Profile`, as ``solve_bvp``'s ``sol.sol``)."""
+        return profile_of(self.coll, self.u, self.mesh, self.params)
 
     # -- lookup ----------------------------------------------------------------------------
     def _seg(self, state: str, segment: str | None) -> tuple[int, int]:
