@@ -34,6 +34,9 @@ TestFn = Callable[[Point], float]
 Span = tuple[Point, Point, float, float]  # (start, end, arclength of end, offset of start)
 
 
+AT_START = 1e-6  # of the first step's change: a zero there is the branch's own start
+
+
 class StopRule(NamedTuple):
     """What a stopping test stands for: a bound on, or a stopping event of, ``name``."""
 
@@ -62,7 +65,7 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
         cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), None,
                       None))
     for ev in st.events:
-        rule = StopRule("event", ev.monitor, ev.value, ev) if ev.stop else None
+        rule = StopRule("event", ev.monitor, ev.value, ev) if ev.action else None
         cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), rule, None))
     for name, (lo, hi) in st.bounds.items():
         cands.append(("EP", _minus(cont, name, lo), StopRule("bound", name, lo), None))
@@ -72,6 +75,8 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
         a, b = (A, B) if span is None else span[:2]
         fa, fb = fn(a), fn(b)
         if math.isfinite(fa) and math.isfinite(fb) and fa != 0 and fa * fb <= 0:
+            if skip_bp and kind not in ("LP", "BP") and abs(fa) <= AT_START * abs(fb - fa):
+                continue  # a fresh branch starting at this zero (a rebuilt structure's start)
             out.append((kind, fn, stop, span))
     return out
 

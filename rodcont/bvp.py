@@ -27,6 +27,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .events import Event
+
 Expr = Any  # a CasADi SX or MX expression, or a float
 RhsFn = Callable[[Expr, Mapping[str, Expr], Mapping[str, Expr]], Sequence[Expr]]
 ConditionFn = Callable[["EndValues", "EndValues", Mapping[str, Expr]], Sequence[Expr]]
@@ -135,6 +137,11 @@ class BVP:
     integrals: list[Integral] = field(default_factory=list)
     monitors: list[Monitor] = field(default_factory=list)
     metadata: dict[str, Any] = field(default_factory=dict)  # copied into summary.json
+    # events of the problem itself (e.g. a contact entering), beside the run's
+    events: list[Any] = field(default_factory=list)
+    # structure change: rebuild(solution, stop) -> Rebuilt | None (see rodcont.run)
+    rebuild: Callable[..., Any] | None = None
+    structure: dict[str, Any] = field(default_factory=dict)  # recorded per branch
     # called with every discretisation of the problem once it is built: monitors compile
     # their helpers there, so that the cost counts as set-up, not as the first point's
     on_discretise: list[Callable[[Any], None]] = field(default_factory=list)
@@ -206,6 +213,14 @@ class BVP:
         if any(m.name == name for m in self.monitors) or name in self.parameters:
             raise ProblemError(f"monitor name {name!r} already used")
         self.monitors.append(Monitor(name, fn, at_labels_only))
+        return self
+
+    def add_event(self, monitor: str, value: float = 0.0, kind: str = "UZ",
+                  action: str | None = None) -> BVP:
+        """Locate where ``monitor`` (a per-point monitor or a parameter) crosses ``value``,
+        label it ``kind``; ``action`` ``"stop"`` ends the branch there, ``"rebuild"`` hands
+        the located point to :attr:`rebuild` for the problem of the new structure."""
+        self.events.append(Event(monitor, float(value), kind=kind, action=action))
         return self
 
     # -- queries -------------------------------------------------------------------------

@@ -17,6 +17,7 @@ import numpy as np
 from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import POLISH, CorrectorResult
+from .events import Event
 from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
 from .profiles import profile_of
 from .results import Branch, Point, ResultWriter, Stop
@@ -29,19 +30,6 @@ FACTOR_TESTS = ("LP", "BP")  # tests read from the factorisation: the tangent, d
 
 class ContinuationError(RuntimeError):
     """A run that cannot start (e.g. the starting point does not converge)."""
-
-
-@dataclass
-class Event:
-    """A located point where ``monitor − value`` changes sign (AUTO's UZR).
-
-    ``monitor`` may also name a parameter. ``stop`` ends the branch there.
-    """
-
-    monitor: str
-    value: float
-    stop: bool = False
-    kind: str = "UZ"
 
 
 @dataclass
@@ -182,24 +170,26 @@ class Continuer:
 
     def __init__(self, coll: Collocation, corrector, settings: Settings,
                  params: dict[str, float], writer: ResultWriter | None = None,
-                 mesh: np.ndarray | None = None):
-        self.coll, self.corr, self.set = coll, corrector, settings
+                 mesh: np.ndarray | None = None, stats: Stats | None = None):
+        self.coll, self.corr = coll, corrector
+        # the problem's own events (e.g. a contact entering) join the run's
+        own = [e for e in coll.bvp.events if e not in settings.events]
+        self.set = replace(settings, events=list(settings.events) + own) if own else settings
         self.writer = writer or ResultWriter(None, {})
         self.p_fixed = coll.param_vector(params)
         self.mesh = coll.uniform_mesh() if mesh is None else np.array(mesh, float)
         self.ev = Evaluator(coll, self.p_fixed, self.mesh)
         self.bm = bordered_solver(coll)
         self.corr.setup(coll, self.ev, self.bm)
-        self.stats = Stats()
+        self.stats = stats if stats is not None else Stats()  # shared by a run's problems
         self.ipar = coll.n_states_total  # index of the continuation parameter in u
-        self._branch_count = 0
         self._warned_error = False
         self._set_weights()
         self.monitor_names = [m.name for m in coll.bvp.monitors if not m.at_labels_only]
         if settings.parameter != coll.free[0]:
             raise ValueError(f"Settings.parameter {settings.parameter!r} must be the "
                              f"discretisation's first free parameter (free: {coll.free})")
-        self._check_observable(settings)
+        self._check_observable(self.set)
 
     def _check_observable(self, settings: Settings) -> None:
         for name in list(settings.bounds) + [e.monitor for e in settings.events]:
@@ -351,9 +341,8 @@ class Continuer:
         ``progress`` is called with every accepted point. BLAS runs single-threaded meanwhile
         (see :func:`~rodcont.linalg.single_threaded_blas`), as in :meth:`start` and
         :meth:`switch`."""
-        self._branch_count += 1
         self._warned_error = False  # warn once per branch
-        br = Branch(self._branch_count, self.coll.free, self.set.parameter, parent)
+        br = Branch(self.writer.next_branch_id(), self.coll.free, self.set.parameter, parent)
         self.writer.open_branch(br, self._columns())
         t0 = time.perf_counter()
         self.use_mesh(start.mesh)
@@ -590,7 +579,8 @@ class Continuer:
 
     @blas_single_threaded
     def switch(self, bp: Point, both: bool = False,
-               settings: SwitchSettings | None = None) -> list[Branch]:
+               settings: SwitchSettings | None = None,
+               follow: Callable[..., Branch] | None = None) -> list[Branch]:
         """Follow the branch(es) crossing at the located branch point ``bp``.
 
         Parameters
@@ -602,7 +592,12 @@ class Continuer:
         settings
             Steps, bounds and side of the switched branches; the run's :class:`Settings`
             object itself is never changed.
+        follow
+            Follows each switched branch (``follow(start, parent=, label_start=)``; default
+            :meth:`follow`): a :class:`~rodcont.run.Run` passes its own, which goes on
+            through structure changes.
         """
+        follow = follow or self.follow
         sw = settings or SwitchSettings()
         if both:
             sw = replace(sw, side="both")
@@ -620,7 +615,7 @@ class Continuer:
                 d[self.ipar] = 0.0 if abs(d[self.ipar]) < 1e-9 else d[self.ipar]  # no LP
                 start = Point(**{**bp.__dict__, "tangent": d, "label": "", "type": "",
                                  "s": 0.0, "step": 0, "monitors": dict(bp.monitors)})
-                branches.append(self.follow(start, parent=bp.label, label_start=False))
+                branches.append(follow(start, parent=bp.label, label_start=False))
         finally:
             self.set = run_settings
         return branches

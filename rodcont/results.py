@@ -105,6 +105,7 @@ class ResultWriter:
         self.meta = metadata
         self.branches: list[dict[str, Any]] = []
         self.special: list[dict[str, Any]] = []
+        self.transitions: list[dict[str, Any]] = []
         self.timing: dict[str, float] = {}
         self._csv: dict[int, tuple[Any, Any, list[str]]] = {}
         self._counters: dict[str, int] = {}
@@ -117,6 +118,20 @@ class ResultWriter:
         return f"{kind}{self._counters[kind]}"
 
     # -- branches --------------------------------------------------------------------------
+    def set_branch_info(self, br: Branch, **info: Any) -> None:
+        """Add entries (e.g. the problem's structure) to a branch's record in summary.json."""
+        next(b for b in self.branches if b["id"] == br.id).update(info)
+        self.write_summary()
+
+    def add_transition(self, record: dict[str, Any]) -> None:
+        """Record a structure change (summary.json ``transitions``)."""
+        self.transitions.append(record)
+        self.write_summary()
+
+    def next_branch_id(self) -> int:
+        """Branch ids are the run's (every problem of a run numbers its branches here)."""
+        return len(self.branches) + 1
+
     def open_branch(self, br: Branch, columns: list[str]) -> None:
         info = {"id": br.id, "file": f"branch_{br.id}.csv", "parent": br.parent,
                 "parameter": br.parameter, "free": br.free, "points": 0, "stop_reason": ""}
@@ -176,7 +191,7 @@ class ResultWriter:
         if self.out is None:
             return
         doc = {**self.meta, "timing": self.timing, "branches": self.branches,
-               "special_points": self.special}
+               "special_points": self.special, "transitions": self.transitions}
         tmp = self.out / "summary.json.tmp"
         tmp.write_text(json.dumps(doc, indent=2, default=_json_default))
         tmp.replace(self.out / "summary.json")

@@ -16,6 +16,7 @@ from .continuation import Continuer, Event, Settings, SwitchSettings, not_observ
 from .correctors import make_corrector
 from .problems import resolve
 from .results import ResultWriter, load_point, versions
+from .run import Run
 
 log = logging.getLogger(__name__)
 
@@ -112,10 +113,19 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
             "parameters": list(prob.parameters), "monitors": [m.name for m in prob.monitors],
             "continuation_parameter": st.parameter, "problem_metadata": prob.metadata}
     writer = ResultWriter(out, meta)
+    extra_free = [f for f in free if f != st.parameter and f not in prob.free]
+
+    def make_continuer(problem, settings, writer, stats):  # every problem of the run
+        names = [settings.parameter] + [f for f in problem.free if f != settings.parameter]
+        names += [f for f in extra_free if f not in names and f in problem.parameters]
+        coll = Collocation(problem, d["ntst"], d["ncol"], names, compiled=s["compile"])
+        corrector = make_corrector(s["corrector"], float(s["tolerance"]), s["max_iterations"])
+        return Continuer(coll, corrector, settings, problem.parameters, writer, stats=stats)
+
     t0 = time.perf_counter()
-    coll = Collocation(prob, d["ntst"], d["ncol"], free, compiled=s["compile"])
-    corrector = make_corrector(s["corrector"], float(s["tolerance"]), s["max_iterations"])
-    cont = Continuer(coll, corrector, st, prob.parameters, writer)
+    run_ = Run(make_continuer, writer)
+    cont = run_.continuer(prob, st)
+    coll = cont.coll
     if cfg["continuation"]["switch"]["at"]:
         coll.second_derivative()  # a model derivative the branch switching needs: build it now
     build_s = time.perf_counter() - t0
@@ -127,13 +137,13 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         else:
             start = cont.start(initial_guess(coll, prob, cont.mesh),
                                direction=np.sign(st.ds))
-        main = cont.follow(start, label_start=True)
-        _switch(cfg, cont, st, [main])
+        branches = run_.follow(cont, start, label_start=True)
+        _switch(cfg, run_, branches)
     finally:
-        writer.timing.update({"continuation_s": cont.stats.continuation_s,
-                              "steps": cont.stats.steps,
-                              "newton_iterations": cont.stats.newton_iterations,
-                              "failed_steps": cont.stats.failed_steps})
+        stats = run_.stats
+        writer.timing.update({"continuation_s": stats.continuation_s, "steps": stats.steps,
+                              "newton_iterations": stats.newton_iterations,
+                              "failed_steps": stats.failed_steps})
         writer.write_summary()
     summary = {"out": str(out), "special_points": writer.special, "timing": writer.timing,
                "branches": writer.branches}
@@ -143,7 +153,7 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     return summary
 
 
-def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
+def _switch(cfg: dict, run_: Run, branches) -> None:
     sw = cfg["continuation"]["switch"]
     if not sw["at"]:
         return
@@ -153,15 +163,17 @@ def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
         max_steps=sw["max_steps"],
         bounds={k: (float(v[0]), float(v[1])) for k, v in sw["bounds"].items()} or None,
         side="both" if sw["both_directions"] else "positive")
-    special = {p.label: p for b in branches for p in b.special}
+    special = {p.label: (p, b) for b in branches for p in b.special}
+    owner = {id(b): c for b, c in run_.continuers}  # the Continuer of each branch
     for label in sw["at"]:
         if label not in special:
             raise ConfigError(f"continuation.switch.at: no point labelled {label!r} "
                               f"(found {sorted(special)})")
-        if special[label].type != "BP":
-            raise ConfigError(f"continuation.switch.at: {label} is a {special[label].type}, "
+        bp, br = special[label]
+        if bp.type != "BP":
+            raise ConfigError(f"continuation.switch.at: {label} is a {bp.type}, "
                               "not a branch point")
-        cont.switch(special[label], settings=switch)
+        run_.switch(owner[id(br)], bp, settings=switch)
 
 
 def _restart_point(cont: Continuer, path: str):
