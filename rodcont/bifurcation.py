@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -46,38 +47,65 @@ class StopRule(NamedTuple):
     event: object = None
 
 
-def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool
-                   ) -> list[tuple[str, TestFn, StopRule | None, Span | None]]:
-    """The test functions that change sign between A and B, as (kind, fn, stop, span): the
-    zero is to be located between the ends of ``span`` (None: between A and B); ``stop`` says
-    which bound or event ends the branch there (None: it does not)."""
+@dataclass
+class TestFunction:
+    """A test function that changed sign over a step: what it detects and how to locate it.
+
+    ``fn(point) -> float``; ``stop``: the bound or event that ends the branch at its zero
+    (None: it does not); ``span``: where to locate it (None: over the step); ``needs_monitors``:
+    its trial points need the monitors; ``exact``: its value is read from the factorisation
+    (folds and branch points: trial points are tested at themselves); ``singular``: the system
+    is singular at its zero (branch points: see :func:`locate`).
+    """
+
+    kind: str
+    fn: TestFn
+    stop: StopRule | None = None
+    span: Span | None = None
+    needs_monitors: bool = False
+
+    @property
+    def exact(self) -> bool:
+        return self.kind in ("LP", "BP")
+
+    @property
+    def singular(self) -> bool:
+        return self.kind == "BP"
+
+
+def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool) -> list[TestFunction]:
+    """The test functions that change sign between A and B (``skip_bp``: the step starts a
+    branch, whose own start is no branch point nor event)."""
     st = cont.set
-    cands: list[tuple[str, TestFn, StopRule | None, Span | None]] = []
+    cands: list[TestFunction] = []
     if st.detect_folds and A.tangent[cont.ipar] != 0:
-        cands.append(("LP", lambda p: float(p.tangent[cont.ipar]), None, None))
+        cands.append(TestFunction("LP", lambda p: float(p.tangent[cont.ipar])))
     sub = []
     if st.detect_branch_points and not skip_bp and A.nullspace is not None:
         sub = _subspace_crossings(cont, A, B)
-        cands += [("BP", fn, None, span) for fn, span in sub]
+        cands += [TestFunction("BP", fn, span=span) for fn, span in sub]
     if st.detect_branch_points and not skip_bp and not sub:
         ref = A.logdet
         # relative |det| (capped: only its sign and the secant through it matter)
-        cands.append(("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0)), None,
-                      None))
+        cands.append(TestFunction(
+            "BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0))))
+    params = cont.coll.param_names
     for ev in st.events:
         rule = StopRule("event", ev.monitor, ev.value, ev) if ev.action else None
-        cands.append((ev.kind, _minus(cont, ev.monitor, ev.value), rule, None))
+        cands.append(TestFunction(ev.kind, _minus(ev.monitor, ev.value), rule,
+                                  needs_monitors=ev.monitor not in params))
     for name, (lo, hi) in st.bounds.items():
-        cands.append(("EP", _minus(cont, name, lo), StopRule("bound", name, lo), None))
-        cands.append(("EP", _minus(cont, name, hi), StopRule("bound", name, hi), None))
+        for v in (lo, hi):
+            cands.append(TestFunction("EP", _minus(name, v), StopRule("bound", name, v),
+                                      needs_monitors=name not in params))
     out = []
-    for kind, fn, stop, span in cands:
-        a, b = (A, B) if span is None else span[:2]
-        fa, fb = fn(a), fn(b)
+    for t in cands:
+        a, b = (A, B) if t.span is None else t.span[:2]
+        fa, fb = t.fn(a), t.fn(b)
         if math.isfinite(fa) and math.isfinite(fb) and fa != 0 and fa * fb <= 0:
-            if skip_bp and kind not in ("LP", "BP") and abs(fa) <= AT_START * abs(fb - fa):
+            if skip_bp and not t.exact and abs(fa) <= AT_START * abs(fb - fa):
                 continue  # a fresh branch starting at this zero (a rebuilt structure's start)
-            out.append((kind, fn, stop, span))
+            out.append(t)
     return out
 
 
@@ -201,7 +229,7 @@ def _subspace_crossings(cont: Continuer, A: Point, B: Point, offset: float = 0.0
     ds = float((cont.W * A.tangent) @ (B.u - A.u))  # B's arclength on A's hyperplanes
     unreal = np.abs(wb.imag) > 1e-6 * np.abs(wb)
     if depth < MAX_SPLITS and np.any(unreal & (wa.real * wb.real < 0)):
-        _, P = cont._correct_from(A, 0.5 * ds, refactor=True, monitors=False)
+        _, P = cont.correct_from(A, 0.5 * ds, refactor=True, monitors=False)
         if P is not None and P.nullspace is not None:
             log.debug("reduced eigenvalues not real over steps %d-%d: step halved", A.step,
                       B.step)
@@ -229,22 +257,40 @@ def merge_coincident(found: list, ds: float) -> list:
     return out
 
 
-def _minus(cont: Continuer, name: str, value: float) -> TestFn:
-    fn = lambda p: cont._value(p, name) - value  # noqa: E731
-    fn.needs_monitors = name not in cont.coll.param_names  # trial points then need them
+def _minus(name: str, value: float) -> TestFn:
+    """``point ↦ (parameter or monitor name) − value``."""
+    def fn(p: Point) -> float:
+        return (p.params[name] if name in p.params else p.monitors[name]) - value
     return fn
 
 
-def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
-           max_iterations: int = 60, refactor: bool = True, warm: bool = True,
-           singular: bool = False) -> tuple[float, Point | None]:
+@dataclass(frozen=True)
+class Locator:
+    """What locating a zero needs from the continuation, as plain callables.
+
+    ``trial(s, near)``: the converged point on the hyperplane at arclength ``s`` from the
+    step's start (predicted from ``near = (s_P, P)``, a converged point, if given; None if the
+    corrector fails); ``combine(points, weights)``: the point ``Σ wᵢ pointᵢ`` (states and
+    tangents; a branch point's interpolation); ``monitors(point)``: its monitors;
+    ``tolerance``: the arclength tolerance [EPSS].
+    """
+
+    trial: Callable[[float, tuple[float, Point] | None], Point | None]
+    combine: Callable[[list[Point], np.ndarray], Point]
+    monitors: Callable[[Point], dict[str, float]]
+    tolerance: float
+
+
+def locate(loc: Locator, A: Point, B: Point, ds: float, fn: TestFn,
+           max_iterations: int = 60, warm: bool = True, singular: bool = False
+           ) -> tuple[float, Point | None]:
     """Zero of ``fn`` between A (s = 0) and B (s = ds) by regula falsi with the
     Anderson–Björck weighting (superlinear, the bracket kept).
 
-    Returns the arclength and the trial point with the smallest |fn|. With ``refactor``
-    (folds and branch points) trial points are tested on a factorisation at the converged
-    point itself (not at the last Newton iterate, whose error ~ the tolerance would blur the
-    zeros of the determinant and of the tangent); a monitor's zero does not need it. At a
+    Returns the arclength and the trial point with the smallest |fn|. The trials come from
+    ``loc.trial`` (for folds and branch points tested on a factorisation at the converged
+    point itself, not at the last Newton iterate, whose error ~ the tolerance would blur the
+    zeros of the determinant and of the tangent; a monitor's zero does not need it). At a
     branch point the corrector cannot converge arbitrarily close to the singular point: once
     the bracket is tiny a failed trial ends the search with the best point so far.
 
@@ -258,7 +304,6 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
     then stops at :data:`NODE_SPACING` × |ds| and the point is interpolated from four
     well-conditioned ones around the zero (:func:`_zero_from_nodes`).
     """
-    monitors = getattr(fn, "needs_monitors", False)
     lo, flo, hi, fhi = 0.0, fn(A), ds, fn(B)
     if fhi == 0:
         return hi, B
@@ -267,23 +312,21 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
     known = [(0.0, A), (ds, B)]  # converged points on the hyperplanes of A
     scale = max(abs(flo), abs(fhi))
     h = NODE_SPACING * abs(ds)
-    tol = max(cont.set.locate_tolerance, 0.1 * h) if singular else cont.set.locate_tolerance
+    tol = max(loc.tolerance, 0.1 * h) if singular else loc.tolerance
     for _ in range(max_iterations):
         s = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < s < hi:
             s = 0.5 * (lo + hi)
         # start from the converged point nearest in s: late trials then converge at once
         near = min(known, key=lambda k: abs(k[0] - s)) if warm else None
-        res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors, near=near,
-                                    bases=False, chord=cont.set.chord, polish=0.0)
+        P = loc.trial(s, near)
         if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
             s = 0.5 * (lo + hi)
-            res, P = cont._correct_from(A, s, refactor=refactor, monitors=monitors,
-                                        bases=False, chord=cont.set.chord, polish=0.0)
+            P = loc.trial(s, None)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
                 log.warning("location failed: corrector does not converge near s=%.3g "
-                            "(between steps %d and %d): %s", s, A.step, B.step, res.message)
+                            "(between steps %d and %d)", s, A.step, B.step)
                 return s, None
             break
         fs = fn(P)
@@ -312,30 +355,32 @@ def locate(cont: Continuer, A: Point, B: Point, ds: float, fn: TestFn,
             break  # bracket or step below tolerance, or the test at its noise level
         s_prev = s
     if singular and h > 0:
-        found = _zero_from_nodes(cont, A, fn, best_s, h, known, refactor)
+        found = _zero_from_nodes(loc, fn, best_s, h, known)
         if found is not None:
             best_s, best = found
     if not best.monitors:
-        best.monitors = cont._monitors(best.u, best.mesh)
+        best.monitors = loc.monitors(best)
     return best_s, best
 
 
 NODE_SPACING = 3e-3  # of the span: nodes around a singular zero (see _zero_from_nodes)
 
 
-def _zero_from_nodes(cont: Continuer, A: Point, fn: TestFn, s0: float, h: float,
-                     known: list, refactor: bool) -> tuple[float, Point] | None:
+def _zero_from_nodes(loc: Locator, fn: TestFn, s0: float, h: float, known: list
+                     ) -> tuple[float, Point] | None:
     """The zero of ``fn`` near ``s0`` and the point there, by cubic interpolation through four
     points at ``s0 + h (−3/2, −1/2, 1/2, 3/2)``: none of them is closer than ~h/2 to the
     singular point, so each is converged to the tolerance, and the interpolation error is
-    O(h⁴) in the zero and in the state (the branch is smooth through a branch point)."""
+    O(h⁴) in the zero and in the state (the branch is smooth through a branch point).
+
+    The spacing (:data:`NODE_SPACING`) was measured on the pinned elastica's secondary branch
+    point: 1e-4 of the step gave state errors of 2e-8 (conditioning), 3e-2 parameter errors
+    of 3e-12 (interpolation); 3e-3 gives 2e-13 and 2e-11."""
     xs = np.array([-1.5, -0.5, 0.5, 1.5])
     nodes, values = [], []
     for x in xs:
         s = s0 + x * h
-        near = min(known, key=lambda k: abs(k[0] - s))
-        _, P = cont._correct_from(A, s, refactor=refactor, monitors=False, near=near,
-                                  bases=False, chord=cont.set.chord, polish=0.0)
+        P = loc.trial(s, min(known, key=lambda k: abs(k[0] - s)))
         if P is None:
             log.debug("node at s=%.6g of a singular zero did not converge", s)
             return None
@@ -351,16 +396,7 @@ def _zero_from_nodes(cont: Continuer, A: Point, fn: TestFn, s0: float, h: float,
     x = float(real[np.argmin(np.abs(real))])
     w = np.array([np.prod([(x - xs[j]) / (xs[i] - xs[j]) for j in range(4) if j != i])
                   for i in range(4)])  # Lagrange weights at x
-    u = sum(wi * P.u for wi, P in zip(w, nodes, strict=True))
-    t = sum(wi * P.tangent for wi, P in zip(w, nodes, strict=True))
-    t = t / cont.wnorm(t)
-    ref = nodes[int(np.argmin(np.abs(xs - x)))]
-    params = cont.coll.all_params(u, cont.p_fixed)
-    pt = Point(**{**ref.__dict__, "u": u, "tangent": t, "params": params, "monitors": {},
-                  "error": cont.coll.error_estimate(u, ref.mesh), "fac": None,
-                  "nullspace": None, "exact": True,
-                  "tests": {**ref.tests, "fold": float(t[cont.ipar])}})
-    return s0 + x * h, pt
+    return s0 + x * h, loc.combine(nodes, w)
 
 
 def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list[np.ndarray]:

@@ -213,7 +213,7 @@ class Continuer:
     def solution(self, pt: Point) -> Solution:
         return Solution(self.coll, pt.u, self.p_fixed, pt.mesh)
 
-    def _monitors(self, u: np.ndarray, mesh: np.ndarray, labels_only: bool = False,
+    def monitors(self, u: np.ndarray, mesh: np.ndarray, labels_only: bool = False,
                   params: dict[str, float] | None = None) -> dict[str, float]:
         """Monitors evaluated at every point, or (``labels_only``) those kept for labels."""
         sol = Solution(self.coll, u, self.p_fixed, mesh, params)
@@ -228,8 +228,6 @@ class Continuer:
                 out[m.name] = float("nan")
         return out
 
-    def _value(self, pt: Point, name: str) -> float:
-        return pt.params[name] if name in pt.params else pt.monitors[name]
 
     # ------------------------------------------------------------------------------------
     def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
@@ -250,7 +248,7 @@ class Continuer:
         params = self.coll.all_params(u, self.p_fixed)
         err = self.coll.error_estimate(u, self.mesh)
         pt = Point(step=step, u=u.copy(), tangent=t, mesh=self.mesh.copy(), params=params,
-                   monitors=self._monitors(u, self.mesh, params=params) if monitors else {},
+                   monitors=self.monitors(u, self.mesh, params=params) if monitors else {},
                    ds=ds,
                    iterations=iterations, error=err,
                    tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet})
@@ -262,7 +260,7 @@ class Continuer:
                     refresh_left=step % 2 == 0)
         return pt
 
-    def _correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
+    def correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
                       near: tuple[float, Point] | None = None, bases: bool = True,
                       chord: bool = False, polish: float = POLISH
                       ) -> tuple[CorrectorResult, Point | None]:
@@ -320,7 +318,7 @@ class Continuer:
     def _label(self, br: Branch, pt: Point, kind: str) -> None:
         pt.type = kind
         pt.label = self.writer.new_label(kind)
-        pt.monitors.update(self._monitors(pt.u, pt.mesh, labels_only=True))
+        pt.monitors.update(self.monitors(pt.u, pt.mesh, labels_only=True))
         br.special.append(pt)
         profile = profile_of(self.coll, pt.u, pt.mesh, pt.params) if self.writer.out else None
         self.writer.add_special(br, pt, profile.arrays() if profile else None)
@@ -414,7 +412,7 @@ class Continuer:
         chord = self.set.chord and not (self.set.bp_test == "subspace"
                                         and self._adapts(A.step + 1))
         while ds >= self.set.ds_min:
-            res, B = self._correct_from(A, ds, chord=chord)
+            res, B = self.correct_from(A, ds, chord=chord)
             if B is not None and self._acceptable(A, B):
                 return B, ds
             self.stats.failed_steps += 1
@@ -554,19 +552,44 @@ class Continuer:
         next step could re-test B)."""
         tests = bifurcation.crossing_tests(self, A, B, skip_bp)
         if kinds is not None:
-            tests = [t for t in tests if t[0] in kinds]
-        if not (A.exact and B.exact) and any(t[0] in FACTOR_TESTS or t[2] for t in tests):
+            tests = [t for t in tests if t.kind in kinds]
+        if not (A.exact and B.exact) and any(t.exact or t.stop for t in tests):
             return None
         found = []
-        for kind, fn, stop, span in tests:
-            log.debug("%s test changes sign between steps %d and %d", kind, A.step, B.step)
-            a, b, length, off = (A, B, ds, 0.0) if span is None else span
-            s, pt = bifurcation.locate(self, a, b, length, fn, refactor=kind in FACTOR_TESTS,
-                                       warm=kind != "BP", singular=kind == "BP")
+        for t in tests:
+            log.debug("%s test changes sign between steps %d and %d", t.kind, A.step, B.step)
+            a, b, length, off = (A, B, ds, 0.0) if t.span is None else t.span
+            s, pt = bifurcation.locate(self._locator(a, t), a, b, length, t.fn,
+                                       warm=not t.singular, singular=t.singular)
             if pt is not None:
                 pt.ds = off + s
-                found.append((offset + off + s, kind, pt, stop))
+                found.append((offset + off + s, t.kind, pt, t.stop))
         return found
+
+    def _locator(self, A: Point, test) -> bifurcation.Locator:
+        """Location of ``test``'s zero on the hyperplanes of A, as plain callables."""
+        def trial(s: float, near: tuple[float, Point] | None) -> Point | None:
+            return self.correct_from(A, s, refactor=test.exact, monitors=test.needs_monitors,
+                                     near=near, bases=False, chord=self.set.chord,
+                                     polish=0.0)[1]
+
+        return bifurcation.Locator(trial, self._combine,
+                                   lambda p: self.monitors(p.u, p.mesh),
+                                   self.set.locate_tolerance)
+
+    def _combine(self, points: list[Point], w: np.ndarray) -> Point:
+        """``Σ wᵢ pointᵢ`` in state and tangent (points of one mesh), its tests from the
+        point of largest weight: a branch point interpolated from points around it, where no
+        factorisation is taken (the matrix is singular there)."""
+        u = sum(wi * p.u for wi, p in zip(w, points, strict=True))
+        t = sum(wi * p.tangent for wi, p in zip(w, points, strict=True))
+        t = t / self.wnorm(t)
+        ref = points[int(np.argmax(np.abs(w)))]
+        return Point(**{**ref.__dict__, "u": u, "tangent": t,
+                        "params": self.coll.all_params(u, self.p_fixed), "monitors": {},
+                        "error": self.coll.error_estimate(u, ref.mesh), "fac": None,
+                        "nullspace": None, "exact": True,
+                        "tests": {**ref.tests, "fold": float(t[self.ipar])}})
 
     def _make_exact(self, P: Point) -> None:
         """Give P (in place) its tangent and tests from a factorisation at P itself."""
