@@ -1,10 +1,11 @@
-"""Command line: ``rodcont run``, ``rodcont plot``, ``rodcont extract``."""
+"""Command line: ``rodcont run``, ``rodcont plot``, ``rodcont scene``, ``rodcont extract``."""
 
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
+import traceback
 
 from . import __version__
 from .config import ConfigError
@@ -16,7 +17,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a continuation from a YAML config")
-    r.add_argument("config")
+    r.add_argument("config", help="a YAML file, or the name of a shipped scene (rodcont scene)")
     r.add_argument("--out", help="output folder (default: output.dir or out/<config name>)")
     r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a config value (typed as YAML); repeatable")
@@ -25,13 +26,38 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--x", help="x axis: parameter or monitor (default: continuation parameter)")
     p.add_argument("--y", help="y axis: parameter or monitor (default: first monitor)")
     p.add_argument("--out", help="PNG file")
+    sc = sub.add_parser("scene", help="list the shipped example configs, or print one "
+                        "(`rodcont scene twisted_rod > my.yaml` gives a config to edit)")
+    sc.add_argument("name", nargs="?", help="scene to print (omit to list them)")
     try:
         from .dna.cli import add_extract_parser
 
         add_extract_parser(sub)
     except ImportError:  # pragma: no cover - the DNA module is part of the package
         pass
+    for sp in sub.choices.values():  # -v also after the subcommand (rodcont run -v ...)
+        try:
+            sp.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                            help="debug logging, tracebacks of errors")
+        except argparse.ArgumentError:  # the subcommand has its own -v (extract)
+            pass
     return ap
+
+
+def _scene(name: str | None) -> int:
+    from .config import shipped_scenes
+
+    scenes = shipped_scenes()
+    if name is None:
+        for n, p in scenes.items():
+            lines = p.read_text().splitlines()
+            print(f"{n:26s} {lines[0].lstrip('# ')[:72] if lines else ''}")
+        return 0
+    key = name[:-5] if name.endswith(".yaml") else name
+    if key not in scenes:
+        raise ConfigError(f"scene: no shipped scene {name!r} (shipped: {', '.join(scenes)})")
+    sys.stdout.write(scenes[key].read_text())
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,21 +82,36 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print("\n".join(str(p) for p in plot_all(args.run_dir, args.x, args.y)))
             return 0
+        if args.command == "scene":
+            return _scene(args.name)
         if args.command == "extract":
             from .dna.cli import run_extract
 
             return run_extract(args)
-    except (ConfigError, FileNotFoundError, KeyError) as e:
-        msg = e.args[0] if e.args else str(e)
-        print(f"rodcont: error: {msg}", file=sys.stderr)
-        return 2
-    except Exception as e:  # solver failures etc.: message, no traceback (use -v for one)
-        if args.verbose:
-            raise
-        print(f"rodcont: error: {type(e).__name__}: {e} (partial results kept; -v for a "
-              "traceback)", file=sys.stderr)
-        return 1
+    except Exception as e:
+        return _report(e, args.verbose)
     return 0
+
+
+def _report(e: Exception, verbose: bool) -> int:
+    """One line on stderr (with ``-v`` the traceback first); exit code 2 for what stops a run
+    before it starts (config, problem code, missing files), 1 for a failure during it."""
+    from .problems import UserCodeError
+    from .runner import RunError
+
+    if verbose:
+        traceback.print_exception(type(e), e, e.__traceback__, file=sys.stderr)
+    hint = "" if verbose else " (-v for a traceback)"
+    if isinstance(e, ConfigError | FileNotFoundError | KeyError):
+        msg, code, hint = (e.args[0] if e.args else str(e)), 2, ""
+    elif isinstance(e, UserCodeError):
+        msg, code = str(e), 2
+    elif isinstance(e, RunError):
+        msg, code = f"{e} (results so far kept in {e.out})", 1
+    else:  # e.g. a start that does not converge: nothing was computed
+        msg, code = f"{type(e).__name__}: {e}", 1
+    print(f"rodcont: error: {msg}{hint}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ Every key is declared in :data:`SCHEMA`; unknown keys, wrong types and impossibl
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,26 @@ from .collocation import NCOL_RANGE
 
 class ConfigError(ValueError):
     """A configuration that cannot be run; the message names the offending key."""
+
+
+class Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2's floats: ``1e-8``, ``3e1``, ``-2E+3`` are numbers.
+
+    PyYAML follows YAML 1.1, whose floats need a dot (``1.0e-8``), so ``1e-8`` would be the
+    string ``'1e-8'``. Every YAML read of rodcont goes through :func:`read_yaml`.
+    """
+
+
+Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"),
+)
+
+
+def read_yaml(text: str) -> Any:
+    """Parse YAML text as data (safe loader, YAML 1.2 floats; see :class:`Loader`)."""
+    return yaml.load(text, Loader=Loader)  # noqa: S506 - Loader is a SafeLoader
 
 
 NUM = (int, float)
@@ -50,7 +71,7 @@ SCHEMA: dict[str, Any] = {
         "stop": (NUM + (type(None),), None),
         "direction": ((int,), 1),
         "bounds": {"*": ((list,), None)},
-        "free": ((list,), []),
+        "free": ((list, str), []),  # a single name is a one-element list
         "ds": (NUM, 0.01),
         "ds_min": (NUM, 1e-7),
         "ds_max": (NUM, 0.5),
@@ -63,7 +84,7 @@ SCHEMA: dict[str, Any] = {
         "bp_test": ((str,), "determinant"),
         "nullspace_dimension": ((int,), 2),
         "switch": {
-            "at": ((list,), []),
+            "at": ((list, str), []),  # as free
             "both_directions": ((bool,), False),
             "max_steps": ((int, type(None)), None),
             "ds": (NUM + (type(None),), None),
@@ -140,8 +161,19 @@ def _apply(schema: dict, data: Any, path: str) -> dict:
     return out
 
 
+def _name_list(section: dict, key: str, full: str) -> None:
+    """``key: NAME`` is read as ``key: [NAME]``; every entry must be a name."""
+    if isinstance(section[key], str):
+        section[key] = [section[key]]
+    for i, v in enumerate(section[key]):
+        if not isinstance(v, str):
+            raise ConfigError(f"{full}[{i}]: expected a name, got {v!r}")
+
+
 def _check_values(cfg: dict) -> None:
     d, c, s = cfg["discretization"], cfg["continuation"], cfg["solver"]
+    _name_list(c, "free", "continuation.free")
+    _name_list(c["switch"], "at", "continuation.switch.at")
     if d["ntst"] < 1:
         raise ConfigError(f"discretization.ntst must be >= 1, got {d['ntst']}")
     if not NCOL_RANGE[0] <= d["ncol"] <= NCOL_RANGE[1]:
@@ -208,7 +240,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         raise ConfigError(f"--set expects key.path=value, got {text!r}")
     key, raw = text.split("=", 1)
     try:
-        value = yaml.safe_load(raw)
+        value = read_yaml(raw)
     except yaml.YAMLError as e:
         raise ConfigError(f"--set {key}: cannot parse value {raw!r}: {e}") from None
     return key.strip().split("."), value
@@ -227,13 +259,43 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
-def load(path: str | Path, overrides: list[str] | None = None) -> dict:
-    """Read, override and validate a YAML config."""
+def scenes_dir() -> Path | None:
+    """The folder of the shipped example configs: ``rodcont/configs`` in an installed package
+    (the checkout's ``configs/`` mapped as package data, see pyproject.toml), else the
+    checkout's ``configs/``; None if neither exists."""
+    here = Path(__file__).resolve().parent
+    if (here / "configs").is_dir():
+        return here / "configs"
+    root = here.parent  # a checkout: its pyproject.toml beside configs/
+    if (root / "pyproject.toml").is_file() and (root / "configs").is_dir():
+        return root / "configs"
+    return None
+
+
+def shipped_scenes() -> dict[str, Path]:
+    """Shipped example configs by name (``twisted_rod`` → ``.../configs/twisted_rod.yaml``)."""
+    d = scenes_dir()
+    return {p.stem: p for p in sorted(d.glob("*.yaml"))} if d else {}
+
+
+def find_config(path: str | Path) -> Path:
+    """A config file: ``path`` if it is a file, else the shipped scene of that name
+    (``twisted_rod`` or ``twisted_rod.yaml``)."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"config file not found: {p}")
+    if p.is_file():
+        return p
+    scenes = shipped_scenes()
+    if p.parent == Path(".") and p.stem in scenes and p.suffix in ("", ".yaml"):
+        return scenes[p.stem]
+    raise ConfigError(f"config file not found: {p} (nor the name of a shipped scene: "
+                      f"{', '.join(scenes) or 'none found'}; `rodcont scene` lists them)")
+
+
+def load(path: str | Path, overrides: list[str] | None = None) -> dict:
+    """Read, override and validate a YAML config (a file, or a shipped scene by name)."""
+    p = find_config(path)
     try:
-        data = yaml.safe_load(p.read_text())
+        data = read_yaml(p.read_text())
     except yaml.YAMLError as e:
         raise ConfigError(f"{p}: not valid YAML: {e}") from None
     if not isinstance(data, dict):

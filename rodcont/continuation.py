@@ -17,6 +17,7 @@ import numpy as np
 from . import bifurcation
 from .collocation import Collocation, Evaluator
 from .correctors import POLISH, CorrectorResult
+from .diagnostics import start_hint
 from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
 from .results import Branch, Point, ResultWriter
 from .solution import Solution
@@ -266,7 +267,7 @@ class Continuer:
         if not res.converged:
             raise ContinuationError(
                 f"starting point does not converge ({res.message}); check the parameters "
-                f"and the problem's starting guess"
+                f"and the problem's starting guess{start_hint(self, res.u)}"
             )
         pt = self._finish(res.u, e, res.factor, res.iterations, 0.0, 0)
         if np.sign(pt.tangent[self.ipar]) != np.sign(direction) and pt.tangent[self.ipar] != 0:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import logging
 import time
 from pathlib import Path
@@ -14,37 +15,72 @@ from .collocation import Collocation
 from .config import ConfigError
 from .continuation import Continuer, Event, Settings, not_observable
 from .correctors import make_corrector
-from .problems import resolve
+from .problems import UserCodeError, guard, is_builtin, resolve
 from .results import ResultWriter, load_point, versions
 
 log = logging.getLogger(__name__)
 
 
+class RunError(RuntimeError):
+    """A run that failed after it had written results (kept in ``out``); the original
+    exception is the ``__cause__``."""
+
+    def __init__(self, message: str, out: str):
+        self.out = out
+        super().__init__(message)
+
+
+def _base_dir(cfg: dict) -> Path | None:
+    """The config file's folder: relative problem files are looked up there first."""
+    src = cfg.get("_source")
+    return Path(src).resolve().parent if src else None
+
+
 def build_problem(cfg: dict) -> BVP:
+    """The problem a validated config names, with its parameters set and its code guarded
+    (:func:`rodcont.problems.guard`)."""
+    return _make_problem(cfg)[0]
+
+
+def _make_problem(cfg: dict) -> tuple[BVP, bool]:
+    """The problem, and whether its factory is a rod scene (reads the rod/load/units)."""
+    spec = cfg["problem"]
     try:
-        factory = resolve(cfg["problem"])
+        factory = resolve(spec, _base_dir(cfg))
     except (KeyError, FileNotFoundError, AttributeError) as e:
-        raise ConfigError(str(e).strip("'\"")) from None
+        raise ConfigError(e.args[0] if e.args else str(e)) from None
     kwargs = dict(cfg["problem_options"])
-    scene = {k: {kk: vv for kk, vv in cfg[k].items() if vv is not None}
+    scene = {k: {kk: vv for kk, vv in (cfg.get(k) or {}).items() if vv is not None}
              for k in ("rod", "load", "units")}
-    if getattr(factory, "accepts_scene", False):  # rod scenes take the rod/load/units sections
+    is_scene = getattr(factory, "accepts_scene", False)
+    if is_scene:  # rod scenes take the rod/load/units sections
         kwargs.update(scene)
     elif any(scene["rod"].values()) or any(scene["load"].values()):
-        raise ConfigError(f"rod/load sections given but problem {cfg['problem']!r} is not a "
-                          "rod scene")
+        raise ConfigError(f"rod/load sections given but problem {spec!r} is not a rod scene")
+    try:  # the options must fit the factory's signature; what it raises itself is its own
+        inspect.signature(factory).bind(**kwargs)
+    except TypeError as e:
+        raise ConfigError(f"problem_options: {e} (problem {spec!r})") from None
+    except ValueError:  # no signature to check (a builtin or C callable): just call it
+        pass
     try:
         prob = factory(**kwargs)
-    except TypeError as e:
-        raise ConfigError(f"problem_options: {e}") from None
-    except ValueError as e:  # impossible physical values reported by the scene
-        raise ConfigError(str(e)) from None
+    except ValueError as e:
+        if is_builtin(spec):  # impossible physical values reported by the scene
+            raise ConfigError(str(e)) from None
+        raise UserCodeError(f"problem factory {spec!r}", e) from e
+    except Exception as e:
+        raise UserCodeError(f"problem factory {spec!r}", e) from e
+    if not isinstance(prob, BVP):
+        raise ConfigError(f"problem: the factory {spec!r} returned {type(prob).__name__} "
+                          f"{prob!r:.60}, not a rodcont.bvp.BVP")
+    guard(prob)
     for k, v in cfg["parameters"].items():
         if k not in prob.parameters:
             raise ConfigError(f"parameters.{k}: not a parameter of problem {prob.name!r} "
                               f"(has {list(prob.parameters)})")
         prob.parameters[k] = float(v)
-    return prob
+    return prob, is_scene
 
 
 def settings_from(cfg: dict, prob: BVP) -> Settings:
@@ -55,6 +91,7 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
                           f"{prob.name!r} (has {list(prob.parameters)})")
     bounds = {k: (float(v[0]), float(v[1])) for k, v in c["bounds"].items()}
     keys = [(f"continuation.bounds.{k}", k) for k in bounds] + [
+        (f"continuation.switch.bounds.{k}", k) for k in c["switch"]["bounds"]] + [
         (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
     for key, name in keys:
         why = not_observable(name, prob.parameters, prob.monitors)
@@ -100,14 +137,16 @@ def initial_guess(coll: Collocation, prob: BVP, mesh: np.ndarray) -> np.ndarray:
 def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     """Run a validated config; results are written to ``out`` while the run goes."""
     out = out or cfg["output"]["dir"] or f"out/{Path(cfg.get('_source', 'run')).stem}"
-    prob = build_problem(cfg)
+    prob, scene = _make_problem(cfg)
     st = settings_from(cfg, prob)
     free = [st.parameter] + [f for f in prob.free if f != st.parameter]
     for f in cfg["continuation"]["free"]:
         if f not in free:
             free.append(f)
     d, s = cfg["discretization"], cfg["solver"]
-    meta = {"problem": prob.name, "config": {k: v for k, v in cfg.items() if k != "_source"},
+    stored = {k: v for k, v in cfg.items()  # rod sections only for the rod scenes that read them
+              if k != "_source" and (scene or k not in ("rod", "load", "units"))}
+    meta = {"problem": prob.name, "config": stored,
             "source": cfg.get("_source"), "versions": versions(),
             "parameters": list(prob.parameters), "monitors": [m.name for m in prob.monitors],
             "continuation_parameter": st.parameter, "problem_metadata": prob.metadata}
@@ -127,8 +166,16 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         else:
             start = cont.start(initial_guess(coll, prob, cont.mesh),
                                direction=np.sign(st.ds))
-        main = cont.follow(start, label_start=True)
-        _switch(cfg, cont, st, [main])
+        probe_monitors(cont, start)
+        try:
+            main = cont.follow(start, label_start=True)
+            _switch(cfg, cont, st, [main])
+        except (ConfigError, UserCodeError):
+            raise
+        except Exception as e:
+            if not writer.branches:
+                raise
+            raise RunError(f"{type(e).__name__}: {e}", str(out)) from e
     finally:
         writer.timing.update({"continuation_s": cont.stats.continuation_s,
                               "steps": cont.stats.steps,
@@ -141,6 +188,20 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         from .plotting import plot_all
         plot_all(out, x=cfg["output"]["plot_x"], y=cfg["output"]["plot_y"])
     return summary
+
+
+def probe_monitors(cont: Continuer, start) -> None:
+    """Evaluate every monitor (the labels-only ones too) at the start point: one that raises
+    stops the run before any step, with its name and where it failed (a
+    :class:`~rodcont.problems.UserCodeError`), instead of a warning at every point and a
+    column of NaN."""
+    sol = cont.solution(start)
+    for m in cont.coll.bvp.monitors:
+        value = m.fn(sol)
+        try:
+            float(value)
+        except (TypeError, ValueError) as e:
+            raise UserCodeError(f"monitor {m.name!r} (at the start point)", e) from None
 
 
 def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
