@@ -7,7 +7,8 @@
 * ``rod_torque_vs_turns.png``: the axial moment against the turns;
 * ``rod_<LABEL>.png``: the rod at every labelled point (the problem is rebuilt from the config
   stored in ``summary.json``), centreline coloured by arc length with a stripe along the
-  material vector ``d1`` so that the twist is visible, and its projection on the ``xy`` plane.
+  material vector ``d1`` so that the twist is visible: 3D, side and top views, all with equal
+  scales (:func:`rod_figure`).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def rod_views(run_dir: str | Path) -> dict[str, object]:
 
     run_dir = Path(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
-    cfg = summary["config"]
+    cfg = {**summary["config"], "_source": summary.get("source")}  # user files: config's folder
     prob = build_problem(cfg)
     if not hasattr(prob, "layout"):
         raise ValueError(f"{summary['problem']!r} is not a 3D rod scene")
@@ -84,35 +85,66 @@ def rod_views(run_dir: str | Path) -> dict[str, object]:
     return out
 
 
-def _draw_rod(v, label: str, out: Path) -> Path:
+def _cube(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and edge of the smallest axis-aligned cube around ``points`` (equal scales)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return (lo + hi) / 2, max(float(np.max(hi - lo)), 1e-3) * 1.04
+
+
+def side_direction(R: np.ndarray) -> np.ndarray:
+    """Horizontal unit vector of the rod's largest horizontal extent (principal axis of its
+    ``xy`` projection; ``e_x`` for a straight rod): the side view looks across it, so that a
+    loop in a vertical plane is seen face on, not as a line."""
+    xy = R[:, :2] - R[:, :2].mean(axis=0)
+    if not np.any(np.abs(xy) > 1e-12):
+        return np.array([1.0, 0.0])
+    e = np.linalg.svd(xy, full_matrices=False)[2][0]
+    return e if e[np.argmax(np.abs(e))] > 0 else -e
+
+
+def rod_figure(v, label: str):
+    """The rod of a :class:`~rodcont.rod.monitors.RodView`: a 3D view (orthographic, equal
+    scales on the three axes), a side view (the vertical plane of its largest horizontal
+    extent, see :func:`side_direction`) and the top view, each with equal scales; centreline
+    coloured by arc length, red stripe along the material vector ``d1``."""
     s = np.linspace(v.s[0], v.s[-1], 600)
     R, q = v.pp("R")(s), v.pp("q")(s)
     d1 = directors_np(q / np.linalg.norm(q, axis=1)[:, None])[:, :, 0]
     width = 0.015 * v.length
     stripe = R + width * d1
-    fig = plt.figure(figsize=(9, 5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    fig = plt.figure(figsize=(13, 4.8))
+    ax = fig.add_subplot(1, 3, 1, projection="3d", proj_type="ortho")
     ax.scatter(R[:, 0], R[:, 1], R[:, 2], c=s, cmap="viridis", s=6, depthshade=False)
     ax.plot(R[:, 0], R[:, 1], R[:, 2], color="0.3", lw=3, alpha=0.35)
     ax.plot(stripe[:, 0], stripe[:, 1], stripe[:, 2], color="tab:red", lw=0.9)
-    span = max(np.ptp(R[:, 2]), np.ptp(R[:, 0]), np.ptp(R[:, 1]), 1e-3)
-    c = R.mean(axis=0)
+    c, edge = _cube(np.vstack([R, stripe]))
     for setlim, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
-        setlim(c[k] - span / 2, c[k] + span / 2)
+        setlim(c[k] - edge / 2, c[k] + edge / 2)
+    ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")
-    ax.set_box_aspect((1, 1, 1))
     ax.set_title(f"{label}: n = {v.turns:.4g}")
-    ax2 = fig.add_subplot(1, 2, 2)
-    ax2.plot(R[:, 0], R[:, 1], color="0.3")
-    ax2.plot(stripe[:, 0], stripe[:, 1], color="tab:red", lw=0.7)
-    ax2.set_aspect("equal", adjustable="datalim")
-    ax2.set_xlabel("x")
-    ax2.set_ylabel("y")
-    ax2.set_title("top view (red: material stripe d1)")
-    ax2.grid(alpha=0.3)
+    e = side_direction(R)
+    views = ((R @ np.r_[e, 0.0], R[:, 2], stripe @ np.r_[e, 0.0], stripe[:, 2],
+              f"along ({e[0]:.2f}, {e[1]:.2f}, 0)", "z",
+              "side view"),
+             (R[:, 0], R[:, 1], stripe[:, 0], stripe[:, 1], "x", "y", "top view"))
+    for i, (hx, hy, sx, sy, xl, yl, title) in enumerate(views):
+        a = fig.add_subplot(1, 3, 2 + i)
+        a.scatter(hx, hy, c=s, cmap="viridis", s=3)
+        a.plot(sx, sy, color="tab:red", lw=0.7)
+        a.set_aspect("equal", adjustable="datalim")
+        a.set_xlabel(xl)
+        a.set_ylabel(yl)
+        a.set_title(f"{title} (red: material stripe d1)", fontsize=10)
+        a.grid(alpha=0.3)
     fig.tight_layout()
+    return fig
+
+
+def _draw_rod(v, label: str, out: Path) -> Path:
+    fig = rod_figure(v, label)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
