@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
 def _report(e: Exception, verbose: bool) -> int:
     """One line on stderr (with ``-v`` the traceback first); exit code 2 for what stops a run
     before it starts (config, problem code, missing files), 1 for a failure during it."""
+    from .bvp import ProblemError
     from .problems import UserCodeError
     from .runner import RunError
 
@@ -103,8 +104,9 @@ def _report(e: Exception, verbose: bool) -> int:
         traceback.print_exception(type(e), e, e.__traceback__, file=sys.stderr)
     hint = "" if verbose else " (-v for a traceback)"
     if isinstance(e, ConfigError | FileNotFoundError | KeyError):
-        msg, code, hint = (e.args[0] if e.args else str(e)), 2, ""
-    elif isinstance(e, UserCodeError):
+        plain = isinstance(e, OSError) and e.filename is not None  # (errno, text, file)
+        msg, code, hint = (str(e) if plain or not e.args else e.args[0]), 2, ""
+    elif isinstance(e, UserCodeError | ProblemError):  # the problem's code or definition
         msg, code = str(e), 2
     elif isinstance(e, RunError):
         msg, code = f"{e} (results so far kept in {e.out})", 1

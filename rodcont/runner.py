@@ -92,7 +92,8 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
     bounds = {k: (float(v[0]), float(v[1])) for k, v in c["bounds"].items()}
     keys = [(f"continuation.bounds.{k}", k) for k in bounds] + [
         (f"continuation.switch.bounds.{k}", k) for k in c["switch"]["bounds"]] + [
-        (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
+        (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])
+    ] + [(f"output.{k}", cfg["output"][k]) for k in ("plot_x", "plot_y") if cfg["output"][k]]
     for key, name in keys:
         why = not_observable(name, prob.parameters, prob.monitors)
         if why:

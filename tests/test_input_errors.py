@@ -54,6 +54,13 @@ USER = textwrap.dedent("""\
         p.conditions.clear()
         p.add_conditions("dirichlet", lambda a, b, q: [a["u"], b["uu"]])  # line 41
         return p
+
+
+    def one_condition_short():
+        p = bratu.build()
+        p.conditions.clear()
+        p.add_conditions("left", lambda a, b, q: [a["u"]])
+        return p
 """)
 
 
@@ -190,3 +197,16 @@ def test_summary_has_rod_sections_only_for_rod_problems(tmp_path, problem, rod):
     stored = json.loads((tmp_path / "o" / "summary.json").read_text())["config"]
     assert all((k in stored) == rod for k in ("rod", "load", "units"))
     assert "continuation" in stored
+
+
+def test_plot_axis_typo_refused_before_the_run(files, capsys):
+    rc, err = _run(capsys, files, "--set", "output={plot: true, plot_y: thta}")
+    assert rc == 2 and "output.plot_y" in err and "'thta'" in err
+    assert not (files / "out" / "branch_1.csv").exists()  # before: refused after the run
+
+
+def test_problem_that_cannot_be_discretised_stops_before_the_start(files, capsys):
+    rc, err = _run(capsys, files, "--set", "problem=myprob.py:one_condition_short",
+                   "--set", "continuation.parameter=lambda")
+    assert rc == 2  # before: exit 1 "(partial results kept ...)"
+    assert "1 boundary/integral conditions but 2 are needed" in err and "kept" not in err
