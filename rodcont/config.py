@@ -126,6 +126,13 @@ def _check_type(key: str, value: Any, types) -> None:
         raise ConfigError(f"{key}: expected {_tname(types)}, got {value!r}")
 
 
+def _integral(value: Any, types) -> Any:
+    """``max_steps: 1e3`` (a float in YAML 1.2) for a key that takes an integer: 1000."""
+    if isinstance(value, float) and int in types and float not in types and value.is_integer():
+        return int(value)
+    return value
+
+
 def _apply(schema: dict, data: Any, path: str) -> dict:
     if data is None:
         data = {}
@@ -140,6 +147,7 @@ def _apply(schema: dict, data: Any, path: str) -> dict:
             if isinstance(spec, dict):
                 out[key] = _apply(spec, value, full)
             else:
+                value = _integral(value, spec[0])
                 _check_type(full, value, spec[0])
                 out[key] = value
         elif free is not None:

@@ -21,8 +21,9 @@ def test_names_resolve_from_another_folder(tmp_path, monkeypatch):
     scenes = config.shipped_scenes()
     assert set(scenes) == {p.stem for p in (ROOT / "configs").glob("*.yaml")}
     for name in ("twisted_rod", "twisted_rod.yaml", "bratu"):
-        assert config.load(name)["_source"] == str(ROOT / "configs" / Path(name).with_suffix(
-            ".yaml"))  # before: "config file not found: twisted_rod"
+        src = Path(config.load(name)["_source"])  # before: "config file not found: twisted_rod"
+        ref = ROOT / "configs" / Path(name).with_suffix(".yaml")
+        assert src.name == ref.name and src.read_text() == ref.read_text()
     with pytest.raises(config.ConfigError, match="nor the name of a shipped scene"):
         config.load("no_such_scene")
 

@@ -73,3 +73,12 @@ def test_switch_at_and_free_take_one_name():
     assert cfg["continuation"]["free"] == ["Q"]
     with pytest.raises(config.ConfigError, match=r"continuation.switch.at\[0\]"):
         config.validate({**doc, "continuation": {"parameter": "P", "switch": {"at": [1]}}})
+
+
+def test_integral_exponent_float_for_an_integer_key():
+    doc = {"problem": "bratu", "continuation": {"parameter": "lambda", "max_steps": 1e3},
+           "discretization": {"ntst": 2e1}}
+    cfg = config.validate(doc)  # before: "continuation.max_steps: expected int, got 1000.0"
+    assert cfg["continuation"]["max_steps"] == 1000 and type(cfg["discretization"]["ntst"]) is int
+    with pytest.raises(config.ConfigError, match="continuation.max_steps"):
+        config.validate({**doc, "continuation": {"parameter": "lambda", "max_steps": 2.5}})
