@@ -89,7 +89,8 @@ def test_wheel_installed_outside_the_checkout_runs_a_scene(tmp_path):
     where = subprocess.run([sys.executable, "-c", "import rodcont; print(rodcont.__file__)"],
                            cwd=work, env=env, capture_output=True, text=True).stdout
     assert where.startswith(str(target))
-    r = rodcont("scene", "twisted_rod")
+    r = subprocess.run([str(target / "bin" / "rodcont"), "scene", "twisted_rod"], cwd=work,
+                       env=env, capture_output=True, text=True)  # the console script
     assert r.returncode == 0 and r.stdout == (ROOT / "configs/twisted_rod.yaml").read_text()
     (work / "my.yaml").write_text(r.stdout)
     r = rodcont("run", "twisted_rod", "--set", "output.plot=false")
