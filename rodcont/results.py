@@ -41,13 +41,44 @@ class Point:
     tests: dict[str, float]
     label: str = ""
     type: str = ""
-    bp_sign: float = 0.0
-    logdet: float = 0.0
     s: float = 0.0  # arclength from the branch start
     nullspace: tuple | None = None  # bifurcation.Bases: near-null bases (subspace BP test)
     fac: Any = None  # factorisation, kept only while the point is tested
     multiplicity: int = 1
     exact: bool = True  # tangent and tests from a factorisation at the point (not a chord's)
+
+    @property
+    def bp_sign(self) -> float:
+        """Sign of det [F_u; (W t)ᵀ] (the branch-point test), from ``tests``."""
+        return self.tests.get("bp_sign", 0.0)
+
+    @property
+    def logdet(self) -> float:
+        """log |det [F_u; (W t)ᵀ]|, from ``tests``."""
+        return self.tests.get("bp_logdet", 0.0)
+
+
+@dataclass
+class Stop:
+    """Why a branch ended (a status, as scipy's ``solve_bvp`` reports one).
+
+    ``kind``: ``"bound"`` (a parameter or monitor left its ``bounds``), ``"event"`` (an event
+    with ``stop``), ``"max_steps"``, ``"min_step"`` (the step fell below ``ds_min``) or
+    ``"interrupted"`` (an exception or Ctrl-C). ``label``: the located point where it ended
+    (``""`` if none); ``name``/``value``: the bound's or event's parameter or monitor and its
+    value there; ``event``: the :class:`~rodcont.continuation.Event` that fired.
+    """
+
+    kind: str
+    message: str
+    label: str = ""
+    name: str | None = None
+    value: float | None = None
+    event: Any = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "label": self.label, "name": self.name, "value": self.value,
+                "message": self.message}
 
 
 @dataclass
@@ -58,7 +89,12 @@ class Branch:
     parent: str | None = None
     points: list[Point] = field(default_factory=list)
     special: list[Point] = field(default_factory=list)
-    stop_reason: str = ""
+    stop: Stop | None = None
+
+    @property
+    def stop_reason(self) -> str:
+        """The stop's message (``""`` while the branch runs)."""
+        return self.stop.message if self.stop is not None else ""
 
 
 class ResultWriter:
@@ -107,19 +143,22 @@ class ResultWriter:
         w.writerow([_fmt(row.get(c, "")) for c in cols])
         fh.flush()
 
-    def add_special(self, br: Branch, pt: Point) -> None:
+    def add_special(self, br: Branch, pt: Point, arrays: dict[str, Any] | None = None) -> None:
+        """Record a labelled point; its solution file gets ``arrays`` too (the profile)."""
         rec = {"label": pt.label, "type": pt.type, "branch": br.id, "step": pt.step,
                "parameters": dict(pt.params), "monitors": dict(pt.monitors),
                "error_estimate": pt.error, "multiplicity": pt.multiplicity}
         self.special.append(rec)
         if self.out is not None:
             np.savez(self.out / "solutions" / f"{pt.label}.npz", **_point_arrays(pt),
-                     branch=br.id, free=np.array(br.free), parameter=br.parameter)
+                     branch=br.id, free=np.array(br.free), parameter=br.parameter,
+                     **(arrays or {}))
         self.write_summary()
 
     def close_branch(self, br: Branch) -> None:
         info = next(b for b in self.branches if b["id"] == br.id)
         info["stop_reason"] = br.stop_reason
+        info["stop"] = br.stop.as_dict() if br.stop is not None else None
         if self.out is None:
             return
         fh, _, _ = self._csv.pop(br.id)
