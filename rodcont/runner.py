@@ -92,8 +92,7 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
     bounds = {k: (float(v[0]), float(v[1])) for k, v in c["bounds"].items()}
     keys = [(f"continuation.bounds.{k}", k) for k in bounds] + [
         (f"continuation.switch.bounds.{k}", k) for k in c["switch"]["bounds"]] + [
-        (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])
-    ] + [(f"output.{k}", cfg["output"][k]) for k in ("plot_x", "plot_y") if cfg["output"][k]]
+        (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
     for key, name in keys:
         why = not_observable(name, prob.parameters, prob.monitors)
         if why:
@@ -156,6 +155,11 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     coll = Collocation(prob, d["ntst"], d["ncol"], free, compiled=s["compile"])
     corrector = make_corrector(s["corrector"], float(s["tolerance"]), s["max_iterations"])
     cont = Continuer(coll, corrector, st, prob.parameters, writer)
+    columns = cont._columns()
+    for k in ("plot_x", "plot_y"):  # checked now, not after the run
+        if cfg["output"][k] not in (None, *columns):
+            raise ConfigError(f"output.{k}: {cfg['output'][k]!r} is not a column of the branch "
+                              f"files (columns: {columns})")
     if cfg["continuation"]["switch"]["at"]:
         coll.second_derivative()  # a model derivative the branch switching needs: build it now
     build_s = time.perf_counter() - t0

@@ -210,3 +210,9 @@ def test_problem_that_cannot_be_discretised_stops_before_the_start(files, capsys
                    "--set", "continuation.parameter=lambda")
     assert rc == 2  # before: exit 1 "(partial results kept ...)"
     assert "1 boundary/integral conditions but 2 are needed" in err and "kept" not in err
+
+
+def test_plot_axis_may_be_any_branch_column(files, capsys):
+    rc, err = _run(capsys, files, "--set", "output={plot: true, plot_y: error_estimate}")
+    assert rc == 0, err
+    assert (files / "out" / "bifurcation_error_estimate_vs_P.png").is_file()
