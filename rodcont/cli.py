@@ -14,7 +14,8 @@ from .config import ConfigError
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rodcont", description=__doc__)
     ap.add_argument("--version", action="version", version=f"rodcont {__version__}")
-    ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    ap.add_argument("-v", "--verbose", action="store_true",
+                    help="debug logging, tracebacks of errors (also after the subcommand)")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a continuation from a YAML config")
     r.add_argument("config", help="a YAML file, or the name of a shipped scene (rodcont scene)")
