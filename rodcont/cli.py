@@ -6,6 +6,7 @@ import argparse
 import logging
 import sys
 import traceback
+from pathlib import Path
 
 from . import __version__
 from .config import ConfigError
@@ -27,6 +28,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--x", help="x axis: parameter or monitor (default: continuation parameter)")
     p.add_argument("--y", help="y axis: parameter or monitor (default: first monitor)")
     p.add_argument("--out", help="PNG file")
+    p.add_argument("--profile", metavar="LABEL",
+                   help="draw the state profiles of solutions/LABEL.npz instead")
     sc = sub.add_parser("scene", help="list the shipped example configs, or print one "
                         "(`rodcont scene twisted_rod > my.yaml` gives a config to edit)")
     sc.add_argument("name", nargs="?", help="scene to print (omit to list them)")
@@ -78,6 +81,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "plot":
             from .plotting import plot_all, plot_run
 
+            if args.profile:
+                from .profiles import plot_profile
+
+                path = Path(args.run_dir) / "solutions" / f"{args.profile}.npz"
+                if not path.exists():
+                    found = sorted(p.stem for p in path.parent.glob("*.npz"))
+                    raise ConfigError(f"--profile: no solution {args.profile!r} in "
+                                      f"{path.parent} (labels: {found})")
+                print(plot_profile(path, args.out))
+                return 0
             if args.out:
                 print(plot_run(args.run_dir, args.x, args.y, args.out))
             else:

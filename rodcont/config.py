@@ -86,6 +86,7 @@ SCHEMA: dict[str, Any] = {
         "switch": {
             "at": ((list, str), []),  # as free
             "both_directions": ((bool,), False),
+            "side": ((str,), "positive"),
             "max_steps": ((int, type(None)), None),
             "ds": (NUM + (type(None),), None),
             "ds_max": (NUM + (type(None),), None),
@@ -200,6 +201,9 @@ def _check_values(cfg: dict) -> None:
         )
     if c["max_steps"] < 1:
         raise ConfigError(f"continuation.max_steps must be >= 1, got {c['max_steps']}")
+    if c["switch"]["side"] not in ("positive", "negative", "both"):
+        raise ConfigError(f"continuation.switch.side must be 'positive', 'negative' or "
+                          f"'both', got {c['switch']['side']!r}")
     if c["bp_test"] not in ("determinant", "subspace"):
         raise ConfigError(f"continuation.bp_test must be 'determinant' or 'subspace', got "
                           f"{c['bp_test']!r}")

@@ -228,7 +228,7 @@ def _switch(cfg: dict, run_: Run, branches) -> None:
         ds_max=None if sw["ds_max"] is None else float(sw["ds_max"]),
         max_steps=sw["max_steps"],
         bounds={k: (float(v[0]), float(v[1])) for k, v in sw["bounds"].items()} or None,
-        side="both" if sw["both_directions"] else "positive")
+        side="both" if sw["both_directions"] else sw["side"])
     special = {p.label: (p, b) for b in branches for p in b.special}
     owner = {id(b): c for b, c in run_.continuers}  # the Continuer of each branch
     for label in sw["at"]:

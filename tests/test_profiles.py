@@ -88,3 +88,33 @@ def test_glue_two_segments_gives_the_one_segment_fold(continuer):
     # 2 x 10 intervals of 4 points: measured fold error 3e-13
     print("FOLDERR", lp[0].params["lambda"] - bratu.fold_lambda())
     assert len(lp) == 1 and abs(lp[0].params["lambda"] - bratu.fold_lambda()) < 3e-12
+
+
+def test_cli_plots_a_profile_and_names_missing_labels(bratu_run, tmp_path):
+    from rodcont.cli import main
+
+    png = tmp_path / "p.png"
+    assert main(["plot", str(bratu_run), "--profile", "LP1", "--out", str(png)]) == 0
+    assert png.stat().st_size > 1000
+    assert main(["plot", str(bratu_run), "--profile", "XX9"]) == 2
+
+
+def test_switch_side_from_yaml(tmp_path):
+    from rodcont.cli import main
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    ys = {}
+    for side in ("positive", "negative"):
+        out = tmp_path / side
+        assert main(["run", str(root / "configs" / "elastica.yaml"), "--out", str(out),
+                     "--set", "output.plot=false", "--set", f"continuation.switch.side={side}",
+                     "--set", "continuation.switch.max_steps=5"]) == 0
+        import json
+        s = json.loads((out / "summary.json").read_text())
+        last = [b for b in s["branches"] if b["parent"]][0]
+        import csv
+        rows = list(csv.DictReader(open(out / last["file"])))
+        ys[side] = float(rows[-1]["midpoint_deflection"])
+    assert ys["positive"] * ys["negative"] < 0
+    assert main(["run", str(root / "configs" / "elastica.yaml"), "--out", str(tmp_path / "x"),
+                 "--set", "continuation.switch.side=up"]) == 2
