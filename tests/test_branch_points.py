@@ -43,7 +43,7 @@ def test_close_pair_found_and_told_apart(continuer, delta):
     bps = _bps(continuer, delta, "subspace", step)
     assert [p.label for p in bps] == ["BP1", "BP2"]
     for p, lam in zip(bps, exact, strict=True):
-        assert abs(p.params["lam"] - lam) < 1e-8  # discretisation error ~1e-10 at 10 x 4
+        assert abs(p.params["lam"] - lam) < 7e-10  # discretisation error: measured <= 7.4e-11
         assert p.multiplicity == 1
 
 
@@ -68,7 +68,7 @@ def test_double_branch_point_is_seen_with_multiplicity_two(continuer):
     bps = _bps(continuer, 0.0, "subspace", 0.3)
     assert len(bps) == 1
     assert bps[0].multiplicity == 2
-    assert abs(bps[0].params["lam"] - math.pi**2) < 1e-8
+    assert abs(bps[0].params["lam"] - math.pi**2) < 7e-10  # measured 7.4e-11
 
 
 def test_subspace_test_agrees_with_determinant_on_simple_points(continuer):
@@ -95,10 +95,13 @@ def test_subspace_bases_are_paired():
     M = Q1 @ np.diag(s) @ Q2.T
     V, U, sigma = nullspace_bases(DenseLU(np.asfortranarray(M)), None, 2, 30, rounds=3)[:3]
     H = V.T @ np.linalg.solve(M, U)
-    assert np.max(np.abs(H - np.diag(np.diag(H)))) <= 1e-9 * np.max(np.abs(H))
-    np.testing.assert_allclose(sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=1e-8)
+    # measured: off-diagonal 1.5e-16 of the diagonal, the singular values to 2.2e-12 (three
+    # rounds of inverse iteration), the σ returned equal to that diagonal bit for bit
+    assert np.max(np.abs(H - np.diag(np.diag(H)))) <= 2e-15 * np.max(np.abs(H))
+    np.testing.assert_allclose(sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=2e-11,
+                               atol=0)
     # the σ returned are that diagonal: the point's reduced matrix diag(1/σ) without a solve
-    np.testing.assert_allclose(np.diag(H), sigma, rtol=1e-12)
+    np.testing.assert_allclose(np.diag(H), sigma, rtol=1e-14, atol=0)
 
 
 def test_small_eigensolver_and_the_warm_reduced_matrix():
@@ -112,13 +115,15 @@ def test_small_eigensolver_and_the_warm_reduced_matrix():
               rng.standard_normal((4, 4))):
         w, Y = _eig(H)
         ref = np.linalg.eigvals(H)
-        assert np.allclose(np.sort_complex(w), np.sort_complex(ref), rtol=1e-12, atol=0)
-        np.testing.assert_allclose(np.linalg.norm(Y, axis=0), 1.0, rtol=1e-12)
-        assert np.abs(H @ Y - Y * w).max() <= 1e-12 * np.abs(H).max()
+        # both LAPACK dgeev: measured 0; unit vectors 1.1e-16, residual 4.6e-16 of |H|
+        np.testing.assert_allclose(np.sort_complex(w), np.sort_complex(ref), rtol=1e-14, atol=0)
+        np.testing.assert_allclose(np.linalg.norm(Y, axis=0), 1.0, rtol=2e-15, atol=0)
+        assert np.abs(H @ Y - Y * w).max() <= 5e-15 * np.abs(H).max()
     M = rng.standard_normal((30, 30))
     a = nullspace_bases(DenseLU(np.asfortranarray(M)), None, 2, 30)
     M2 = M + 1e-3 * rng.standard_normal((30, 30))  # the next point's matrix
     b = nullspace_bases(DenseLU(np.asfortranarray(M2)), a, 2, 30)
     assert b.warm_V is a.V and b.warm_U is a.U
     explicit = a.V.T @ np.linalg.solve(M2, a.U)
-    np.testing.assert_allclose(b.warm_H, explicit, rtol=1e-10, atol=1e-12 * np.abs(explicit).max())
+    # measured 0 (the same products): rounding only
+    np.testing.assert_allclose(b.warm_H, explicit, rtol=1e-13, atol=1e-15 * np.abs(explicit).max())

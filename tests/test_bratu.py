@@ -38,20 +38,25 @@ def _fold(continuer, ntst, ncol, corrector="newton", adapt=3, segments=1):
 @pytest.mark.parametrize("corrector", ["newton", "ipopt"])
 def test_fold_default_settings(continuer, corrector):
     lam, pt = _fold(continuer, 10, 4, corrector)
+    # discretisation error of the adapted 10 x 4 mesh, the same for both correctors: measured
+    # 9.5e-11 (Newton), 9.4e-11 (IPOPT)
     assert abs(lam - LSTAR) <= 1e-9
-    # at the fold u'(0) = θ tanh(θ/4) = 4 exactly
-    assert abs(pt.monitors["v0"] - 4.0) < 1e-7
+    # at the fold u'(0) = θ tanh(θ/4) = 4 exactly; measured 6.6e-10 for both
+    assert abs(pt.monitors["v0"] - 4.0) < 7e-9
 
 
 @pytest.mark.parametrize("ncol", [2, 3])
 def test_fold_error_order_is_2ncol(continuer, ncol):
     errs = [abs(_fold(continuer, n, ncol, adapt=0)[0] - LSTAR) for n in (4, 8, 16)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    # measured orders 3.90, 3.98 (NCOL 2) and 6.03, 5.98 (NCOL 3): 0.35 (pre-asymptotic at 4)
     assert np.all(np.abs(orders - 2 * ncol) < 0.35), (errs, orders)
 
 
 def test_two_segments_give_the_same_fold(continuer):
     one, _ = _fold(continuer, 10, 3, adapt=0)
     two, _ = _fold(continuer, 5, 3, adapt=0, segments=2)
-    assert abs(one - two) < 1e-12
-    assert abs(one - LSTAR) < 1e-6
+    # the same discretisation (5 + 5 intervals = 10): measured 4.4e-16, and the error of
+    # 10 x 3 on a uniform mesh 1.18e-7
+    assert abs(one - two) < 1e-14
+    assert abs(one - LSTAR) < 1.5e-6

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from rodcont.problems import elastica
 
@@ -14,7 +15,8 @@ P1, P2 = elastica.branch_points()
 def test_reference_formulas_are_consistent():
     assert math.isclose(P1, 4 * math.pi**2, rel_tol=1e-15)
     x1 = math.sqrt(P2) / 2
-    assert abs(math.tan(x1) - x1) < 1e-9 and math.pi < x1 < 1.5 * math.pi
+    # measured 8.9e-16 (tan x1 and x1 ~ 4.5)
+    assert abs(math.tan(x1) - x1) < 1e-14 and math.pi < x1 < 1.5 * math.pi
     # elliptic reference vs direct integration of the clamped shape from its end moment
     P = 120.0
     ref = elastica.buckled_reference(P)
@@ -22,9 +24,10 @@ def test_reference_formulas_are_consistent():
                     (0, 1), [0, ref["end_moment"], 0, 0], rtol=1e-12, atol=1e-13,
                     dense_output=True)
     th1, _, x1e, y1e = sol.y[:, -1]
-    assert abs(th1) < 1e-8 and abs(y1e) < 1e-8
-    assert abs((1 - x1e) - ref["end_shortening"]) < 1e-8
-    assert abs(sol.sol(0.5)[3] - ref["midpoint_deflection"]) < 1e-8
+    # ODE rtol 1e-12: measured 2.2e-11, 8.4e-14, 2.4e-12, 4.1e-14
+    assert abs(th1) < 2e-10 and abs(y1e) < 1e-12
+    assert abs((1 - x1e) - ref["end_shortening"]) < 3e-11
+    assert abs(sol.sol(0.5)[3] - ref["midpoint_deflection"]) < 5e-13
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +52,9 @@ def run():
 def test_two_branch_points_below_100(run):
     _, bps, _ = run
     assert len(bps) == 2
-    assert abs(bps[0].params["P"] - P1) <= 1e-8
-    assert abs(bps[1].params["P"] - P2) <= 1e-8
+    # trivial branch exact on any mesh, so only the location: measured 6.4e-14, 1.4e-13
+    assert abs(bps[0].params["P"] - P1) <= 2e-12
+    assert abs(bps[1].params["P"] - P2) <= 2e-12
 
 
 def test_buckled_branch_matches_elliptic_solution(run):
@@ -58,14 +62,17 @@ def test_buckled_branch_matches_elliptic_solution(run):
     Ps = [p.params["P"] for p in buckled.points]
     assert max(Ps) > 160
     checked = 0
+    # discretisation error of 20 x 6 (estimates <= 1e-5, mesh values superconvergent):
+    # measured 6.1e-10, 3.0e-10, 8.1e-9 (end moment ~ 2 sqrt(P) ~ 25)
+    tol = {"end_shortening": 6e-9, "midpoint_deflection": 3e-9, "end_moment": 8e-8}
     for p in buckled.points[1:]:
         if p.params["P"] < P1 + 1.0:
             continue
         ref = elastica.buckled_reference(p.params["P"])
-        for k in ("end_shortening", "midpoint_deflection", "end_moment"):
-            assert abs(abs(p.monitors[k]) - ref[k]) <= 1e-7, (p.params, k)
+        for k, t in tol.items():
+            assert abs(abs(p.monitors[k]) - ref[k]) <= t, (p.params, k)
         if p.type != "BP":  # at the secondary branch point Q is undetermined to first order
-            assert abs(p.params["Q"]) < 1e-6  # symmetric mode: no lateral reaction
+            assert abs(p.params["Q"]) < 1e-10  # symmetric mode: no lateral reaction (9.6e-12)
         checked += 1
     assert checked > 40
 
@@ -76,10 +83,12 @@ def test_secondary_branch_point_on_buckled_branch(run):
     _, _, buckled = run
     bp = [p for p in buckled.special if p.type == "BP"]
     assert len(bp) == 1
-    assert 85 < bp[0].params["P"] < 88
-    assert abs(bp[0].monitors["end_shortening"] - 1.0) < 1e-3
-    ref = elastica.buckled_reference(bp[0].params["P"])
-    assert abs(ref["end_shortening"] - 1.0) < 1e-3
+    # the exact P where the ends meet, from the elliptic closed form (2 - 2E/K = 1)
+    P_meet = brentq(lambda P: elastica.buckled_reference(P)["end_shortening"] - 1.0, 85.0, 88.0,
+                    xtol=1e-13)
+    # measured 8.4e-12 (P = 86.196) and 2.7e-13 in the end shortening
+    assert abs(bp[0].params["P"] - P_meet) < 1e-10
+    assert abs(bp[0].monitors["end_shortening"] - 1.0) < 3e-12
     assert np.all(np.diff([p.params["P"] for p in buckled.points]) > 0)  # no spurious fold
 
 

@@ -31,12 +31,14 @@ def test_integral_constraint_and_free_parameter(continuer):
                             max_steps=100, bounds={"mass": (-1, 0.5)}, adapt_every=0)
     br = cont.follow(start)
     end = br.points[-1]
-    assert abs(end.params["mass"] - 0.5) < 1e-12  # located end point on the bound
+    assert abs(end.params["mass"] - 0.5) < 1e-14  # located end point on the bound (2.2e-16)
     checked = 0
     for pt in br.points[2::5]:
         lam, mass = pt.params["lambda"], pt.params["mass"]
-        assert abs(cont.solution(pt).integral(lambda s, x, q: x["u"]) - mass) < 1e-12
-        assert abs(exact_mass(lam) - mass) < 1e-9
+        # the constraint is the same Gauss quadrature: measured 0
+        assert abs(cont.solution(pt).integral(lambda s, x, q: x["u"]) - mass) < 1e-14
+        # discretisation error of 10 x 4: measured <= 5.2e-11
+        assert abs(exact_mass(lam) - mass) < 5e-10
         checked += 1
     assert checked >= 3
 
@@ -48,7 +50,7 @@ def test_stop_event_ends_the_branch(continuer):
                             events=[Event("u_max", 2.0, stop=True)])
     br = cont.follow(start)
     last = br.points[-1]
-    assert last.type == "UZ" and abs(last.monitors["u_max"] - 2.0) < 1e-9
+    assert last.type == "UZ" and abs(last.monitors["u_max"] - 2.0) < 1e-13  # measured 8.9e-16
     assert "UZ1 reached" in br.stop_reason
     assert any(p.type == "LP" for p in br.special)  # u_max = 2 lies past the fold
 
@@ -62,8 +64,9 @@ def test_switch_both_directions(continuer):
     up, down = cont.switch(bp, both=True)
     y_up = up.points[-1].monitors["midpoint_deflection"]
     y_dn = down.points[-1].monitors["midpoint_deflection"]
-    assert y_up * y_dn < 0 and abs(y_up + y_dn) < 1e-9  # mirror images
-    assert abs(up.points[-1].params["P"] - 60) < 1e-9
+    # mirror images: measured 5.6e-17 (|y| ~ 0.3), both ends at P = 60 exactly
+    assert y_up * y_dn < 0 and abs(y_up + y_dn) < 1e-14
+    assert abs(up.points[-1].params["P"] - 60) < 1e-12
 
 
 def test_grow_a_problem_with_add_parameter(continuer):
@@ -76,8 +79,9 @@ def test_grow_a_problem_with_add_parameter(continuer):
     p.add_conditions("bc", lambda a, b, q: [a["u"] - q["shift"], b["u"], a["v"] + b["v"]])
     cont, start = continuer(p, 10, 4, ["lam", "shift"], ds=0.1, ds_max=0.5, max_steps=60)
     lp = [pt for pt in cont.follow(start).special if pt.type == "LP"][0]
+    # the Bratu fold on 10 x 4 (adapted): measured 9.5e-11, shift 4.5e-15
     assert abs(lp.params["lam"] - bratu.fold_lambda()) < 1e-9
-    assert abs(lp.params["shift"]) < 1e-12
+    assert abs(lp.params["shift"]) < 5e-14
 
 
 def test_failure_mid_run_keeps_results_and_says_why(tmp_path):

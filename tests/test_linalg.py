@@ -91,25 +91,28 @@ def test_factorisations_match_the_dense_matrix(case, kind):
             s.n for s in prob.segments) > 16 else BatchedBlocks)
     rng = np.random.default_rng(8)
     b = rng.standard_normal(coll.size)
-    tol = 1e-14 * np.linalg.cond(M)  # backward-stable solvers: error ≲ cond · eps
+
+    def backward_error(A, x):  # normwise (∞), independent of cond(M) (up to 6e7 here)
+        return np.max(np.abs(A @ x - b)) / (np.abs(A).sum(axis=1).max() * np.abs(x).max()
+                                            + np.abs(b).max())
+
+    # backward stable: measured <= 1.2e-16 over the cases (numpy's LU: 6.3e-17)
     for tr in (False, True):
-        x = np.linalg.solve(M.T if tr else M, b)
-        assert np.max(np.abs(f.solve(b, transpose=tr) - x)) <= tol * np.max(np.abs(x))
+        assert backward_error(M.T if tr else M, f.solve(b, transpose=tr)) <= 1e-15
     B = rng.standard_normal((coll.size, 3))
     for tr in (False, True):
         X = f.solve(B, transpose=tr)
-        for j in range(3):
+        for j in range(3):  # measured <= 1.5e-13 relative (the rod, cond 6e7)
             assert np.max(np.abs(X[:, j] - f.solve(B[:, j], transpose=tr))) <= 1e-12 * np.max(
                 np.abs(X[:, j]))
     # the Newton corrector's call: the right-hand side solved during the factorisation
     g = _solver(kind, coll).factor(jnz, border, b)
-    x = np.linalg.solve(M, b)
     got = g.presolved if g.presolved is not None else g.solve(b)
-    assert np.max(np.abs(got - x)) <= tol * np.max(np.abs(x))
+    assert backward_error(M, got) <= 1e-15  # measured <= 1.2e-16
     sign, logdet = f.slogdet()
     ref_sign, ref_logdet = np.linalg.slogdet(M)
     assert sign == ref_sign
-    assert abs(logdet - ref_logdet) <= 1e-9 * max(1.0, abs(ref_logdet))
+    assert abs(logdet - ref_logdet) <= 2e-14 * max(1.0, abs(ref_logdet))  # measured 2e-15
 
 
 def test_solver_choice():
