@@ -114,8 +114,10 @@ def test_branch_point_hidden_by_an_approximate_test_is_found_behind_the_point(tm
     assert hider.step == bp.step and hider.exact  # located from the step before; re-tested
     assert 0 < bp.ds < hider.ds  # its arclength from the step's start
     for chord in (False, True):
-        assert abs(found[chord][1].params["turns"] - NC_LONG) <= 1e-7  # measured 4.2e-8 both
-    assert abs(bp.params["turns"] - found[False][1].params["turns"]) <= 1e-12
+        # measured 4.2e-8 both (the location at tol = 1e-10, as in test_rod_scenes): the
+        # documented 1e-7
+        assert abs(found[chord][1].params["turns"] - NC_LONG) <= 1e-7
+    assert abs(bp.params["turns"] - found[False][1].params["turns"]) <= 1e-13  # measured 8e-15
 
 
 @pytest.mark.parametrize("case, settings", [
@@ -137,7 +139,7 @@ def test_hidden_branch_point_found_where_no_next_step_would_re_test(case, settin
         assert len(bps) == 1, (case, chord)
         turns[chord] = bps[0].params["turns"]
         assert [p.s for p in br.points] == sorted(p.s for p in br.points)
-    assert abs(turns[True] - turns[False]) <= 1e-10  # measured <= 1.5e-14
+    assert abs(turns[True] - turns[False]) <= 1e-13  # measured <= 1.2e-14
     assert abs(turns[True] - NC_LONG) <= 1e-7
 
 

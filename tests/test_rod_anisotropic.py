@@ -63,8 +63,10 @@ def test_reference_branch_points_split_from_the_isotropic_one(delta):
     ref = reference_branch_points(delta)
     assert len(ref) == 2
     gap = ref[1] - ref[0]
-    assert 0.3 * delta < gap < 0.8 * delta  # splitting linear in δ (0.0054 and 0.011 turn)
-    assert all(abs(r - NC) < 2 * delta for r in ref)  # and → n_c(isotropic) as δ → 0
+    # splitting linear in δ: measured gap/δ = 0.532, 0.536, 0.543 at δ = 0.005, 0.01, 0.02
+    assert 0.5 * delta < gap < 0.58 * delta
+    # and → n_c(isotropic) as δ → 0: measured (n - n_c)/δ = 0.21 and 0.75 (0.74-0.75 at each δ)
+    assert all(abs(r - NC) < 0.8 * delta for r in ref)
 
 
 @pytest.mark.parametrize("delta", [0.01, 0.02])
@@ -74,8 +76,8 @@ def test_both_close_branch_points_found_with_the_subspace_test(delta):
     assert dn > 3 * (ref[1] - ref[0])  # the pair lies inside one step
     assert [p.label for p in bps] == ["BP1", "BP2"]
     for p, r in zip(bps, ref, strict=True):
-        # measured <= 3.4e-13 (δ = 0.01, 0.02; the reference is bisected to 1e-13): 1e-11
-        assert abs(p.params["turns"] - r) < 1e-11
+        # measured <= 1.9e-13 (δ = 0.01, 0.02; the reference is bisected to 1e-13): 2e-12
+        assert abs(p.params["turns"] - r) < 2e-12
     # the two are different bending modes: switching follows two different buckled branches
     dirs = []
     for bp in bps:
@@ -99,7 +101,7 @@ def test_close_branch_points_found_with_steps_far_larger_than_their_distance(del
     assert dn > 14 * (ref[1] - ref[0])
     assert [p.label for p in bps] == ["BP1", "BP2"]
     for p, r in zip(bps, ref, strict=True):
-        assert abs(p.params["turns"] - r) < 1e-11  # measured <= 3.0e-13, as with small steps
+        assert abs(p.params["turns"] - r) < 2e-12  # measured <= 2.0e-13, as with small steps
 
 
 @pytest.mark.xfail(strict=True, reason="engine: the default BP test is the sign of the bordered "

@@ -58,9 +58,10 @@ def test_buckled_branch_has_two_folds_and_ends_at_self_contact(half):
     assert len(uz) == 1 and br.stop_reason == "UZ1 reached"
     m = uz[0].monitors
     # the rod passes through itself at the planar figure-eight: n = 1, no torque, no twist
-    # measured 2.2e-16, 1.2e-15, 1.2e-16 (the event is located to its noise level)
-    assert uz[0].params["turns"] == pytest.approx(1.0, abs=1e-13)
-    assert abs(m["torque"]) < 1e-13 and abs(m["twist"]) < 1e-13
+    # measured <= 2.2e-16, 1.2e-15, 1.2e-16 (the event is located to its noise level; the
+    # full rod, not asserted here: 2.4e-14, 2.1e-13, 2.3e-14)
+    assert uz[0].params["turns"] == pytest.approx(1.0, rel=0, abs=1e-14)
+    assert abs(m["torque"]) < 1e-14 and abs(m["twist"]) < 1e-14
     assert 0.1 < m["extension"] < 0.15
     md = [p.monitors["mirror_distance"] for p in br.points[1:]]
     md = [d for d in md if np.isfinite(d)]
@@ -68,14 +69,18 @@ def test_buckled_branch_has_two_folds_and_ends_at_self_contact(half):
 
 
 def test_invariants_along_the_buckled_branch(half, full):
+    # All three follow the discretisation: error estimates are <= 3e-10 (30 x 5) and 2e-7
+    # (20 x 4); measured per point |q| - 1 <= 0.16 err, spread of H <= 43 err, twist-moment
+    # residual <= 4.1 err (up to 2.9e-11, 6.3e-9, 1.2e-10 on the half rod; 7.2e-9, 2.7e-6,
+    # 5.1e-8 on the full rod). Tolerances ~10x those ratios.
     for _, _, _, br in (half, full):
         for p in br.points:
-            m = p.monitors
-            assert m["quat_norm_error"] < 1e-8  # Gauss collocation keeps |q| = 1 (to Newton tol)
-            # discretisation-level: error estimates are <= 3e-10 (30 x 5) and 2e-7 (20 x 4)
-            assert m["hamiltonian_spread"] < 100 * max(p.error, 1e-10) + 1e-8
-            assert m["twist_moment_residual"] < 100 * max(p.error, 1e-10) + 1e-8
-    assert max(abs(p.params["phase_force"]) for p in full[3].points) < 1e-9
+            m, err = p.monitors, max(p.error, 1e-10)
+            assert m["quat_norm_error"] < 2 * err
+            assert m["hamiltonian_spread"] < 400 * err
+            assert m["twist_moment_residual"] < 40 * err
+    # measured 2.5e-12 (the phase condition holds it at 0 up to Newton's tolerance)
+    assert max(abs(p.params["phase_force"]) for p in full[3].points) < 3e-11
 
 
 def test_linking_twist_plus_writhe(half):
@@ -84,20 +89,22 @@ def test_linking_twist_plus_writhe(half):
     invalid = [p for p in br.points if p.monitors["fuller_valid"] == 0.0]
     assert len(valid) > 100 and invalid  # the loop-tip tangent approaches -e_z at the end
     for p in valid:
-        assert abs(p.monitors["link_defect"]) < 1e-9  # n = Tw + Wr_Fuller
+        assert abs(p.monitors["link_defect"]) < 3e-11  # n = Tw + Wr_Fuller (measured 3.4e-12)
     for p in valid[::8] + invalid:
         md = p.monitors["mirror_distance"]
         if abs(md) < 1.5e-3:  # quadrature of the 1/d² kernel capped there (see monitors.gauss)
             continue
         wg = monitors.gauss(monitors.view(cont.solution(p), prob.layout))
-        assert abs(p.params["turns"] - p.monitors["twist"] - wg) < 1e-6  # n = Tw + Wr_Gauss
+        # n = Tw + Wr_Gauss: measured 1.7e-9 (the points nearest to contact: the quadrature
+        # of the 1/d² kernel), and Gauss = Fuller where Fuller is valid: 5.7e-12
+        assert abs(p.params["turns"] - p.monitors["twist"] - wg) < 2e-8
         if p.monitors["fuller_valid"]:
-            assert abs(wg - p.monitors["writhe"]) < 1e-6
+            assert abs(wg - p.monitors["writhe"]) < 6e-11
     # where Fuller is flagged the monitor says so: its margin is below the threshold
     assert all(p.monitors["fuller_margin"] <= monitors.FULLER_THRESHOLD for p in invalid)
     for p in br.special:
         if p.type != "UZ":  # at UZ the rod crosses itself: the closed curve's writhe jumps
-            assert abs(p.monitors["link_defect_gauss"]) < 1e-6
+            assert abs(p.monitors["link_defect_gauss"]) < 3e-11  # measured 2.5e-12
 
 
 def test_half_and_full_rod_agree(half, full):
@@ -131,12 +138,14 @@ def test_half_rod_centreline_is_the_collocated_one(half):
         d3 = monitors.directors_np(Xs[..., :4].reshape(-1, 4))[:, :, 2].reshape(*Xs.shape[:2], 3)
         h = np.diff(coll.segment_mesh(pt.mesh, 0)) * 0.5  # σ → arc length (L/2)
         deriv = np.einsum("ki,jin->jkn", B.D, P) / h[:, None, None]
+        # rounding, amplified by 1/h in the derivative: measured 1.1e-13; the end values
+        # 8.3e-17 and 5.6e-17 (|R| <= 0.5)
         assert np.max(np.abs(deriv - d3)) < 1e-12
         assert np.max(np.abs(P[0, 0])) == 0.0
         end = P[-1].T @ B.E  # R(L/2) from the last interval polynomial
         n = pt.params["turns"]
         b = np.array([-np.sin(np.pi * n), np.cos(np.pi * n), 0.0])  # e_z × symmetry axis
-        assert abs(end @ b) < 1e-12 and abs(end[2] - 0.5 * pt.monitors["extension"]) < 1e-12
+        assert abs(end @ b) < 1e-15 and abs(end[2] - 0.5 * pt.monitors["extension"]) < 1e-15
 
 
 
@@ -152,7 +161,7 @@ def test_mirror_distance_of_the_half_equals_the_whole_rods(half):
         if np.isnan(whole):
             assert np.isnan(part)  # no neck in either
             continue
-        assert part == pytest.approx(whole, abs=1e-12)
+        assert part == pytest.approx(whole, rel=0, abs=5e-14)  # measured 4.6e-15
         checked += 1
     assert checked > 20
 
@@ -178,7 +187,8 @@ def test_half_rod_monitors_from_the_half_equal_the_whole_rods(half):
                 assert np.isnan(got), name
             else:
                 # rounding: the monitors are compiled, the whole rod's are numpy (energy ~36
-                # agrees to 4e-14 relative)
+                # agrees to 4e-14 relative; the largest difference is 0.59 of this tolerance,
+                # the spread of H, a difference of O(1) values)
                 assert got == pytest.approx(ref, rel=1e-13, abs=1e-12), name
         assert p.monitors["fuller_valid"] == float(fw.valid)
         checked += 1

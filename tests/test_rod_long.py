@@ -43,9 +43,12 @@ def long_rod():
 def test_long_rod_approaches_the_localized_helix(long_rod):
     """Along the buckled branch, at the computed torque m = M / sqrt(K0 f), the turns and the
     extension approach the localized helix n(m), z(m) of the infinite rod. Its corrections come
-    from the tails' decay over the half length: O(exp(-b sqrt(F))), b = sqrt(1 - m²/4);
-    measured ratio to that bound 8 … 30 on this branch, so the tolerance is 100 exp(-b sqrt F)
-    plus 1e-9 for the discretisation (error estimates <= 1e-7, superconvergent mesh values)."""
+    from the tails' decay over the half length: O(exp(-b sqrt(F))), b = sqrt(1 - m²/4).
+    Where 100 exp(-b sqrt F) exceeds 1e-9 (m > 1.2) the measured ratio to it is 6 … 65
+    (turns) and 1.1 … 7.1 (extension); below, the discretisation (error estimates <= 1e-7,
+    superconvergent end values): measured <= 6.3e-10 (turns), 4.5e-11 (extension). Tolerances
+    100 exp(-b sqrt F) + 1e-9 (turns: 2.9-17x the measured difference) and
+    50 exp(-b sqrt F) + 3e-10 (extension: 7-190x; the ratio to the bound varies along m)."""
     F = 1000.0
     _, _, br = long_rod
     checked = 0
@@ -54,9 +57,10 @@ def test_long_rod_approaches_the_localized_helix(long_rod):
         if not 0.2 < m < 1.9:
             continue
         n_loc, z_loc = localized_response(m, F, K3)
-        tol = 100 * np.exp(-np.sqrt(1 - m * m / 4) * np.sqrt(F)) + 1e-9
-        assert abs(p.params["turns"] - n_loc) < tol, (m, p.params["turns"] - n_loc)
-        assert abs(p.monitors["extension"] - z_loc) < tol, (m, p.monitors["extension"] - z_loc)
+        tail = np.exp(-np.sqrt(1 - m * m / 4) * np.sqrt(F))
+        assert abs(p.params["turns"] - n_loc) < 100 * tail + 1e-9, (m, p.params["turns"] - n_loc)
+        assert abs(p.monitors["extension"] - z_loc) < 50 * tail + 3e-10, (
+            m, p.monitors["extension"] - z_loc)
         checked += 1
     assert checked > 20
 
@@ -79,11 +83,13 @@ def test_steep_boundary_layers_adapted_mesh_matches_a_fine_mesh(long_rod):
         return float(np.interp(n, ns[o], zs[o]))
 
     n0 = pa.params["turns"]
-    za, zf, zc = pa.monitors["extension"], z_at(fine, n0), z_at(coarse, n0)
+    za, zf = pa.monitors["extension"], z_at(fine, n0)
     ea = max(p.error for p in br.points[5:])
     ec = max(p.error for p in coarse.points[5:])
-    print(f"adapted 40: dz={za - zf:.2e} err={ea:.2e}; fixed 40: dz={zc - zf:.2e} err={ec:.2e}")
-    assert abs(za - zf) < 1e-6
+    # measured dz = -1.1e-10 (adapted 40), -1.4e-10 (fixed 40) against the fixed 80: the
+    # extension is a superconvergent end value; the error estimates tell the meshes apart
+    # (1.1e-5 against 3.7e-4)
+    assert abs(za - zf) < 1e-9
     assert ea < ec  # adaptation reduces the error estimate of the same number of intervals
 
 
@@ -96,7 +102,7 @@ def test_many_turns_after_buckling_stay_on_the_branch(long_rod):
     assert n[0] - n.min() > 3.0
     assert np.max(np.abs(np.diff(M))) < 3.0  # no jump between branches (steps ~ 1.5 in M)
     link = [abs(p.monitors["link_defect"]) for p in br.points if p.monitors["fuller_valid"]]
-    assert max(link) < 1e-7  # the topology is kept: n = Tw + Wr all along
+    assert max(link) < 2e-8  # the topology is kept: n = Tw + Wr all along (measured 2.1e-9)
 
 
 def test_coarse_ncol2_warns(caplog):

@@ -23,7 +23,7 @@ def test_default_config_runs_straight_bp_buckled_to_self_contact(default_run):
     labels = [p["label"] for p in summary["special_points"]]
     assert {"BP1", "LP1", "LP2", "UZ1"} <= set(labels)
     bp = next(p for p in summary["special_points"] if p["label"] == "BP1")
-    assert abs(bp["parameters"]["turns"] - critical_turns(10.0, 1.0, 1.5, 1.0)) < 1e-7
+    assert abs(bp["parameters"]["turns"] - critical_turns(10.0, 1.0, 1.5, 1.0)) < 5e-13  # 3.4e-14
     assert summary["branches"][-1]["stop_reason"] == "UZ1 reached"
     t = summary["timing"]
     assert t["build_s"] + t["continuation_s"] < 30  # "well under a minute" (measured ~2 s)
@@ -50,11 +50,14 @@ def test_physical_units_are_converted_and_reported_in_both_systems(tmp_path):
     summary = runner.run(config.validate(doc), tmp_path)
     ep = summary["special_points"][-1]
     F = 0.4 * 500.0**2 / (50 * 4.1)
-    assert ep["parameters"]["tension"] == pytest.approx(F)
-    assert ep["monitors"]["tension_pN"] == pytest.approx(0.4)
-    assert ep["monitors"]["end_to_end_nm"] == pytest.approx(500.0 * ep["monitors"]["extension"])
+    # unit conversions: measured <= 2.2e-16 relative (the default rel=1e-6 would hide a
+    # wrong digit in kT or A)
+    assert ep["parameters"]["tension"] == pytest.approx(F, rel=1e-14)
+    assert ep["monitors"]["tension_pN"] == pytest.approx(0.4, rel=1e-14)
+    assert ep["monitors"]["end_to_end_nm"] == pytest.approx(500.0 * ep["monitors"]["extension"],
+                                                            rel=1e-14)
     assert ep["monitors"]["torque_pN_nm"] == pytest.approx(
-        ep["monitors"]["torque"] * 50 * 4.1 / 500.0)
+        ep["monitors"]["torque"] * 50 * 4.1 / 500.0, rel=1e-14)
     meta = json.loads((tmp_path / "summary.json").read_text())
     assert "end_to_end_nm" in meta["monitors"]
 

@@ -48,7 +48,7 @@ def test_scene_unknowns_follow_effects():
 
     aniso = scenes.twisted_rod(rod={"bending_stiffness_2": 1.02})
     assert aniso.name == "twisted_rod_full_anisotropic" and len(aniso.segments) == 1
-    assert aniso.parameters["K2"] == pytest.approx(1.02)
+    assert aniso.parameters["K2"] == pytest.approx(1.02, rel=1e-15)
     assert "phase_force" not in aniso.parameters
     for prob in (full_iso, aniso):  # no formulation collocates the centreline
         assert all(seg.states == list(STATES) for seg in prob.segments)
@@ -81,8 +81,8 @@ def test_impossible_scene_values_name_their_key():
 def test_scaling_to_unit_stiffness_and_length():
     prob = scenes.twisted_rod(rod={"length": 2.0, "bending_stiffness": 4.0,
                                    "twist_stiffness": 6.0}, load={"tension": 3.0})
-    assert prob.parameters["tension"] == pytest.approx(3.0 * 4 / 4.0)  # f L²/K0
-    assert prob.parameters["K3"] == pytest.approx(1.5)
+    assert prob.parameters["tension"] == pytest.approx(3.0 * 4 / 4.0, rel=1e-15)  # f L²/K0
+    assert prob.parameters["K3"] == pytest.approx(1.5, rel=1e-15)
     names = [m.name for m in prob.monitors]
     assert "end_to_end_user" in names and "torque_user" in names
 
@@ -94,29 +94,35 @@ def test_straight_rod_is_a_solution_with_exact_invariants(formulation):
     cont, pt = straight_continuer(prob, 0.37, 0.05)
     tau = 2 * np.pi * 0.37
     m = pt.monitors
-    assert m["extension"] == pytest.approx(1.0, abs=1e-12)
-    assert m["torque"] == pytest.approx(1.5 * tau, abs=1e-9)
-    assert m["twist"] == pytest.approx(0.37, abs=1e-9)
-    assert abs(m["writhe"]) < 1e-12 and m["fuller_valid"] == 1.0
-    assert abs(m["link_defect"]) < 1e-9
-    assert m["energy"] == pytest.approx(0.5 * 1.5 * tau**2, rel=1e-9)
-    assert m["hamiltonian"] == pytest.approx(0.5 * 1.5 * tau**2 + 10.0, rel=1e-9)
+    # exact on any mesh: rounding only. Measured (half, full): extension 2.2e-15, 3.1e-15;
+    # torque (~3.5) 1.4e-14, 2.5e-14; twist and link defect 7.8e-16, 1.6e-15; energy 1.5e-14,
+    # 9.5e-15 and H 2.4e-15, 4.2e-15 relative; |q| - 1 1.2e-13; writhe and forces 0
+    assert m["extension"] == pytest.approx(1.0, rel=0, abs=3e-14)
+    assert m["torque"] == pytest.approx(1.5 * tau, rel=0, abs=3e-13)
+    assert m["twist"] == pytest.approx(0.37, rel=0, abs=2e-14)
+    assert abs(m["writhe"]) < 1e-14 and m["fuller_valid"] == 1.0
+    assert abs(m["link_defect"]) < 2e-14
+    assert m["energy"] == pytest.approx(0.5 * 1.5 * tau**2, rel=2e-13, abs=0)
+    assert m["hamiltonian"] == pytest.approx(0.5 * 1.5 * tau**2 + 10.0, rel=5e-14, abs=0)
     assert m["quat_norm_error"] < 1e-12
     assert math.isnan(m["mirror_distance"])  # no neck on a straight rod
     for k in ("force_x", "force_y") + (("phase_force",) if formulation == "full" else ()):
-        assert abs(pt.params[k]) < 1e-12
+        assert abs(pt.params[k]) < 1e-14
 
 
 # -- the first branch point against the linear stability condition ------------------------------
 # (f L²/K0, K3/K0, NTST, NCOL): the modes crowd near M = 2 sqrt(K0 f) on long rods (at f = 1000 the
 # next symmetric branch point is only 0.1 turn further), so the steps are 0.01 turn there; with
 # K3 = 0.5 the frame turns 20 times: the mesh must resolve the quaternion (error estimate).
-CASES = [(0.0, 1.5, 10, 4), (10.0, 1.5, 10, 4), (10.0, 0.7, 10, 4), (100.0, 1.0, 10, 4),
-         (250.0, 2.5, 10, 4), (1000.0, 1.5, 20, 4), (1000.0, 0.5, 40, 6)]
+# The last entry is the tolerance: ~10x the measured |n_BP - n_c| (1.6e-12, 9.2e-12, 1.4e-10,
+# 8.0e-9, 1.4e-8, 4.2e-8, 1.9e-12 in this order), capped at the documented 1e-7.
+CASES = [(0.0, 1.5, 10, 4, 2e-11), (10.0, 1.5, 10, 4, 1e-10), (10.0, 0.7, 10, 4, 1.5e-9),
+         (100.0, 1.0, 10, 4, 8e-8), (250.0, 2.5, 10, 4, 1e-7), (1000.0, 1.5, 20, 4, 1e-7),
+         (1000.0, 0.5, 40, 6, 2e-11)]
 
 
-@pytest.mark.parametrize("F,K3,ntst,ncol", CASES)
-def test_first_branch_point_matches_linear_stability(F, K3, ntst, ncol):
+@pytest.mark.parametrize("F,K3,ntst,ncol,tol", CASES)
+def test_first_branch_point_matches_linear_stability(F, K3, ntst, ncol, tol):
     nc = critical_turns(F, 1.0, K3, 1.0)
     prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F})
     cont, start = straight_continuer(prob, nc - 0.1, 0.01, ntst=ntst, ncol=ncol,
@@ -125,11 +131,11 @@ def test_first_branch_point_matches_linear_stability(F, K3, ntst, ncol):
     br = cont.follow(start)
     bps = [p for p in br.special if p.type == "BP"]
     assert len(bps) == 1
-    # tolerance 1e-7 (the issue). The location error is set by the Newton tolerance (relative,
-    # times 1 + max|u| ~ M): a residual left along the near-null direction shifts the zero of
-    # the determinant, hence tol = 1e-10 here (measured 4.2e-8 at f = 1000, 20 × 4). The mesh
-    # only matters when it does not resolve the frame's turns (K3 = 0.5 case).
-    assert abs(bps[0].params["turns"] - nc) <= 1e-7
+    # The location error is set by the Newton tolerance (relative, times 1 + max|u| ~ M): a
+    # residual left along the near-null direction shifts the zero of the determinant, hence
+    # tol = 1e-10 here (measured 4.2e-8 at f = 1000, 20 × 4). The mesh only matters when it
+    # does not resolve the frame's turns (K3 = 0.5 case).
+    assert abs(bps[0].params["turns"] - nc) <= tol
 
 
 def test_planar_elastica_scene_reproduces_the_core_branch_points():
