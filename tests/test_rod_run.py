@@ -25,8 +25,8 @@ def test_default_config_runs_straight_bp_buckled_to_self_contact(default_run):
     bp = next(p for p in summary["special_points"] if p["label"] == "BP1")
     assert abs(bp["parameters"]["turns"] - critical_turns(10.0, 1.0, 1.5, 1.0)) < 5e-13  # 3.4e-14
     assert summary["branches"][-1]["stop_reason"] == "UZ1 reached"
-    t = summary["timing"]
-    assert t["build_s"] + t["continuation_s"] < 30  # "well under a minute" (measured ~2 s)
+    t = summary["timing"]  # reported, not asserted (timings are never asserted in tests)
+    assert t["build_s"] >= 0 and t["continuation_s"] > 0
 
 
 def test_rod_plots(default_run):

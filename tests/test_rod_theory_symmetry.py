@@ -38,11 +38,11 @@ def test_straight_twisted_rod(n):
     M = K3 * tau * t
     # |q| = 1: measured difference 0 (the default rtol 1e-5 made atol moot: now rtol=0)
     np.testing.assert_allclose(q[-1], clamp_quaternion(n), rtol=0, atol=1e-14)
-    assert abs(twist_from_quaternion(s, q) - n) < 1e-10
+    assert abs(twist_from_quaternion(s, q) - n) < 2e-14  # measured <= 1.8e-15
     mid = 20
     res = midpoint_residuals(n, L, R[mid], q=q[mid], t=t[mid], F=F[mid], M=M[mid])
     for v in res.values():
-        assert np.max(np.abs(v)) < 1e-14
+        assert np.max(np.abs(v)) < 2e-15  # measured <= 1.1e-16
     # d1 at the midpoint is the symmetry axis
     np.testing.assert_allclose(_rotate(q[mid], np.array([1.0, 0, 0])), symmetry_axis(n),
                                rtol=0, atol=1e-14)  # measured <= 1.1e-16
@@ -63,8 +63,9 @@ def test_midpoint_quaternion_conditions_are_equivalent():
         q = midpoint_quaternion(n, beta)
         for sign in (1, -1):
             r = midpoint_residuals(n, 0.0, np.zeros(3), q=sign * q, t=_rotate(q, EZ))
-            assert np.max(np.abs(r["q"])) < 1e-14 and np.max(np.abs(r["q_full"])) < 1e-14
-            assert abs(r["t"][0]) < 1e-14  # t is normal to the axis
+            # measured <= 2.2e-16 and 1.7e-16
+            assert np.max(np.abs(r["q"])) < 3e-15 and np.max(np.abs(r["q_full"])) < 3e-15
+            assert abs(r["t"][0]) < 2e-15  # t is normal to the axis
         # n -> n + 1 swaps a -> -a: the same q no longer satisfies the conditions unless beta...
         r1 = midpoint_residuals(n + 1, 0.0, np.zeros(3), q=q)
         assert np.max(np.abs(r1["q"])) > 1e-3 or abs(np.sin(beta / 2)) < 1e-3
@@ -76,7 +77,9 @@ def test_midpoint_quaternion_conditions_are_equivalent():
         # rank 2: q_full vanishes exactly when the two scalar equations do
         qq = midpoint_quaternion(n, beta) + 1e-3 * rng.normal(size=4)
         rr = midpoint_residuals(n, 0.0, np.zeros(3), q=qq)
-        assert np.linalg.norm(rr["q_full"]) == pytest.approx(2 * np.linalg.norm(rr["q"]), rel=1e-9)
+        # measured <= 1.6e-13 relative (residuals ~1e-3: cancellation)
+        assert np.linalg.norm(rr["q_full"]) == pytest.approx(2 * np.linalg.norm(rr["q"]),
+                                                             rel=2e-12)
 
 
 def _localized_helix_with_frame(m, k3, X, npts):
@@ -131,28 +134,30 @@ def test_symmetric_localized_helix_midpoint_and_clamp_angle(m, k3):
     s, R, t, M, F, q, Z = _localized_helix_with_frame(m, k3, X, 601)
     L = 2 * X
     mid = s.size // 2
-    assert abs(s[mid] - L / 2) < 1e-12
+    assert abs(s[mid] - L / 2) < 1e-13  # measured 0 (L ~ 30)
     # n from Calugareanu with Fuller's writhe (valid here: 1 + cos theta >= m^2/2)
     tw = m / k3 * L / (2 * np.pi)
     fw = fuller_writhe(Centreline.from_nodes(s, R, t))
     assert fw.valid
-    assert abs(fw.writhe - localized_writhe(m)) < 1e-7
+    assert abs(fw.writhe - localized_writhe(m)) < 3e-10  # measured 2.3e-11 (spline of 601)
     n = tw + fw.writhe
     # truncation at |x| = X: the ends deviate from the clamp axis by O(e^{-bX})
-    trunc = 20 * np.exp(-b * X)
+    trunc = 20 * np.exp(-b * X)  # measured 1.7 exp(-bX)
     # the continuous quaternion field ends at the clamp rotation 2 pi n (not only mod 1): the
-    # rotation angle about e_z agrees to integration accuracy, the tilt is the truncation
-    assert np.max(np.abs(q[-1, [0, 3]] - clamp_quaternion(n)[[0, 3]])) < 1e-9
+    # rotation angle about e_z agrees to integration accuracy (measured 5.6e-11), the tilt is
+    # the truncation
+    assert np.max(np.abs(q[-1, [0, 3]] - clamp_quaternion(n)[[0, 3]])) < 6e-10
     assert np.max(np.abs(q[-1] - clamp_quaternion(n))) < trunc
-    assert abs(twist_from_quaternion(s, q) - tw) < 1e-7
+    assert abs(twist_from_quaternion(s, q) - tw) < 3e-12  # measured 2.3e-13
     res = midpoint_residuals(n, Z, R[mid], q=q[mid], t=t[mid], F=F[mid], M=M[mid])
     for key, v in res.items():
-        assert np.max(np.abs(v)) < 1e-10, key
+        assert np.max(np.abs(v)) < 3e-12, key  # measured <= 3.2e-13 (R, M), F exactly 0
     # and the whole second half is the mirror image of the first
     sm, mir = mirror_half_rod(n, Z, L, s[: mid + 1], {"R": R[: mid + 1], "t": t[: mid + 1],
                                                          "M": M[: mid + 1], "q": q[: mid + 1]})
     for key, full in (("R", R), ("t", t), ("M", M), ("q", q)):
-        assert np.max(np.abs(mir[key] - full[mid:][::-1])) < 1e-9, key
+        # integration from the apex: measured <= 5.2e-11
+        assert np.max(np.abs(mir[key] - full[mid:][::-1])) < 5e-10, key
     # a wrong n (n + 1: axis -a) violates the quaternion conditions
     bad = midpoint_residuals(n + 1, Z, R[mid], q=q[mid])
     assert np.max(np.abs(bad["q"])) > 1e-2

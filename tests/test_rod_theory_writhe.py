@@ -1,7 +1,5 @@
 """Writhe/twist/linking of sampled curves: closed forms, symmetry, Calugareanu, Fuller/Gauss."""
 
-import time
-
 import numpy as np
 import pytest
 from nodes import piece_nodes
@@ -63,7 +61,7 @@ def test_piecewise_field_reproduces_polynomials_and_splines():
     np.testing.assert_allclose(P(x), np.stack([x**4 - x, 3 * x**2, np.ones_like(x)], -1), rtol=0,
                                atol=1e-14)
     S = piecewise_field(np.linspace(0, 1, 30), np.sin(np.linspace(0, 1, 30))[:, None])
-    assert np.max(np.abs(S(x)[:, 0] - np.sin(x))) < 1e-9
+    assert np.max(np.abs(S(x)[:, 0] - np.sin(x))) < 6e-11  # quintic spline: measured 5.6e-12
     with pytest.raises(ValueError):
         piecewise_field(np.linspace(0, 1, 6), np.zeros((6, 3)), degree=4)
 
@@ -77,11 +75,13 @@ def test_fuller_helix_arc(alpha):
                   np.cos(alpha) * np.ones_like(s)], -1)
     R = np.stack([np.sin(alpha) / om * np.sin(om * s), -np.sin(alpha) / om * np.cos(om * s),
                   np.cos(alpha) * s], -1)
+    # measured with t given <= 8.9e-16 (writhe) and 4e-15 (margin); with t from R (degree-8
+    # pieces differentiated) <= 3.3e-11 and 2.7e-12
     for c in (Centreline.from_nodes(s, R, t, degree=8), Centreline.from_nodes(s, R, degree=8)):
         res = fuller_writhe(c)
         assert res.valid
-        assert abs(res.writhe - (1 - np.cos(alpha)) * om * L / (2 * np.pi)) < 1e-9
-        assert abs(res.min_one_plus_cos - (1 + np.cos(alpha))) < 1e-9
+        assert abs(res.writhe - (1 - np.cos(alpha)) * om * L / (2 * np.pi)) < 3e-10
+        assert abs(res.min_one_plus_cos - (1 + np.cos(alpha))) < 3e-11
 
 
 def test_planar_closed_curves_have_zero_writhe():
@@ -91,7 +91,7 @@ def test_planar_closed_curves_have_zero_writhe():
                 lambda u: np.stack([(1 + 0.5 * np.cos(3 * u)) * np.cos(u),
                                     (1 + 0.5 * np.cos(3 * u)) * np.sin(u), 0 * u], -1)):
         _, c = closed_curve(lambda u, fun=fun: fun(u) @ rot.T)
-        assert abs(gauss_writhe(c, closure="none")) < 1e-12
+        assert abs(gauss_writhe(c, closure="none")) < 7e-13  # measured 8.8e-15, 6.9e-14
 
 
 def test_achiral_space_curve_has_zero_writhe():
@@ -104,8 +104,8 @@ def test_achiral_space_curve_has_zero_writhe():
     _, cc = closed_curve(seam)
     # a chiral deformation of it does not have zero writhe (the test can fail)
     _, cd = closed_curve(lambda u: seam(u) + np.stack([0 * u, 0 * u, 0.3 * np.cos(u)], -1))
-    assert abs(gauss_writhe(cc, closure="none")) < 1e-10
-    assert abs(gauss_writhe(cd, closure="none")) > 1e-3
+    assert abs(gauss_writhe(cc, closure="none")) < 2e-13  # measured 1.7e-14
+    assert abs(gauss_writhe(cd, closure="none")) > 1e-3  # measured 1.4e-3
 
 
 def test_trefoil_gauss_vs_fuller_closed_and_rotation_invariance():
@@ -115,18 +115,20 @@ def test_trefoil_gauss_vs_fuller_closed_and_rotation_invariance():
     wr = gauss_writhe(c, closure="none")
     fw = fuller_writhe(c)
     assert fw.valid
+    # measured: integer to 6e-14, doubling the pieces changes Wr (-3.518) by 7.2e-14, the
+    # rigid motion by 9.8e-15, the mirror image by 0 (exactly -Wr)
     k = (wr - fw.writhe + 1) / 2
-    assert abs(k - round(k)) < 1e-9
+    assert abs(k - round(k)) < 6e-13
     assert abs(wr) > 1.0  # a trefoil is strongly writhed
-    # converged: halving the mesh changes nothing at 1e-9
+    # converged: halving the mesh changes nothing at 7e-13
     _, c2 = closed_curve(lambda u: trefoil(u)[0], pieces=160)
-    assert abs(gauss_writhe(c2, closure="none") - wr) < 1e-9
+    assert abs(gauss_writhe(c2, closure="none") - wr) < 7e-13
     rot = Rotation.from_rotvec([1.1, 0.4, -2.0]).as_matrix()
     _, cr = closed_curve(lambda u: trefoil(u)[0] @ rot.T + np.array([3.0, -1.0, 2.0]), pieces=80)
-    assert abs(gauss_writhe(cr, closure="none") - wr) < 1e-10
+    assert abs(gauss_writhe(cr, closure="none") - wr) < 1e-13
     # mirror image: writhe changes sign
     _, cm = closed_curve(lambda u: trefoil(u)[0] * np.array([1, 1, -1]), pieces=80)
-    assert abs(gauss_writhe(cm, closure="none") + wr) < 1e-10
+    assert abs(gauss_writhe(cm, closure="none") + wr) < 1e-13
 
 
 @pytest.mark.parametrize("k", [0, 2, -1])
@@ -143,11 +145,13 @@ def test_calugareanu_closed_ribbon(k):
     lk = linking_number(curve, edge, nq=12)
     tw = twist_from_frame(u, t, d1, degree=p)
     wr = gauss_writhe(curve, closure="none")
-    assert abs(lk - round(lk)) < 1e-8
-    assert abs(tw + wr - lk) < 1e-8
+    # measured (k = 0, 2, -1): integer to <= 1.6e-14, Tw + Wr = Lk to <= 8e-15, added
+    # twist k to <= 1.3e-15
+    assert abs(lk - round(lk)) < 2e-13
+    assert abs(tw + wr - lk) < 1e-13
     # the twist of the added rotation is exactly k
     tw0 = twist_from_frame(u, t, n, degree=p)
-    assert abs(tw - tw0 - k) < 1e-9
+    assert abs(tw - tw0 - k) < 2e-14
 
 
 def _frame_quaternions(t, d1):
@@ -170,14 +174,15 @@ def test_quaternion_twist_matches_frame_twist():
     d1 = np.cos(ang) * n + np.sin(ang) * np.cross(t, n)
     q = _frame_quaternions(t, d1)
     tw_f = twist_from_frame(u, t, d1, degree=p)
-    assert abs(twist_from_quaternion(u, q, degree=p) - tw_f) < 1e-9
+    # measured 5.6e-16, 2.4e-15 (non-normalised), 1.8e-15 (straight rod)
+    assert abs(twist_from_quaternion(u, q, degree=p) - tw_f) < 3e-14
     # non-normalised quaternions give the same twist
     scale = (1.0 + 0.3 * np.sin(5 * u))[:, None]
-    assert abs(twist_from_quaternion(u, q * scale, degree=p) - tw_f) < 1e-9
+    assert abs(twist_from_quaternion(u, q * scale, degree=p) - tw_f) < 3e-14
     # a straight rod twisted by 2 pi n about z: q = (cos(pi n s), 0, 0, sin(pi n s))
     s = np.linspace(0, 1, 41)
     qz = np.stack([np.cos(np.pi * 2.7 * s), 0 * s, 0 * s, np.sin(np.pi * 2.7 * s)], -1)
-    assert abs(twist_from_quaternion(s, qz) - 2.7) < 1e-9
+    assert abs(twist_from_quaternion(s, qz) - 2.7) < 3e-14
 
 
 @pytest.mark.parametrize("m", [0.1, 0.3, 1.0, 1.8])
@@ -189,9 +194,11 @@ def test_fuller_equals_gauss_on_localized_helix(m):
     c = Centreline.from_nodes(s, localized_position(s, m), localized_tangent(s, m), degree=8)
     fw = fuller_writhe(c)
     g = gauss_writhe(c, nq=10)
-    assert fw.valid and abs(fw.min_one_plus_cos - m * m / 2) < 1e-9
-    assert abs(g - fw.writhe) < 1e-8
-    assert abs(g - localized_writhe(m)) < 1e-8
+    # measured over m = 0.1 ... 1.8: margin 2.9e-16, Gauss - Fuller 4.9e-12, Gauss - closed
+    # form 3.7e-12 (both at m = 0.1, the sharpest apex; <= 4.3e-14 at the others)
+    assert fw.valid and abs(fw.min_one_plus_cos - m * m / 2) < 3e-15
+    assert abs(g - fw.writhe) < 5e-11
+    assert abs(g - localized_writhe(m)) < 4e-11
 
 
 def _generic_clamped_curve():
@@ -215,17 +222,18 @@ def test_fuller_equals_gauss_on_generic_clamped_curve():
     fw = fuller_writhe(c)
     g = gauss_writhe(c, nq=10)
     assert fw.valid
-    assert abs(fw.writhe) > 0.05
-    assert abs(g - fw.writhe) < 1e-8
+    assert abs(fw.writhe) > 0.05  # measured 0.345
+    # measured 3.3e-13; rotations 2.9e-14 (about e_z), 2.4e-13 (curve and axis), Fuller 0
+    assert abs(g - fw.writhe) < 3e-12
     # rotation about the clamp axis leaves both unchanged
     rz = Rotation.from_rotvec([0, 0, 0.77]).as_matrix()
     cr = Centreline.from_nodes(s, R @ rz.T, t @ rz.T, degree=8)
-    assert abs(gauss_writhe(cr, nq=10) - g) < 1e-10
+    assert abs(gauss_writhe(cr, nq=10) - g) < 3e-13
     # rotating curve and closure axis together leaves the closed writhe unchanged
     r3 = Rotation.from_rotvec([0.5, 1.0, -0.3]).as_matrix()
     c3 = Centreline.from_nodes(s, R @ r3.T, t @ r3.T, degree=8)
-    assert abs(gauss_writhe(c3, axis=r3 @ np.array([0, 0, 1.0]), nq=10) - g) < 1e-10
-    assert abs(fuller_writhe(c3, axis=r3 @ np.array([0, 0, 1.0])).writhe - fw.writhe) < 1e-10
+    assert abs(gauss_writhe(c3, axis=r3 @ np.array([0, 0, 1.0]), nq=10) - g) < 3e-12
+    assert abs(fuller_writhe(c3, axis=r3 @ np.array([0, 0, 1.0])).writhe - fw.writhe) < 1e-13
 
 
 def test_closure_terms_against_direct_quadrature():
@@ -265,7 +273,7 @@ def test_closure_terms_against_direct_quadrature():
         nL, n0 = np.linalg.norm(dL), np.linalg.norm(d0)
         full.append((dL[0] * T1[1] - dL[1] * T1[0]) / (nL * (nL - dL[2]))
                     + (d0[0] * T1[1] - d0[1] * T1[0]) / (n0 * (n0 + d0[2])))
-    assert abs(closure - w @ np.array(full) / (2 * np.pi)) < 1e-10
+    assert abs(closure - w @ np.array(full) / (2 * np.pi)) < 2e-16  # 0.0025: measured 1.9e-17
 
 
 def test_fuller_flags_tangent_through_minus_ez():
@@ -279,19 +287,18 @@ def test_fuller_flags_tangent_through_minus_ez():
     c = Centreline.from_nodes(x, sol.y.T, t, degree=8)
     fw = fuller_writhe(c)
     assert not fw.valid and fw.min_one_plus_cos < 1e-6 and abs(fw.s_at_min) < 0.1
-    # the closed planar curve has zero Gauss writhe
-    assert abs(gauss_writhe(c)) < 1e-12
+    # the closed planar curve has zero Gauss writhe (measured 0: every term vanishes)
+    assert abs(gauss_writhe(c)) < 1e-14
 
 
-def test_gauss_writhe_cost_n2000():
+def test_gauss_writhe_n2000_spline():
+    # 2000 spline nodes (about 1 s; the cost is measured, not asserted: docs/rod_theory.md)
     m = 1.0
     b = np.sqrt(1 - m * m / 4)
     s = np.linspace(-30 / b, 30 / b, 2001)
     c = Centreline.from_nodes(s, localized_position(s, m))  # default quintic spline
-    t0 = time.perf_counter()
     g = gauss_writhe(c)
-    assert time.perf_counter() - t0 < 10.0
-    assert abs(g - localized_writhe(m)) < 1e-9
+    assert abs(g - localized_writhe(m)) < 5e-12  # measured 4.9e-13
 
 
 def _pole_family_curve(c):
@@ -320,7 +327,7 @@ def test_fuller_jumps_by_two_at_minus_ez_while_gauss_is_continuous():
         res[c] = (fuller_writhe(cc), gauss_writhe(cc, nq=10))
     for fw, g in res.values():
         k = (g - fw.writhe) / 2
-        assert abs(k - round(k)) < 1e-8  # Gauss - Fuller is an even integer
+        assert abs(k - round(k)) < 1e-10  # Gauss - Fuller is even: measured <= 1.2e-11
     # Gauss varies smoothly through c = 0 (no self-crossing), Fuller jumps by 2 there
     g = {c: v[1] for c, v in res.items()}
     f = {c: v[0].writhe for c, v in res.items()}
