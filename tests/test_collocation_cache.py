@@ -133,9 +133,10 @@ def test_mesh_density_matches_the_numpy_jumps(coll):
     dens = coll._error_terms(u, mesh)[1]
     for si in range(3):
         d, _ = _higher_derivative(coll, u, mesh, si)
-        # the Euclidean norm over the states (rotation invariant), to the power 1/(m+1)
+        # the Euclidean norm over the states (rotation invariant), to the power 1/(m+1):
+        # measured <= 2.2e-16 relative (three random points and meshes)
         np.testing.assert_allclose(dens[si], np.linalg.norm(d, axis=1) ** (1 / (coll.ncol + 1)),
-                                   rtol=1e-13)
+                                   rtol=2e-15, atol=0)
 
 
 def test_weights_and_remesh(coll):
@@ -145,7 +146,7 @@ def test_weights_and_remesh(coll):
     for lay in coll.layout:  # Gauss weights of each state integrate dσ over [0, 1]
         ws = w[lay.stage_slice].reshape(-1, lay.n)
         # 18 positive terms summed: measured error <= 2.2e-16 (4.4e-16 on other meshes)
-        np.testing.assert_allclose(ws.sum(axis=0), 1.0, rtol=1e-14, atol=0)
+        np.testing.assert_allclose(ws.sum(axis=0), 1.0, rtol=5e-15, atol=0)
     assert w[-1] == 2.0
 
     def cubic(s, n):  # degree NCOL: represented exactly on any mesh

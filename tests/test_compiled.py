@@ -46,7 +46,9 @@ def test_compiled_equals_the_virtual_machine(name):
         Collocation(prob, 12, 4, free), p, mesh)(u))
     F1, J1 = Evaluator(coll, p, mesh)(u)
     # the same operations per entry but in other orders (integral rows: per-interval partials
-    # summed): measured <= 5e-20 relative to the largest entry
+    # summed): measured <= 5e-20 relative to the largest entry. Not tightened to that: another
+    # C compiler or flags (FMA contraction) may differ from the virtual machine by an ulp per
+    # operation, ~1e-16 relative to the entries
     assert np.abs(F1 - F0).max() <= 1e-14 * (1 + np.abs(F0).max())
     assert np.abs(J1 - J0).max() <= 1e-14 * (1 + np.abs(J0).max())
 
@@ -54,7 +56,9 @@ def test_compiled_equals_the_virtual_machine(name):
 @needs_cc
 def test_compiled_branch_equals_the_virtual_machines():
     # the elastica's branch points located by both evaluations agree to their location noise
-    # (measured: equal to the last bit)
+    # (measured: equal to the last bit here; 1e-11 allows the ulp-level differences of another
+    # compiler, amplified by locating a near-singular point: <= 5e-12 between chord and Newton
+    # at tol = 1e-8, test_chord)
     out = []
     for compiled in (False, True):
         prob = elastica.build()
@@ -92,7 +96,7 @@ def test_compiled_rod_monitors_equal_the_virtual_machines():
     a, b = (k(u, mesh, 1.0, np.array([1.0, 1.02, 1.5]), np.array([0.1, -0.2, 10.0]))
             for k in (kc, kv))
     # the same expressions, evaluated by generated C and by the virtual machine: measured
-    # equal to the last bit
+    # equal to the last bit (the tolerance allows another compiler's ulp-level differences)
     for name in ("R", "t", "q", "M", "fuller_den", "hamiltonian"):
         assert np.abs(getattr(a, name) - getattr(b, name)).max() <= 1e-13, name
     for name in ("twist", "energy", "fuller"):
