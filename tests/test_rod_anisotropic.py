@@ -3,9 +3,13 @@ branch are both found and told apart, even when they are closer than one continu
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 import pytest
+from scipy.linalg import expm
 from scipy.optimize import brentq
+from threadpoolctl import threadpool_limits
 
 from rodcont.collocation import Collocation, Evaluator
 from rodcont.continuation import Continuer, Settings
@@ -26,9 +30,10 @@ def _problem(delta):
                               load={"tension": F})
 
 
+@cache
 def reference_branch_points(delta, ntst=20, ncol=4):
     """Zeros of det [F_u; e_n] of the exact straight solution at fixed n (no continuation):
-    scan in n, then bisection on the sign (brentq) to 1e-13."""
+    scan in n, then bisection on the sign (brentq) to 1e-13. Cached: several tests use it."""
     prob = _problem(delta)
     coll = Collocation(prob, ntst, ncol, ["turns"] + prob.free)
     mesh, bm = coll.uniform_mesh(), bordered_solver(coll)
@@ -43,8 +48,65 @@ def reference_branch_points(delta, ntst=20, ncol=4):
 
     ns = np.linspace(NC - 0.02, NC + 0.05, 141)
     sg = [sign(n) for n in ns]
-    return [brentq(sign, ns[i], ns[i + 1], xtol=1e-13) for i in range(len(ns) - 1)
-            if sg[i] != sg[i + 1]]
+    return tuple(brentq(sign, ns[i], ns[i + 1], xtol=1e-13) for i in range(len(ns) - 1)
+                 if sg[i] != sg[i + 1])
+
+
+def linearised_determinant(n, K2, f=F, K1=1.0, K3_=K3, L=1.0):
+    """Shooting determinant of the linearised clamped rod (independent of the rod model: no
+    quaternions, no collocation).
+
+    Body-frame Kirchhoff equations n' + u x n = 0, m' + u x m + d3 x n = 0 with
+    m = (K1 u1, K2 u2, K3 u3), linearised about the straight twisted rod u = (0, 0, tau),
+    n = (0, 0, f), tau = 2 pi n_turns / L: u1, u2 and the lateral force n1, n2, the small
+    rotation theta of the frame (theta' = du - u0 x theta) and the lateral deflection in body
+    axes W = X + iY (R' = d3, rotated into the twisting frame: W' = theta2 - i theta1
+    - i tau W). Constant coefficients, so y(L) = expm(A L) y(0). Clamps: theta = W = 0 at both
+    ends; the four free starting values (u1, u2, n1, n2) give the 4 x 4 determinant of
+    (theta, W)(L), zero at the branch points."""
+    tau = 2 * np.pi * n / L
+    A = np.zeros((8, 8))  # y = (u1, u2, n1, n2, theta1, theta2, X, Y)
+    A[0, 3], A[0, 1] = 1 / K1, -tau * (K3_ - K2) / K1  # K1 u1' = n2 - tau (K3 - K2) u2
+    A[1, 2], A[1, 0] = -1 / K2, -tau * (K1 - K3_) / K2  # K2 u2' = -n1 - tau (K1 - K3) u1
+    A[2, 3], A[2, 1] = tau, -f  # n1' = tau n2 - f u2
+    A[3, 2], A[3, 0] = -tau, f  # n2' = -tau n1 + f u1
+    A[4, 0], A[4, 5] = 1.0, tau  # theta1' = u1 + tau theta2
+    A[5, 1], A[5, 4] = 1.0, -tau  # theta2' = u2 - tau theta1
+    A[6, 5], A[6, 7] = 1.0, tau  # X' = theta2 + tau Y
+    A[7, 4], A[7, 6] = -1.0, -tau  # Y' = -theta1 - tau X
+    return np.linalg.det(expm(A * L)[4:, :4])
+
+
+def linearised_branch_points(delta):
+    g = lambda n: linearised_determinant(n, 1.0 + delta)  # noqa: E731
+    ns = np.linspace(NC - 0.02, NC + 0.05, 71)  # steps 0.001, below the splitting
+    with threadpool_limits(limits=1, user_api="blas"):  # 8 x 8 products: threads only cost
+        v = [g(n) for n in ns]
+        return [brentq(g, ns[i], ns[i + 1], xtol=1e-15, rtol=1e-15)
+                for i in range(len(ns) - 1) if np.sign(v[i]) != np.sign(v[i + 1])]
+
+
+def test_linearised_rod_has_the_closed_form_double_point_when_isotropic():
+    """The linearisation against the closed form (critical_turns): for K2 = K1 the
+    determinant does not change sign (rotational symmetry: a double point) and has a double
+    zero at n_c: det ~ c (n - n*)^2 with |n* - n_c| ~ sqrt(det(n_c) / c), measured 6.5e-15."""
+    ns = np.linspace(NC - 0.05, NC + 0.05, 101)
+    with threadpool_limits(limits=1, user_api="blas"):
+        assert all(linearised_determinant(n, 1.0) > 0 for n in ns)
+        c = 0.5 * (linearised_determinant(NC + 1e-3, 1.0)
+                   + linearised_determinant(NC - 1e-3, 1.0)) / 1e-6
+        assert np.sqrt(linearised_determinant(NC, 1.0) / c) < 1e-13
+
+
+@pytest.mark.parametrize("delta", [0.005, 0.01, 0.02])
+def test_reference_branch_points_against_the_linearised_rod(delta):
+    """The rod model's pair (fixed-n determinant, 20 x 4) against the independent linearised
+    rod: measured 8.7e-12 - 9.3e-12 below it for the three δ, the discretisation (2.2e-9 at
+    10 x 4, 5e-14 at 20 x 5 for δ = 0.01: order 8, Gauss superconvergence). Tolerance 1e-10."""
+    exact = linearised_branch_points(delta)
+    assert len(exact) == 2
+    for r, e in zip(reference_branch_points(delta), exact, strict=True):
+        assert abs(r - e) < 1e-10
 
 
 def straight_branch(delta, bp_test, ds=DS):
