@@ -59,7 +59,8 @@ def test_switching_at_each_of_a_close_pair_follows_its_own_mode(continuer):
     # mode 1 (λ = π²/1.01) buckles w only, mode 2 (λ = π²) buckles u (w follows through the
     # coupling only at second order)
     sol1, sol2 = cont.solution(b1.points[-1]), cont.solution(b2.points[-1])
-    assert np.max(np.abs(sol1.nodes("w"))) > 0.05 and np.max(np.abs(sol1.nodes("u"))) < 1e-8
+    # u = 0 is an invariant subspace of the equations: measured |u| <= 7.8e-49 on mode 1
+    assert np.max(np.abs(sol1.nodes("w"))) > 0.05 and np.max(np.abs(sol1.nodes("u"))) < 1e-30
     assert np.max(np.abs(sol2.nodes("u"))) > 0.05
 
 

@@ -16,11 +16,12 @@ def test_closed_form_fold():
     th = bratu.fold_theta()
     grid = np.linspace(th - 0.5, th + 0.5, 10001)
     lam = [bratu.lambda_of_theta(t) for t in grid]
-    assert abs(grid[int(np.argmax(lam))] - th) < 1e-3
+    assert abs(grid[int(np.argmax(lam))] - th) < 1e-4  # one grid step (measured 0: the centre)
     x = np.linspace(0, 1, 2001)
     u = bratu.exact_solution(th, x)
     h = x[1] - x[0]
     upp = (u[2:] - 2 * u[1:-1] + u[:-2]) / h**2
+    # measured 2.8e-6: the truncation error h² u''''/12 of the difference quotient (h = 5e-4)
     assert np.max(np.abs(upp + LSTAR * np.exp(u[1:-1]))) < 1e-5
     assert abs(u[0]) < 1e-14 and abs(u[-1]) < 1e-14
     assert math.isclose(LSTAR, 3.513830719125161, rel_tol=1e-12)

@@ -120,4 +120,5 @@ def test_ncol2_coarse_mesh_does_not_drift_silently(continuer, caplog, ntst, adap
     assert max(p.params["P"] for p in buck.points) >= 120 - 1e-9
     assert not [p for p in buck.special if p.type == "LP"]
     if adapt == 0:  # symmetric mesh: symmetric collocation keeps Q = 0 exactly
-        assert max(abs(p.params["Q"]) for p in buck.points if p.type != "BP") < 1e-8
+        # measured 3.7e-12 (10 intervals), 2.0e-12 (20): Newton's residual
+        assert max(abs(p.params["Q"]) for p in buck.points if p.type != "BP") < 4e-11

@@ -260,5 +260,5 @@ def test_scalar_evaluation_of_the_view_equals_the_vectorised_one(half):
         for k, s in enumerate(pts):
             got = np.array(v.scalar_at(name, s, 2))
             scale = np.abs(ref[:, k]).max(axis=1, keepdims=True) + 1.0
-            tol = np.array([[1e-13], [1e-11], [1e-8]])
+            tol = np.array([[1e-14], [3e-12], [1e-9]])
             assert np.all(np.abs(got - ref[:, k]) <= tol * scale), (name, s)

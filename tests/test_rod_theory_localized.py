@@ -85,7 +85,7 @@ def test_closed_form_shape_and_invariants(m):
     R = localized_position(x, m)
     # values <= 1.94: measured <= 1.6e-15 (the old default rtol 1e-5 allowed 2e-5)
     np.testing.assert_allclose(np.hypot(R[:, 0], R[:, 1]), 2 * b / np.cosh(b * x), rtol=0,
-                               atol=1e-13)
+                               atol=2e-14)
 
 
 def test_limits_and_domain():

@@ -37,7 +37,7 @@ def test_straight_twisted_rod(n):
     F = f * t
     M = K3 * tau * t
     # |q| = 1: measured difference 0 (the default rtol 1e-5 made atol moot: now rtol=0)
-    np.testing.assert_allclose(q[-1], clamp_quaternion(n), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(q[-1], clamp_quaternion(n), rtol=0, atol=1e-15)
     assert abs(twist_from_quaternion(s, q) - n) < 2e-14  # measured <= 1.8e-15
     mid = 20
     res = midpoint_residuals(n, L, R[mid], q=q[mid], t=t[mid], F=F[mid], M=M[mid])
@@ -45,15 +45,15 @@ def test_straight_twisted_rod(n):
         assert np.max(np.abs(v)) < 2e-15  # measured <= 1.1e-16
     # d1 at the midpoint is the symmetry axis
     np.testing.assert_allclose(_rotate(q[mid], np.array([1.0, 0, 0])), symmetry_axis(n),
-                               rtol=0, atol=1e-14)  # measured <= 1.1e-16
+                               rtol=0, atol=2e-15)  # measured <= 1.1e-16
     # the mirror of the first half is the second half
     sm, mir = mirror_half_rod(n, L, L, s[: mid + 1], {"R": R[: mid + 1], "t": t[: mid + 1],
                                                          "F": F[: mid + 1], "M": M[: mid + 1],
                                                          "q": q[: mid + 1]})
-    np.testing.assert_allclose(sm, s[mid:][::-1], rtol=0, atol=1e-14)  # s <= 2: measured 2.2e-16
+    np.testing.assert_allclose(sm, s[mid:][::-1], rtol=0, atol=3e-15)  # s <= 2: measured 2.2e-16
     for key, full in (("R", R), ("t", t), ("F", F), ("M", M), ("q", q)):
         # values <= 12: measured <= 8.9e-16
-        np.testing.assert_allclose(mir[key], full[mid:][::-1], rtol=0, atol=1e-13, err_msg=key)
+        np.testing.assert_allclose(mir[key], full[mid:][::-1], rtol=0, atol=1e-14, err_msg=key)
 
 
 def test_midpoint_quaternion_conditions_are_equivalent():
@@ -175,9 +175,9 @@ def test_mirror_quaternion_matches_products():
         qa = np.concatenate([[0.0], symmetry_axis(n)])
         # |q| <= 2.8: measured <= 2.2e-16 (was atol 1e-15 under the default rtol 1e-5)
         np.testing.assert_allclose(mir["q"], -qmul(qmul(qa, q), [0.0, 1.0, 0.0, 0.0]), rtol=0,
-                                   atol=1e-14)
+                                   atol=3e-15)
     d1, d2, d3 = directors(*q.T)
     # entries <= 11.6 (q not normalised): measured 1.8e-15
     np.testing.assert_allclose(directors_np(q),
                                np.stack([np.stack(d, -1) for d in (d1, d2, d3)], -1), rtol=0,
-                               atol=5e-14)
+                               atol=2e-14)
