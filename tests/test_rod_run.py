@@ -52,12 +52,12 @@ def test_physical_units_are_converted_and_reported_in_both_systems(tmp_path):
     F = 0.4 * 500.0**2 / (50 * 4.1)
     # unit conversions: measured <= 2.2e-16 relative (the default rel=1e-6 would hide a
     # wrong digit in kT or A)
-    assert ep["parameters"]["tension"] == pytest.approx(F, rel=1e-14)
-    assert ep["monitors"]["tension_pN"] == pytest.approx(0.4, rel=1e-14)
+    assert ep["parameters"]["tension"] == pytest.approx(F, rel=1e-14, abs=0)
+    assert ep["monitors"]["tension_pN"] == pytest.approx(0.4, rel=1e-14, abs=0)
     assert ep["monitors"]["end_to_end_nm"] == pytest.approx(500.0 * ep["monitors"]["extension"],
-                                                            rel=1e-14)
+                                                            rel=1e-14, abs=0)
     assert ep["monitors"]["torque_pN_nm"] == pytest.approx(
-        ep["monitors"]["torque"] * 50 * 4.1 / 500.0, rel=1e-14)
+        ep["monitors"]["torque"] * 50 * 4.1 / 500.0, rel=1e-14, abs=0)
     meta = json.loads((tmp_path / "summary.json").read_text())
     assert "end_to_end_nm" in meta["monitors"]
 

@@ -48,7 +48,7 @@ def test_scene_unknowns_follow_effects():
 
     aniso = scenes.twisted_rod(rod={"bending_stiffness_2": 1.02})
     assert aniso.name == "twisted_rod_full_anisotropic" and len(aniso.segments) == 1
-    assert aniso.parameters["K2"] == pytest.approx(1.02, rel=1e-15)
+    assert aniso.parameters["K2"] == pytest.approx(1.02, rel=1e-15, abs=0)  # measured 0
     assert "phase_force" not in aniso.parameters
     for prob in (full_iso, aniso):  # no formulation collocates the centreline
         assert all(seg.states == list(STATES) for seg in prob.segments)
@@ -81,8 +81,9 @@ def test_impossible_scene_values_name_their_key():
 def test_scaling_to_unit_stiffness_and_length():
     prob = scenes.twisted_rod(rod={"length": 2.0, "bending_stiffness": 4.0,
                                    "twist_stiffness": 6.0}, load={"tension": 3.0})
-    assert prob.parameters["tension"] == pytest.approx(3.0 * 4 / 4.0, rel=1e-15)  # f L²/K0
-    assert prob.parameters["K3"] == pytest.approx(1.5, rel=1e-15)
+    # f L²/K0 and K3/K0: measured 0 (the default rel=1e-6 would hide a wrong scaling digit)
+    assert prob.parameters["tension"] == pytest.approx(3.0 * 4 / 4.0, rel=1e-15, abs=0)
+    assert prob.parameters["K3"] == pytest.approx(1.5, rel=1e-15, abs=0)
     names = [m.name for m in prob.monitors]
     assert "end_to_end_user" in names and "torque_user" in names
 

@@ -79,7 +79,7 @@ def test_midpoint_quaternion_conditions_are_equivalent():
         rr = midpoint_residuals(n, 0.0, np.zeros(3), q=qq)
         # measured <= 1.6e-13 relative (residuals ~1e-3: cancellation)
         assert np.linalg.norm(rr["q_full"]) == pytest.approx(2 * np.linalg.norm(rr["q"]),
-                                                             rel=2e-12)
+                                                             rel=2e-12, abs=0)
 
 
 def _localized_helix_with_frame(m, k3, X, npts):
