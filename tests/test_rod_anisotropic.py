@@ -86,16 +86,22 @@ def linearised_branch_points(delta):
                 for i in range(len(ns) - 1) if np.sign(v[i]) != np.sign(v[i + 1])]
 
 
-def test_linearised_rod_has_the_closed_form_double_point_when_isotropic():
-    """The linearisation against the closed form (critical_turns): for K2 = K1 the
+@pytest.mark.parametrize("f, K1, K3_, L", [(F, 1.0, K3, 1.0), (2.5, 1.7, 1.3, 3.0),
+                                         (0.0, 1.7, 0.8, 2.0), (100.0, 1.0, 0.7, 1.0)])
+def test_linearised_rod_has_the_closed_form_double_point_when_isotropic(f, K1, K3_, L):
+    """critical_turns against the linearised rod (another route to it: the body-frame
+    equations in the turns n directly, M = K3 tau entering through u x m): for K2 = K1 the
     determinant does not change sign (rotational symmetry: a double point) and has a double
-    zero at n_c: det ~ c (n - n*)^2 with |n* - n_c| ~ sqrt(det(n_c) / c), measured 6.5e-15."""
-    ns = np.linspace(NC - 0.05, NC + 0.05, 101)
+    zero at n_c: det ~ c (n - n*)^2 with |n* - n_c| ~ sqrt(det(n_c) / c), measured 5.8e-15,
+    4.7e-15, 1.6e-15, 4.7e-16 relative to n_c."""
+    nc = critical_turns(f, K1, K3_, L)
+    det = lambda n: linearised_determinant(n, K1, f=f, K1=K1, K3_=K3_, L=L)  # noqa: E731
     with threadpool_limits(limits=1, user_api="blas"):
-        assert all(linearised_determinant(n, 1.0) > 0 for n in ns)
-        c = 0.5 * (linearised_determinant(NC + 1e-3, 1.0)
-                   + linearised_determinant(NC - 1e-3, 1.0)) / 1e-6
-        assert np.sqrt(linearised_determinant(NC, 1.0) / c) < 1e-13
+        # (n_c itself not sampled: at a double zero the computed sign is rounding)
+        assert all(det(n) > 0 for n in nc * np.linspace(0.95, 1.05, 100))
+        h = 1e-3 * nc
+        c = 0.5 * (det(nc + h) + det(nc - h)) / h**2
+        assert np.sqrt(max(det(nc), 0.0) / c) < 1e-13 * nc
 
 
 @pytest.mark.parametrize("delta", [0.005, 0.01, 0.02])

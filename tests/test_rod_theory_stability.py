@@ -112,7 +112,8 @@ def test_dimensional_wrappers(f, K0, L):
     # and it is the first zero: no sign change on (0, M0) (measured: g > 0 on the whole scan)
     assert np.all(np.array([g(M) for M in np.linspace(0.02, 0.98, 16) * M0]) > 0)
     # straight rod: tau = 2 pi n / L, M = K3 tau (the rod model's own BP is checked against
-    # critical_turns in test_rod_buckled and test_rod_anisotropic)
+    # critical_turns in test_rod_scenes and test_rod_buckled, and an independent linearised
+    # rod in the turns directly, four (f, K0, K3, L), in test_rod_anisotropic)
     assert abs(K3 * 2 * np.pi * critical_turns(f, K0, K3, L) / L / M0 - 1) < 1e-12
     if f == 0.0:
         # Greenhill limit of the clamped rod: M L / K0 = 2 x1 with tan x1 = x1 (x1 = 4.4934),
