@@ -13,6 +13,7 @@ from typing import Any
 
 import yaml
 
+from . import registry
 from .collocation import NCOL_RANGE
 
 
@@ -47,23 +48,6 @@ REQUIRED = object()
 SCHEMA: dict[str, Any] = {
     "problem": ((str,), REQUIRED),
     "problem_options": ((dict,), {}),
-    # rod scenes (passed to the scene factory as rod=..., load=..., units=...)
-    "rod": {
-        "length": (NUM + (type(None),), None),
-        "bending_stiffness": (NUM + (type(None),), None),
-        "twist_stiffness": (NUM + (type(None),), None),
-        "bending_stiffness_2": (NUM + (type(None),), None),
-        "radius": (NUM + (type(None),), None),
-        "formulation": ((str, type(None)), None),
-    },
-    "load": {
-        "tension": (NUM + (type(None),), None),
-    },
-    "units": {
-        "system": ((str,), "dimensionless"),
-        "kT_pN_nm": (NUM + (type(None),), None),
-        "persistence_length_nm": (NUM + (type(None),), None),
-    },
     "parameters": {"*": (NUM, None)},
     "continuation": {
         "parameter": ((str,), REQUIRED),
@@ -225,14 +209,9 @@ def _check_values(cfg: dict) -> None:
                               f"got {ev!r}")
         _check_type(f"{key}.value", ev["value"], NUM)
         _check_type(f"{key}.stop", ev.get("stop", False), (bool,))
-    if cfg["units"]["system"] not in ("dimensionless", "physical"):
-        raise ConfigError(f"units.system must be 'dimensionless' or 'physical', got "
-                          f"{cfg['units']['system']!r}")
-    for sect in ("rod", "load"):
-        for k, v in cfg[sect].items():
-            if isinstance(v, int | float) and k != "bending_stiffness_2" and v <= 0 \
-                    and not (sect == "load" and k == "tension" and v == 0):
-                raise ConfigError(f"{sect}.{k} must be > 0, got {v}")
+    for kind in registry.kinds().values():  # the scene kinds' own sections
+        if kind.check is not None:
+            kind.check(cfg)
     if s["corrector"] not in ("newton", "ipopt"):
         raise ConfigError(f"solver.corrector must be 'newton' or 'ipopt', got {s['corrector']!r}")
     if s["tolerance"] <= 0 or s["max_iterations"] < 1:
@@ -241,7 +220,7 @@ def _check_values(cfg: dict) -> None:
 
 def validate(data: Any) -> dict:
     """Defaults filled in and every key and value checked."""
-    cfg = _apply(SCHEMA, data, "")
+    cfg = _apply({**SCHEMA, **registry.sections()}, data, "")
     _check_values(cfg)
     return cfg
 

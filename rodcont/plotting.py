@@ -80,12 +80,13 @@ def plot_run(run_dir: str | Path, x: str | None = None, y: str | None = None,
 
 
 def plot_all(run_dir: str | Path, x: str | None = None, y: str | None = None) -> list[Path]:
-    """The bifurcation diagram, plus the rod pictures for rod runs (response curves, 3D rods
-    at labelled points)."""
+    """The bifurcation diagram, plus the pictures of the run's scene kind (the rod's:
+    response curves, 3D rods at labelled points; :mod:`rodcont.registry`)."""
+    from . import registry
+
     out = [plot_run(run_dir, x, y)]
     summary = json.loads((Path(run_dir) / "summary.json").read_text())
-    if "turns" in summary.get("parameters", []) and "extension" in summary.get("monitors", []):
-        from .rod.plots import plot_rod_run
-
-        out += plot_rod_run(run_dir)
+    kind = registry.kinds().get(summary.get("scene_kind") or "")
+    if kind is not None and kind.plotter is not None:
+        out += kind.plotter(Path(run_dir))
     return out

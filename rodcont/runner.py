@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from . import registry
 from .bvp import BVP
 from .collocation import Collocation
 from .config import ConfigError
@@ -43,6 +44,12 @@ def build_problem(cfg: dict) -> BVP:
     return _make_problem(cfg)[0]
 
 
+def _given(values: dict | None, schema: dict) -> bool:
+    """Whether a config section holds anything besides its defaults."""
+    return any(v is not None and v != schema[k][1] for k, v in (values or {}).items()
+               if k in schema and not isinstance(schema[k], dict))
+
+
 def _make_problem(cfg: dict) -> tuple[BVP, bool]:
     """The problem, and whether its factory is a rod scene (reads the rod/load/units)."""
     spec = cfg["problem"]
@@ -51,13 +58,19 @@ def _make_problem(cfg: dict) -> tuple[BVP, bool]:
     except (KeyError, FileNotFoundError, AttributeError) as e:
         raise ConfigError(e.args[0] if e.args else str(e)) from None
     kwargs = dict(cfg["problem_options"])
-    scene = {k: {kk: vv for kk, vv in (cfg.get(k) or {}).items() if vv is not None}
-             for k in ("rod", "load", "units")}
-    is_scene = getattr(factory, "accepts_scene", False)
-    if is_scene:  # rod scenes take the rod/load/units sections
-        kwargs.update(scene)
-    elif any(scene["rod"].values()) or any(scene["load"].values()):
-        raise ConfigError(f"rod/load sections given but problem {spec!r} is not a rod scene")
+    kind = registry.kind_of(spec)
+    if kind is not None:  # a scene takes its kind's sections (rod=..., load=..., ...)
+        kwargs.update({k: {kk: vv for kk, vv in (cfg.get(k) or {}).items() if vv is not None}
+                       for k in kind.sections})
+    for other in registry.kinds().values():
+        if other is kind:
+            continue
+        given = [k for k in other.sections if _given(cfg.get(k), other.sections[k])]
+        if given:
+            raise ConfigError(f"section(s) {given} given but problem {spec!r} is not a "
+                              f"{other.name} scene ({other.name} scenes: "
+                              f"{sorted(other.factories)})")
+    is_scene = kind is not None
     try:  # the options must fit the factory's signature; what it raises itself is its own
         inspect.signature(factory).bind(**kwargs)
     except TypeError as e:
@@ -145,9 +158,11 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         if f not in free:
             free.append(f)
     d, s = cfg["discretization"], cfg["solver"]
-    stored = {k: v for k, v in cfg.items()  # rod sections only for the rod scenes that read them
-              if k != "_source" and (scene or k not in ("rod", "load", "units"))}
-    meta = {"problem": prob.name, "config": stored,
+    kind = registry.kind_of(cfg["problem"])
+    foreign = set(registry.sections()) - set(kind.sections if kind else ())
+    stored = {k: v for k, v in cfg.items()  # a kind's sections only for its own scenes
+              if k != "_source" and k not in foreign}
+    meta = {"problem": prob.name, "config": stored, "scene_kind": kind.name if kind else None,
             "source": cfg.get("_source"), "versions": versions(),
             "parameters": list(prob.parameters), "monitors": [m.name for m in prob.monitors],
             "continuation_parameter": st.parameter, "problem_metadata": prob.metadata}

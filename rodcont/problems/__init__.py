@@ -99,15 +99,12 @@ def guard(prob: BVP) -> BVP:
 
 
 def _builtin() -> dict[str, Callable[..., BVP]]:
+    from .. import registry
     from . import bratu, elastica
 
     table: dict[str, Callable[..., BVP]] = {"bratu": bratu.build, "elastica": elastica.build}
-    try:  # rod scenes register themselves when the rod package is present
-        from ..rod import scenes
-
-        table.update(scenes.REGISTRY)
-    except ImportError:
-        pass
+    for kind in registry.kinds().values():  # scene packages register their factories
+        table.update(kind.factories)
     return table
 
 
