@@ -166,6 +166,60 @@ def lift_off(h: float = H_DEFAULT) -> dict[str, float]:
     return line_at_k(_first_root(f, k_lc * (1 + 1e-9), 0.4), h) | {"phase": "lift_off"}
 
 
+def lifted(k_m: float, h: float = H_DEFAULT) -> dict[str, float]:
+    """The branch born at the lift-off: two point contacts at ``s = a, 1 − a`` and between them
+    a clamped–clamped arch hanging below the wall (``√P (1 − 2a) = 4K(k_m)``, no lateral force,
+    moment ``−2 k_m √P`` at the contacts); each outer piece is a point-contact arc
+    (:func:`_arc`) with that contact moment. ``k_m → 0`` is the lift-off point."""
+    fl = lift_off(h)
+
+    def eqs(u, km):
+        k, beta, a = u
+        arc = _arc(k, beta, a)
+        return [arc["y"] - h, k * math.sqrt(arc["F"]) * math.cos(beta)
+                - km * math.sqrt(arc["P"]),
+                math.sqrt(arc["P"]) * (1 - 2 * a) - 4 * float(ellipk(km * km))]
+
+    u = [fl["k"], math.pi / 2, fl["free_length"]]
+    for t in np.linspace(0, 1, 9)[1:]:  # from the lift-off point in small steps of k_m
+        u = fsolve(eqs, u, args=(t * k_m,), xtol=1e-13)
+    k, beta, a = u
+    arc = _arc(k, beta, a)
+    if max(abs(x) for x in eqs(u, k_m)) > 1e-11:
+        raise RuntimeError(f"lifted branch: no convergence at k_m={k_m}")
+    return {"P": arc["P"], "phase": "lifted", "k_m": k_m, "N": arc["Q"], "contact_position": a,
+            "end_moment": arc["m0"], "contact_moment": arc["mc"],
+            # the arch of length l_m shortens by l_m (2 − 2E/K), as the free elastica
+            "end_shortening": 1 - 2 * arc["x"] - (1 - 2 * a) * (
+                1 - (2 - 2 * float(ellipe(k_m * k_m)) / float(ellipk(k_m * k_m))))}
+
+
+def shoot_two_contacts(P: float, h: float = H_DEFAULT, guess=None) -> Shot:
+    """Two point contacts (the lifted branch), whole rod: unknowns ``m0, Q_L, a, Q_m, l_m,
+    Q_R``; residuals ``θ = 0, y = h`` at both contacts and ``θ(1) = y(1) = 0``."""
+
+    def run(v):
+        m0, QL, a, Qm, lm, QR = v
+        s1 = _ivp(P, QL, [0, m0, 0, 0], a)
+        s2 = _ivp(P, Qm, s1.y[:, -1], lm)
+        s3 = _ivp(P, QR, s2.y[:, -1], 1 - a - lm)
+        return s1, s2, s3
+
+    def res(v):
+        s1, s2, s3 = run(v)
+        return [s1.y[0, -1], s1.y[3, -1] - h, s2.y[0, -1], s2.y[3, -1] - h, s3.y[0, -1],
+                s3.y[3, -1]]
+
+    v = _solve(res, guess, "two contacts")
+    m0, QL, a, Qm, lm, QR = v
+    s1, s2, s3 = run(v)
+    return Shot(P, [(0.0, a, QL, s1.sol), (a, a + lm, Qm, s2.sol), (a + lm, 1.0, QR, s3.sol)],
+                {"end_moment": m0, "N": QL - Qm, "N_right": Qm - QR, "Q_middle": Qm,
+                 "contact_position": a, "contact_moment": s1.y[1, -1],
+                 "end_shortening": 1 - s3.y[2, -1],
+                 "sag": h - float(np.min(s2.sol(np.linspace(0, lm, 201))[3]))})
+
+
 def solution(P: float, h: float = H_DEFAULT) -> dict[str, float]:
     """The solution on the first symmetric branch at load ``P`` (phase chosen by ``P``)."""
     if P < touch(h)["P"]:

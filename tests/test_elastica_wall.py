@@ -1,0 +1,129 @@
+"""Elastica below a wall: each contact structure's BVP, continued in P by the engine from a
+reference guess (NTST 20 x NCOL 6), against the closed forms of elastica_wall_reference."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rodcont.collocation import Collocation
+from rodcont.continuation import Continuer, Event, Settings
+from rodcont.correctors import NewtonCorrector
+from rodcont.problems import elastica_wall as W
+from rodcont.problems import elastica_wall_reference as R
+from rodcont.runner import initial_guess
+
+H = 0.1
+TOL = 1e-8  # acceptance; measured errors are stated per test
+
+
+def _run(structure, P0, event, ds=2.0, max_steps=60, seed=None):
+    prob = W.build(structure, H)
+    if seed is None:
+        W.seed_from_reference(prob, P0)
+    else:
+        W.seed(prob, *seed)
+    coll = Collocation(prob, 20, 6, ["P"] + prob.free)
+    cont = Continuer(coll, NewtonCorrector(), Settings(
+        "P", ds=ds, ds_max=10.0, max_steps=max_steps, bounds={"P": (0.0, 400.0)},
+        events=[event], adapt_every=0), prob.parameters)
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    return cont, br
+
+
+def _lateral_force(structure, seg, p):
+    if structure == "free":
+        return p["Q"]
+    if structure == "point":
+        return p["Q"] if seg == "left" else p["Q"] - p["N"]
+    return {"left": p["N1"], "flat": 0.0, "right": -p["N2"]}[seg]
+
+
+def _hamiltonian_spread(cont, pt, structure):
+    """Largest variation of H over the nodes of any segment, relative to P (H ~ −P);
+    measured <= 8e-12 on every structure (stage values carry the interior error)."""
+    sol = cont.solution(pt)
+    worst = 0.0
+    for seg in (s.name for s in cont.coll.bvp.segments):
+        H_ = R.hamiltonian(sol.nodes("theta", seg), sol.nodes("m", seg), pt.params["P"],
+                           _lateral_force(structure, seg, pt.params))
+        worst = max(worst, float(np.ptp(H_)) / pt.params["P"])
+    return worst
+
+
+def test_free_structure_reaches_the_wall():
+    cont, br = _run("free", 39.6, Event("wall_gap", 0.0, True, "CE"))
+    ce = [p for p in br.special if p.type == "CE"]
+    assert len(ce) == 1
+    touch = R.touch(H)
+    # measured: P 5e-14, shortening 6e-15
+    assert abs(ce[0].params["P"] - touch["P"]) <= TOL
+    assert abs(ce[0].monitors["end_shortening"] - touch["end_shortening"]) <= TOL
+    for p in br.points:
+        ref = R.free(p.params["P"], H)
+        for k in ("end_shortening", "end_moment", "wall_gap"):
+            assert abs(p.monitors[k] - ref[k]) <= TOL, (p.params["P"], k)
+        assert _hamiltonian_spread(cont, p, "free") < 1e-10
+
+
+def test_point_structure_to_line_contact_start():
+    cont, br = _run("point", 60.0, Event("contact_moment", 0.0, True, "LC"), ds=4.0)
+    lc = [p for p in br.special if p.type == "LC"]
+    assert len(lc) == 1
+    ref_lc = R.line_contact_start(H)
+    # measured: P 8e-14, N 3e-14, shortening 7e-15 (with the θ-form conditions the
+    # Jacobian is singular at LC and P was 1.4e-5 off)
+    assert abs(lc[0].params["P"] - ref_lc["P"]) <= TOL
+    assert abs(lc[0].params["N"] - ref_lc["N"]) <= TOL
+    assert abs(lc[0].monitors["end_shortening"] - ref_lc["end_shortening"]) <= TOL
+    assert len(br.points) > 10
+    for p in br.points:
+        ref = R.point(p.params["P"], H)
+        # measured worst (P = 150): N 1.4e-9, moments 3.8e-10, shortening 1e-11
+        for k in ("end_shortening", "end_moment", "contact_moment"):
+            assert abs(p.monitors[k] - ref[k]) <= TOL, (p.params["P"], k)
+        assert abs(p.params["N"] - ref["N"]) <= 1e-8 * max(1.0, ref["N"] / 10)
+        assert p.params["N"] >= 0
+        assert abs(p.params["sc"] - 0.5) < 1e-12
+        # the angles implied by the first integral: the contact is tangent, the end clamped
+        assert abs(p.monitors["contact_angle"]) < 1e-9 and abs(p.monitors["clamp_angle"]) < 1e-9
+        assert _hamiltonian_spread(cont, p, "point") < 1e-10
+
+
+def test_line_structure_to_lift_off():
+    cont, br = _run("line", 160.0, Event("flat_buckling", 0.0, True, "FL"), ds=4.0)
+    fl = [p for p in br.special if p.type == "FL"]
+    assert len(fl) == 1
+    ref_fl = R.lift_off(H)
+    # measured: P 1.7e-13
+    assert abs(fl[0].params["P"] - ref_fl["P"]) <= TOL
+    assert abs(fl[0].params["l"] - ref_fl["flat_length"]) <= TOL
+    assert len(br.points) > 10
+    for p in br.points:
+        ref = R.line(p.params["P"], H)
+        # measured worst: edge forces 3.4e-9 (N ~ 100), lengths 4e-12, shortening 1.2e-13
+        assert abs(p.monitors["end_shortening"] - ref["end_shortening"]) <= TOL
+        assert abs(p.params["l"] - ref["flat_length"]) <= TOL
+        assert abs(p.params["a"] - ref["free_length"]) <= TOL
+        for n in ("N1", "N2"):
+            assert abs(p.params[n] - ref["N"]) <= 1e-10 * ref["N"], (p.params["P"], n)
+            assert p.params[n] > 0
+        for k in ("edge_angle", "clamp_angle", "flat_height", "end_moment"):
+            assert abs(p.monitors[k]) < 1e-9, k
+        assert _hamiltonian_spread(cont, p, "line") < 1e-10
+
+
+def test_line_structure_starts_with_no_flat_part():
+    # what a rebuild at LC hands over: l = 0, each edge half the point force
+    lc = R.shoot_line_contact_start(H)
+    seed = (lc.state, {"P": lc.P, "N1": lc.values["Q"], "N2": lc.values["Q"], "a": 0.5,
+                       "l": 0.0})
+    cont, br = _run("line", None, Event("P", 170.0, True, "UZ"), ds=1.0, seed=seed)
+    assert abs(br.points[0].params["l"]) < 1e-12
+    assert br.points[-1].params["P"] == pytest.approx(170.0, abs=1e-9)
+    for p in br.points[1:]:
+        ref = R.line(p.params["P"], H)
+        assert p.params["l"] > 0
+        assert abs(p.params["l"] - ref["flat_length"]) <= TOL  # measured 2e-12
+        assert abs(math.fsum([p.params["N1"], -ref["N"]])) <= 1e-10 * ref["N"]
+
