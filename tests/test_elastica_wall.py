@@ -127,3 +127,35 @@ def test_line_structure_starts_with_no_flat_part():
         assert abs(p.params["l"] - ref["flat_length"]) <= TOL  # measured 2e-12
         assert abs(math.fsum([p.params["N1"], -ref["N"]])) <= 1e-10 * ref["N"]
 
+
+
+def _continue(prob, events, ds, bounds=(0.0, 400.0)):
+    coll = Collocation(prob, 20, 6, ["P"] + prob.free)
+    cont = Continuer(coll, NewtonCorrector(), Settings(
+        "P", ds=ds, ds_max=10.0, max_steps=80, bounds={"P": bounds}, events=events,
+        adapt_every=0), prob.parameters)
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    return cont, br
+
+
+def test_route_by_rebuilds_from_engine_solutions():
+    # the scene's route with each structure started from the previous one's located event
+    # (no reference guess after the first): free -> CE -> point -> LC -> line -> FL
+    cont, br = _run("free", 39.6, Event("wall_gap", 0.0, True, "CE"))
+    ce = br.special[-1]
+    cont, br = _continue(W.rebuild(cont.solution(ce), "point"),
+                         [Event("contact_moment", 0.0, True, "LC")], ds=4.0)
+    assert br.points[1].params["N"] > 0  # continued into the wall, not away from it
+    lc = br.special[-1]
+    assert lc.type == "LC"
+    cont, br = _continue(W.rebuild(cont.solution(lc), "line"),
+                         [Event("flat_buckling", 0.0, True, "FL")], ds=4.0)
+    fl = br.special[-1]
+    assert fl.type == "FL"
+    # measured: CE 5e-14, LC 6e-13, FL 4.5e-13, shortenings <= 1e-14 (with the bare factor
+    # m(0) + m(sc) = 0 the point BVP is singular at the touch and this start failed)
+    assert abs(ce.params["P"] - R.touch(H)["P"]) <= TOL
+    assert abs(lc.params["P"] - R.line_contact_start(H)["P"]) <= TOL
+    assert abs(lc.monitors["end_shortening"] - R.line_contact_start(H)["end_shortening"]) <= TOL
+    assert abs(fl.params["P"] - R.lift_off(H)["P"]) <= TOL
+    assert abs(fl.monitors["end_shortening"] - R.lift_off(H)["end_shortening"]) <= TOL

@@ -9,20 +9,26 @@ Structures (``build(structure, h)``), states ``(θ, m, x, y)`` on every segment:
     (its zero is the touch, ``CE``).
 ``"point"``
     segments ``left`` (length ``sc``) and ``right`` (length ``1 − sc``) joined at the contact,
-    where ``y = h`` and ``θ = 0`` (tangency, which fixes the unknown contact position ``sc``);
+    where ``y = h`` and ``θ = 0`` (tangency, imposed in the regular form below; it fixes the
+    unknown contact position ``sc``);
     ``θ, m, x, y`` continuous; the lateral force is ``Q`` on the left and ``Q − N`` on the right
     (free ``Q, N, sc``). Monitors: ``contact_moment`` (its zero is ``LC``), ``N`` is a
     parameter (its zero would be a lift-off, ``CX``).
 
     Well-posedness: along a free piece ``H = m²/2 − P cos θ − Q sin θ`` is constant, so a
     piece with ``θ = 0`` at both ends has ``m_end² = m_start²``: two families of solutions,
-    ``m_end = −m_start`` (the point contact: the moment changes sign across the piece) and
-    ``m_end = +m_start``, cross where both vanish, i.e. at ``LC``, and there the conditions
-    ``θ = 0`` are satisfied to first order by every perturbation (singular Jacobian, measured
-    smallest singular value ∝ |P − P_LC|: Newton and the location of ``LC`` lose ~6 digits).
-    The BVP imposes the factor of the point contact instead: ``m(0) + m(sc⁻) = 0`` and
-    ``m(sc⁺) + m(1) = 0``, regular through ``LC``; the angles ``θ(sc) = 0`` and ``θ(1) = 0``
-    follow from ``H`` and are reported as the monitors ``contact_angle`` and ``clamp_angle``.
+    ``m_end = −m_start`` (the point contact) and ``m_end = +m_start``, cross where both
+    vanish, i.e. at ``LC``, and there ``θ = 0`` at the ends is satisfied to first order by
+    every perturbation (singular Jacobian, smallest singular value ∝ |P − P_LC|: ``LC`` was
+    located 1.4e-5 off). The factor alone, ``m_start + m_end = 0``, is degenerate at the touch
+    instead (``Q = 0``: ``H`` is quadratic in θ). Linearised, ``H`` gives
+    ``m₀ δ(m_start + m_end) = −Q δθ_end``, so the combination
+    ``m_start + m_end − √P θ_end = 0`` has the gradient ``−(Q + √P m₀) γ ≠ 0`` on the whole
+    branch (``Q, m₀ ≥ 0``, not both 0): it is imposed at the contact (left piece) and at the
+    right clamp (right piece), regular from below the touch through ``LC`` (measured smallest
+    singular value of the shooting Jacobian ≥ 1.2e-3). Its only solution near the branch is
+    ``θ_end = 0`` (the other roots are O(1) away); the angles are reported as the monitors
+    ``contact_angle`` and ``clamp_angle``.
 ``"line"``
     segments ``left`` (length ``a``), ``flat`` (length ``l``) and ``right`` (``1 − a − l``);
     lateral force ``N1`` on the left, ``0`` on the flat part, ``−N2`` on the right (free
@@ -34,8 +40,9 @@ Structures (``build(structure, h)``), states ``(θ, m, x, y)`` on every segment:
     with ``θ = 0`` at both ends and ``m = 0`` at one end has ``m = 0`` at the other, and the
     condition ``θ = 0`` at the end that is at rest is satisfied to first order by every
     perturbation: imposing it makes the Jacobian singular at every point of the branch.
-    The line BVP therefore imposes the moments instead (``m = 0`` at both clamps and both
-    edges, with ``θ(0) = 0`` at the left clamp and continuity); ``θ = 0`` at the edge and at
+    The line BVP therefore imposes the moments instead (``m = 0`` at the left clamp, the left
+    edge and the right clamp, ``θ(0) = 0``, continuity: the right edge inherits ``θ = m = 0``
+    from the flat part; ``Q ≠ 0`` on the whole branch); ``θ = 0`` at the edge and at
     the right clamp follow from ``H`` and are reported as the monitors ``edge_angle`` and
     ``clamp_angle`` (≈ 0, a check). The monitor ``flat_buckling = 2π − √P l`` changes sign
     where the flat part, a clamped–clamped column under ``P``, buckles off the wall (``FL``).
@@ -146,10 +153,12 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
         prob.add_segment("right", STATES, _rhs_point_right, length=lambda p: 1 - p["sc"])
         prob.add_conditions("clamp_left", lambda a, b, p: _clamp_left(a))
         prob.add_conditions("contact", lambda a, b, p: [
-            b["left", "y"] - p["h"], a["left", "m"] + b["left", "m"]]
+            b["left", "y"] - p["h"],
+            a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"]]
             + _continuity(b, a, "left", "right"))
         prob.add_conditions("clamp_right", lambda a, b, p: [
-            b["right", "y"], a["right", "m"] + b["right", "m"]])
+            b["right", "y"],
+            a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"]])
         prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
         prob.add_monitor("contact_angle", lambda sol: sol.end("theta", "left"))
         prob.add_monitor("clamp_angle", lambda sol: sol.end("theta", "right"))
@@ -193,6 +202,54 @@ def seed(prob: BVP, state, params: Mapping[str, float]) -> BVP:
         s0, ell = starts[seg.name]
         seg.guess = lambda sigma, q, s0=s0, ell=ell: state(s0 + ell * np.asarray(sigma))
     return prob
+
+
+def _extent(structure: str, p: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+    """Start (arc length) and length of every segment of ``structure`` at parameters ``p``."""
+    if structure == "free":
+        return {"rod": (0.0, 1.0)}
+    if structure == "point":
+        return {"left": (0.0, p["sc"]), "right": (p["sc"], 1 - p["sc"])}
+    return {"left": (0.0, p["a"]), "flat": (p["a"], p["l"]),
+            "right": (p["a"] + p["l"], 1 - p["a"] - p["l"])}
+
+
+def state_of(sol):
+    """``s ↦ (θ, m, x, y)`` rows of a computed :class:`~rodcont.solution.Solution` of any
+    structure, at arc lengths ``s`` (a segment's end wins at a junction)."""
+    ext = _extent(sol.coll.bvp.metadata["structure"], sol.params)
+    names = [seg.name for seg in sol.coll.bvp.segments]
+
+    def state(s):
+        s = np.atleast_1d(np.asarray(s, float))
+        out = np.zeros((len(s), 4))
+        for name, (s0, ell) in ext.items():
+            inside = (s >= s0 - 1e-15) & (s <= s0 + ell + 1e-15)
+            if ell > 0 and inside.any():
+                sig = np.clip((s[inside] - s0) / ell, 0.0, 1.0)
+                out[inside] = sol.coll.evaluate(sol.u, sol.mesh, names.index(name), sig)
+        return out
+
+    return state
+
+
+def rebuild(sol, structure: str) -> BVP:
+    """The BVP of ``structure`` seeded from a solution of the previous one at the event that
+    ends it: free → point at the touch (contact at the highest point, ``N = 0``), point →
+    line at ``LC`` (``l = 0``, the contact force shared by the edges: ``N1 = Q``,
+    ``N2 = N − Q``). A user's rebuild hook, written with :func:`seed`."""
+    old, p = sol.coll.bvp.metadata["structure"], sol.params
+    prob = build(structure, p["h"], p["P"])
+    if (old, structure) == ("free", "point"):
+        ys = sol.nodes("y")
+        sig, X = sol.sample_segment(0)
+        sc = float(sig[int(np.argmax(X[:, 3]))]) if ys.size else 0.5
+        new = {"Q": p["Q"], "N": 0.0, "sc": sc}
+    elif (old, structure) == ("point", "line"):
+        new = {"N1": p["Q"], "N2": p["N"] - p["Q"], "a": p["sc"], "l": 0.0}
+    else:
+        raise ProblemError(f"no rebuild from {old!r} to {structure!r}")
+    return seed(prob, state_of(sol), {"P": p["P"]} | new)
 
 
 def seed_from_reference(prob: BVP, P: float) -> BVP:

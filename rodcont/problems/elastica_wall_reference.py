@@ -124,8 +124,8 @@ def point(P: float, h: float = H_DEFAULT) -> dict[str, float]:
     lo, hi = touch(h)["P"], line_contact_start(h)["P"]
     if not lo * (1 - 1e-13) <= P <= hi * (1 + 1e-13):
         raise ValueError(f"point contact needs {lo} <= P <= {hi}, got P={P}")
-    lo, hi = min(max(P, lo), hi), hi  # P within rounding of an end
-    beta = _root(lambda b: point_at_beta(b, h)["P"] - min(max(P, lo), hi), 0.0, math.pi / 2)
+    target = min(max(P, lo), hi)  # P within rounding of an end
+    beta = _root(lambda b: point_at_beta(b, h)["P"] - target, 0.0, math.pi / 2)
     return point_at_beta(beta, h)
 
 
