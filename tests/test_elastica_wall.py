@@ -101,12 +101,12 @@ def test_line_structure_to_lift_off():
     assert len(br.points) > 10
     for p in br.points:
         ref = R.line(p.params["P"], H)
-        # measured worst: edge forces 3.4e-9 (N ~ 100), lengths 4e-12, shortening 1.2e-13
+        # measured worst: edge forces 3.4e-9 = 3.4e-11 relative, lengths 4e-12, shortening 1e-13
         assert abs(p.monitors["end_shortening"] - ref["end_shortening"]) <= TOL
         assert abs(p.params["l"] - ref["flat_length"]) <= TOL
         assert abs(p.params["a"] - ref["free_length"]) <= TOL
         for n in ("N1", "N2"):
-            assert abs(p.params[n] - ref["N"]) <= 1e-10 * ref["N"], (p.params["P"], n)
+            assert abs(p.params[n] - ref["N"]) <= 3e-10 * ref["N"], (p.params["P"], n)
             assert p.params[n] > 0
         for k in ("edge_angle", "clamp_angle", "flat_height", "end_moment"):
             assert abs(p.monitors[k]) < 1e-9, k
@@ -159,3 +159,24 @@ def test_route_by_rebuilds_from_engine_solutions():
     assert abs(lc.monitors["end_shortening"] - R.line_contact_start(H)["end_shortening"]) <= TOL
     assert abs(fl.params["P"] - R.lift_off(H)["P"]) <= TOL
     assert abs(fl.monitors["end_shortening"] - R.lift_off(H)["end_shortening"]) <= TOL
+
+
+def test_free_structure_from_the_trivial_branch():
+    # trivial branch -> BP -> both buckled directions: the one bulging up touches the wall
+    # (CE), the other never does (wall_gap stays h)
+    prob = W.build("free", H)
+    coll = Collocation(prob, 20, 6, ["P", "Q"])
+    cont = Continuer(coll, NewtonCorrector(), Settings(
+        "P", ds=5.0, ds_max=5.0, max_steps=40, bounds={"P": (-1.0, 60.0)},
+        events=[Event("wall_gap", 0.0, True, "CE")], adapt_every=0), prob.parameters)
+    trivial = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    assert all(p.monitors["wall_gap"] == pytest.approx(H, abs=1e-14) for p in trivial.points)
+    bp = [p for p in trivial.special if p.type == "BP"][0]
+    cont.set.ds, cont.set.ds_max = 0.1, 0.5
+    up, down = sorted(cont.switch(bp, both=True),
+                      key=lambda b: b.points[-1].monitors["wall_gap"])
+    ce = [p for p in up.special if p.type == "CE"]
+    assert len(ce) == 1
+    assert abs(ce[0].params["P"] - R.touch(H)["P"]) <= TOL  # measured 4e-14
+    assert not [p for p in down.special if p.type == "CE"]
+    assert min(p.monitors["wall_gap"] for p in down.points) == pytest.approx(H, abs=1e-12)

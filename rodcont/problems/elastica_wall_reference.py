@@ -101,7 +101,7 @@ def _arc(k: float, beta: float, L: float) -> dict[str, float]:
 
 
 def _point_k(beta: float, h: float, L: float = 0.5) -> float:
-    return _first_root(lambda k: _arc(k, beta, L)["y"] - h, 1e-12, 0.9)
+    return _first_root(lambda k: _arc(k, beta, L)["y"] - h, 1e-12, 0.9, n=12)
 
 
 def point_at_beta(beta: float, h: float = H_DEFAULT) -> dict[str, float]:
