@@ -180,3 +180,80 @@ def test_free_structure_from_the_trivial_branch():
     assert abs(ce[0].params["P"] - R.touch(H)["P"]) <= TOL  # measured 4e-14
     assert not [p for p in down.special if p.type == "CE"]
     assert min(p.monitors["wall_gap"] for p in down.points) == pytest.approx(H, abs=1e-12)
+
+
+def _two(P0, seed_params, state, bounds, ds, chord=True):
+    prob = W.seed(W.build("two", H), state, {"P": P0} | seed_params)
+    coll = Collocation(prob, 20, 6, ["P"] + prob.free)
+    cont = Continuer(coll, NewtonCorrector(), Settings(
+        "P", ds=ds, ds_max=5.0, max_steps=40, bounds=bounds, adapt_every=0, chord=chord),
+        prob.parameters)
+    return cont, cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+
+
+def _line_in_two_contact_structure(chord=True):
+    shot = R.shoot_line(300.0, H)
+    v = shot.values
+    return _two(300.0, {"NA": v["N"], "NB": v["edge_force_right"], "Qm": 0.0,
+                        "a": v["free_length"], "lm": v["flat_length"]},
+                shot.state, {"P": (0.0, 360.0)}, 4.0, chord=chord)
+
+
+def test_two_contact_structure_has_the_lift_off_as_branch_point():
+    # the line contact (flat arch) solves the two-contact BVP; the lifted branch crosses it
+    # at FL, seen by the determinant test
+    cont, br = _line_in_two_contact_structure()
+    bps = [p for p in br.special if p.type == "BP"]
+    assert len(bps) == 1
+    # measured 2.3e-8 here (4.4e-8 with ds = 2; 1.4e-4 with chord=False): the location is
+    # poor at this branch point, whose two branches meet at a small angle (dP/dk_m = -890)
+    assert abs(bps[0].params["P"] - R.lift_off(H)["P"]) <= 1e-6
+    for p in br.points:
+        ref = R.line(p.params["P"], H)
+        assert abs(p.params["lm"] - ref["flat_length"]) <= TOL  # measured 3e-12
+        assert abs(p.monitors["sag"]) < 1e-12
+
+
+def test_switch_at_lift_off_reaches_the_lifted_branch():
+    # full Newton: the located BP is 1.4e-4 off in P (see above) but the switched branches
+    # are exact: one is the line contact continued (flat), the other the lifted branch.
+    # Sensitive: after following the line contact to P = 400 with chord steps and
+    # ds_max = 10, both switched branches stayed flat (the branches meet at a small angle)
+    cont, br = _line_in_two_contact_structure(chord=False)
+    bp = [p for p in br.special if p.type == "BP"][0]
+    cont.set.bounds = {"P": (300.0, 400.0)}
+    cont.set.max_steps = 8
+    flat, lifted = sorted(cont.switch(bp, both=True),
+                          key=lambda b: max(p.monitors["sag"] for p in b.points))
+    assert max(p.monitors["sag"] for p in flat.points) < 1e-12
+    assert all(p.params["P"] < R.lift_off(H)["P"] for p in lifted.points[1:])
+    for p in lifted.points[1:]:
+        k_m = -p.monitors["contact_moment"] / (2 * math.sqrt(p.params["P"]))
+        assert abs(p.params["P"] - R.lifted(k_m, H)["P"]) <= TOL  # measured 3.3e-10
+        assert p.monitors["sag"] > 0 and p.params["NA"] > 0
+
+
+def test_two_contact_structure_follows_the_lifted_branch():
+    # from the closed form at k_m = 0.05 towards the lift-off: P and the contact force
+    # against the closed form at the arch modulus read from the contact moment
+    c = R.lifted(0.05, H)
+    a = c["contact_position"]
+    shot = R.shoot_two_contacts(c["P"], H, guess=[c["end_moment"], c["N"], a, 0.0, 1 - 2 * a,
+                                                  -c["N"]])
+    v = shot.values
+    # full Newton: chord-step points are ~1e-7 off here (ill-conditioned near FL)
+    cont, br = _two(c["P"], {"NA": v["N"], "NB": v["N_right"], "Qm": v["Q_middle"], "a": a,
+                             "lm": 1 - 2 * a}, shot.state,
+                    {"P": (250.0, 400.0), "sag": (1e-3, 1.0)}, 2.0, chord=False)
+    assert br.points[-1].monitors["sag"] == pytest.approx(1e-3, abs=1e-12)
+    Ps = [p.params["P"] for p in br.points]
+    assert np.all(np.diff(Ps) > 0) and Ps[-1] < R.lift_off(H)["P"]  # subcritical
+    for p in br.points:
+        k_m = -p.monitors["contact_moment"] / (2 * math.sqrt(p.params["P"]))
+        ref = R.lifted(k_m, H)
+        # measured: P 5.7e-10, N 2.9e-10, shortening 3e-14 (worst, nearest to FL)
+        assert abs(p.params["P"] - ref["P"]) <= TOL
+        assert abs(p.params["NA"] - ref["N"]) <= TOL
+        assert abs(p.monitors["end_shortening"] - ref["end_shortening"]) <= TOL
+        assert p.params["NA"] > 0 and p.params["NB"] > 0 and abs(p.params["Qm"]) < 1e-10
+        assert p.monitors["sag"] > 0

@@ -46,6 +46,9 @@ Structures (``build(structure, h)``), states ``(θ, m, x, y)`` on every segment:
     the right clamp follow from ``H`` and are reported as the monitors ``edge_angle`` and
     ``clamp_angle`` (≈ 0, a check). The monitor ``flat_buckling = 2π − √P l`` changes sign
     where the flat part, a clamped–clamped column under ``P``, buckles off the wall (``FL``).
+``"two"``
+    two point contacts with an arch hanging between them (the branch born at ``FL``, which
+    runs to lower ``P``); see :func:`_two_contacts`. Monitors ``contact_moment``, ``sag``.
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ import numpy as np
 from ..bvp import BVP, ProblemError
 
 STATES = ["theta", "m", "x", "y"]
-STRUCTURES = ("free", "point", "line")
+STRUCTURES = ("free", "point", "line", "two")
 
 
 def _rhs(P, Q, th, m):
@@ -162,7 +165,7 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
         prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
         prob.add_monitor("contact_angle", lambda sol: sol.end("theta", "left"))
         prob.add_monitor("clamp_angle", lambda sol: sol.end("theta", "right"))
-    else:
+    elif structure == "line":
         for name, v in (("N1", 0.0), ("N2", 0.0), ("a", 0.5), ("l", 0.0)):
             prob.add_parameter(name, v, free=True)
         prob.add_segment("left", STATES, _rhs_q("N1"), length=lambda p: p["a"])
@@ -179,9 +182,48 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
         prob.add_monitor("flat_buckling",
                          lambda sol: 2 * math.pi - math.sqrt(sol.params["P"]) * sol.params["l"])
         prob.add_monitor("flat_height", lambda sol: sol.end("y", "flat") - sol.params["h"])
+    if structure == "two":
+        _two_contacts(prob)
     prob.add_monitor("end_shortening", lambda sol: 1.0 - sol.end("x", end))
     prob.add_monitor("end_moment", lambda sol: sol.start("m", first))
     return prob
+
+
+def _rhs_two(seg: str):
+    def f(s, x, p):
+        Q = {"left": p["Qm"] + p["NA"], "mid": p["Qm"], "right": p["Qm"] - p["NB"]}[seg]
+        return _rhs(p["P"], Q, x["theta"], x["m"])
+
+    return f
+
+
+def _two_contacts(prob: BVP) -> None:
+    """Two point contacts at ``s = a`` and ``s = a + lm`` with an arch ``mid`` between them
+    (the branch born where the flat part lifts off). Lateral force ``Qm`` in the arch,
+    ``Qm + NA`` left of it, ``Qm − NB`` right of it (free ``NA, NB, Qm, a, lm``). The outer
+    pieces are point-contact arcs with the combined conditions of ``point``; the arch, whose
+    lateral force vanishes at the lift-off, takes ``θ = 0`` at its far end as such (its
+    moment factor ``m_B = m_A`` would be degenerate there, as the point's is at the touch).
+    The line contact (a flat arch) solves this BVP too: the two branches cross at ``FL``."""
+    for name, v in (("NA", 0.0), ("NB", 0.0), ("Qm", 0.0), ("a", 1 / 3), ("lm", 1 / 3)):
+        prob.add_parameter(name, v, free=True)
+    prob.add_segment("left", STATES, _rhs_two("left"), length=lambda p: p["a"])
+    prob.add_segment("mid", STATES, _rhs_two("mid"), length=lambda p: p["lm"])
+    prob.add_segment("right", STATES, _rhs_two("right"), length=lambda p: 1 - p["a"] - p["lm"])
+    prob.add_conditions("clamp_left", lambda a, b, p: _clamp_left(a))
+    prob.add_conditions("contact_A", lambda a, b, p: [
+        b["left", "y"] - p["h"],
+        a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"]]
+        + _continuity(b, a, "left", "mid"))
+    prob.add_conditions("contact_B", lambda a, b, p: [b["mid", "y"] - p["h"], b["mid", "theta"]]
+                        + _continuity(b, a, "mid", "right"))
+    prob.add_conditions("clamp_right", lambda a, b, p: [
+        b["right", "y"],
+        a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"]])
+    prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
+    prob.add_monitor("contact_angle", lambda sol: sol.end("theta", "left"))
+    prob.add_monitor("clamp_angle", lambda sol: sol.end("theta", "right"))
+    prob.add_monitor("sag", lambda sol: sol.params["h"] - float(np.min(sol.nodes("y", "mid"))))
 
 
 def seed(prob: BVP, state, params: Mapping[str, float]) -> BVP:
@@ -198,6 +240,9 @@ def seed(prob: BVP, state, params: Mapping[str, float]) -> BVP:
     elif prob.metadata["structure"] == "line":
         starts["flat"] = (p["a"], p["l"])
         starts["right"] = (p["a"] + p["l"], 1 - p["a"] - p["l"])
+    elif prob.metadata["structure"] == "two":
+        starts["mid"] = (p["a"], p["lm"])
+        starts["right"] = (p["a"] + p["lm"], 1 - p["a"] - p["lm"])
     for seg in prob.segments:
         s0, ell = starts[seg.name]
         seg.guess = lambda sigma, q, s0=s0, ell=ell: state(s0 + ell * np.asarray(sigma))
