@@ -21,7 +21,8 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 GROUP = "rodcont.scenes"
-SHIPPED = ("rodcont.rod.plugin",)  # modules registering kinds when no entry point is found
+# modules registering kinds when no entry point is found (a source tree not installed)
+SHIPPED = ("rodcont.rod.plugin", "rodcont.problems.plugin")
 
 
 @dataclass

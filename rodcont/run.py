@@ -65,6 +65,9 @@ class Rebuilt:
         segment's states, given the old solution's :class:`~rodcont.profiles.Profile`.
     structure
         A description of the structure (e.g. ``{"contacts": 1}``), recorded with the branch.
+    seeded
+        The hook has given every segment of ``problem`` its starting guess (e.g. from the old
+        solution); ``pieces``, ``defaults`` and ``guess`` are then not used.
     """
 
     problem: BVP
@@ -74,6 +77,7 @@ class Rebuilt:
     params: Mapping[str, float] = field(default_factory=dict)
     guess: Callable[[str, np.ndarray, Profile], np.ndarray] | None = None
     structure: Mapping[str, Any] | None = None
+    seeded: bool = False  # the problem's own segment guesses start it (set by the hook)
 
 
 def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
@@ -84,6 +88,12 @@ def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
     coll = cont.coll
     fns = []
     for seg in coll.bvp.segments:
+        if rb.seeded:
+            if seg.guess is None:
+                raise ProblemError(f"rebuild: seeded, but segment {seg.name!r} of the new "
+                                   "problem has no guess")
+            fns.append(lambda sig, g=seg.guess: g(np.asarray(sig), coll.bvp.parameters))
+            continue
         if rb.guess is not None:
             fns.append(lambda sig, seg=seg: rb.guess(seg.name, np.asarray(sig), profile))
             continue

@@ -292,6 +292,8 @@ def rebuild(sol, structure: str) -> BVP:
         new = {"Q": p["Q"], "N": 0.0, "sc": sc}
     elif (old, structure) == ("point", "line"):
         new = {"N1": p["Q"], "N2": p["N"] - p["Q"], "a": p["sc"], "l": 0.0}
+    elif (old, structure) == ("point", "free"):  # the contact force returned to zero
+        new = {"Q": p["Q"]}
     else:
         raise ProblemError(f"no rebuild from {old!r} to {structure!r}")
     return seed(prob, state_of(sol), {"P": p["P"]} | new)
@@ -309,3 +311,51 @@ def seed_from_reference(prob: BVP, P: float) -> BVP:
              "line": {"N1": v.get("edge_force", 0.0), "N2": v.get("edge_force_right", 0.0),
                       "a": v.get("free_length", 0.5), "l": v.get("flat_length", 0.0)}}
     return seed(prob, shot.state, {"P": P} | names[structure])
+
+
+# -- the scene: one problem per structure, switched by the run at its events --------------
+NEXT = {("free", "CE"): "point", ("point", "LC"): "line", ("point", "CX"): "free"}
+
+
+def with_events(prob: BVP) -> BVP:
+    """The structure's events and the rebuild hook that follows them (:mod:`rodcont.run`):
+    the touch (``CE``: ``wall_gap`` = 0) opens the point-contact structure, the contact's
+    moment reaching 0 (``LC``) the line contact, the contact force returning to 0 (``CX``)
+    the free rod again; ``FL`` (the flat part buckles off the wall, subcritically: the
+    line contact is unstable beyond it) ends the run."""
+    structure = prob.metadata["structure"]
+    if structure == "free":
+        prob.add_event("wall_gap", 0.0, kind="CE", action="rebuild")
+    elif structure == "point":
+        prob.add_event("contact_moment", 0.0, kind="LC", action="rebuild")
+        prob.add_event("N", 0.0, kind="CX", action="rebuild")
+    elif structure == "line":
+        prob.add_event("flat_buckling", 0.0, kind="FL", action="stop")
+    prob.structure = {"contact": {"free": "none", "point": "point", "line": "line"}.get(
+        structure, structure)}
+    prob.rebuild = _rebuild_hook
+    return prob
+
+
+def _rebuild_hook(sol, stop):
+    from ..run import Rebuilt
+
+    old = sol.coll.bvp.metadata["structure"]
+    structure = NEXT.get((old, stop.event.kind))
+    if structure is None:
+        return None
+    return Rebuilt(with_events(rebuild(sol, structure)), seeded=True)
+
+
+def scene(wall: dict | None = None, P: float = 0.0) -> BVP:
+    """The clamped–clamped elastica (``problem: elastica``); with ``wall: {height: h}`` a rigid
+    frictionless wall at ``y = h`` and the contact structures it leads to, switched
+    automatically; without it no contact unknowns (:func:`rodcont.problems.elastica.build`)."""
+    from . import elastica
+
+    h = (wall or {}).get("height")
+    if h is None:
+        return elastica.build(P)
+    if not h > 0:
+        raise ValueError(f"wall.height must be > 0, got {h}")
+    return with_events(build("free", float(h), P))
