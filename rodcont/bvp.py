@@ -48,6 +48,7 @@ class Segment:
     rhs: RhsFn
     length: float | Callable[[Mapping[str, Expr]], Expr] = 1.0
     guess: GuessFn | None = None
+    ntst: int | None = None  # mesh intervals when the discretisation does not say
 
     @property
     def n(self) -> int:
@@ -155,16 +156,23 @@ class BVP:
         rhs: RhsFn,
         length: float | Callable[[Mapping[str, Expr]], Expr] = 1.0,
         guess: GuessFn | None = None,
+        ntst: int | None = None,
     ) -> Segment:
         """Add a segment; ``rhs(s, x, p)`` returns ``dx/ds`` in the order of ``states``.
 
         ``guess(sigma, p)`` returns an array ``(len(sigma), n)`` of starting values.
+        ``ntst``: the segment's number of mesh intervals where the discretisation gives none
+        for it (:class:`~rodcont.collocation.Collocation`'s ``ntst`` a mapping without this
+        segment, or ``None``).
         """
         if any(s.name == name for s in self.segments):
             raise ProblemError(f"segment {name!r} defined twice")
         if len(set(states)) != len(states):
             raise ProblemError(f"segment {name!r}: repeated state names {list(states)}")
-        seg = Segment(name, list(states), rhs, length, guess)
+        if ntst is not None and (isinstance(ntst, bool) or not isinstance(ntst, int)
+                                 or ntst < 1):
+            raise ProblemError(f"segment {name!r}: ntst must be an integer >= 1, got {ntst!r}")
+        seg = Segment(name, list(states), rhs, length, guess, ntst)
         self.segments.append(seg)
         return seg
 

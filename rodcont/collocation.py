@@ -1,6 +1,7 @@
 """Gauss–Legendre collocation of a :class:`~rodcont.bvp.BVP` on a mesh (+ mesh adaptation).
 
-On each of the NTST intervals ``[σ_j, σ_j + h_j]`` of a segment the solution is the polynomial of
+On each of the NTST intervals ``[σ_j, σ_j + h_j]`` of a segment (every segment has its own
+NTST and mesh) the solution is the polynomial of
 degree NCOL = m through the mesh value ``x_j`` (τ = 0) and the *stage values* ``X_jk`` at the
 Gauss points ``τ = c_k``; it is collocated at the Gauss points and continuous across intervals.
 
@@ -25,6 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -102,6 +104,46 @@ class SegmentLayout:
     n: int
     mesh_slice: slice
     stage_slice: slice
+    ntst: int  # the segment's mesh intervals
+    mesh_block: slice  # its σ-mesh within the mesh vector
+
+
+NtstSpec = int | Mapping[str, int] | Sequence[int] | None
+
+
+def segment_ntsts(bvp: BVP, ntst: NtstSpec) -> tuple[int, ...]:
+    """NTST of every segment of ``bvp`` from ``ntst``: an int (every segment), a mapping
+    segment name -> int or a sequence in segment order; a segment the mapping leaves out (or
+    every segment, for ``None``) takes its own default (``Segment.ntst``)."""
+    names = [seg.name for seg in bvp.segments]
+    key = "discretization.ntst"
+    if ntst is None:
+        given: dict = {}
+    elif isinstance(ntst, Mapping):
+        unknown = [k for k in ntst if k not in names]
+        if unknown:
+            raise ProblemError(f"{key}: unknown segment(s) {unknown}; segments {names}")
+        given = dict(ntst)
+    elif isinstance(ntst, int) and not isinstance(ntst, bool):
+        given = dict.fromkeys(names, ntst)
+    elif isinstance(ntst, Sequence) and not isinstance(ntst, str):
+        if len(ntst) != len(names):
+            raise ProblemError(f"{key}: {len(ntst)} values for {len(names)} segments {names}")
+        given = dict(zip(names, ntst, strict=True))
+    else:
+        raise ProblemError(f"{key} must be an integer >= 1 or a mapping segment -> integer, "
+                           f"got {ntst!r}")
+    out = []
+    for seg in bvp.segments:
+        v = given.get(seg.name, seg.ntst)
+        if v is None:
+            raise ProblemError(f"{key}: no NTST for segment {seg.name!r} (give an integer, "
+                               "a mapping with every segment, or the segment's own ntst)")
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+            where = key if isinstance(ntst, int) else f"{key}[{seg.name!r}]"
+            raise ProblemError(f"{where} must be an integer >= 1, got {v!r}")
+        out.append(int(v))
+    return tuple(out)
 
 
 @dataclass(frozen=True, eq=False)  # compared by identity (a cache key)
@@ -112,9 +154,9 @@ class _MeshData:
     hence the same rounding, as the per-call code they replace. Read-only.
     """
 
-    sg: np.ndarray  # (S, NTST+1) mesh per segment
-    h: np.ndarray  # (S, NTST) interval lengths
-    nodes: np.ndarray  # (S, NTST+1 + NTST m) σ at mesh then stage nodes, in ``u`` order
+    sg: tuple[np.ndarray, ...]  # per segment: its mesh (NTST_i + 1)
+    h: tuple[np.ndarray, ...]  # per segment: interval lengths (NTST_i)
+    nodes: tuple[np.ndarray, ...]  # per segment: σ at mesh then stage nodes, in ``u`` order
     weights: np.ndarray  # (size,) norm weights of the states (free parameters zero)
 
 
@@ -125,8 +167,14 @@ class Collocation:
     ----------
     bvp
         The problem.
-    ntst, ncol
-        Number of mesh intervals and of Gauss points per interval (AUTO's NTST, NCOL).
+    ntst
+        Number of mesh intervals (AUTO's NTST) of every segment (an int), or per segment: a
+        mapping segment name -> int (segments left out take their ``Segment.ntst``) or a
+        sequence in segment order. ``self.ntsts`` is the tuple per segment; ``self.ntst`` the
+        int when all are equal, else that tuple. The mesh vector is the concatenation of the
+        segments' σ-meshes (``NTST_i + 1`` values each).
+    ncol
+        Number of Gauss points per interval (AUTO's NCOL), the same in every segment.
     free
         Names of the unknown parameters, the continuation parameter first.
     compiled
@@ -136,10 +184,10 @@ class Collocation:
         ``self.compiled`` says which is used.
     """
 
-    def __init__(self, bvp: BVP, ntst: int, ncol: int, free: list[str], compiled: bool = False):
+    def __init__(self, bvp: BVP, ntst: NtstSpec, ncol: int, free: list[str],
+                 compiled: bool = False):
         bvp.check()
-        if not isinstance(ntst, int) or ntst < 1:
-            raise ProblemError(f"discretization.ntst must be an integer >= 1, got {ntst!r}")
+        self.ntsts = segment_ntsts(bvp, ntst)
         if not isinstance(ncol, int) or not NCOL_RANGE[0] <= ncol <= NCOL_RANGE[1]:
             raise ProblemError(
                 f"discretization.ncol must be an integer in {NCOL_RANGE}, got {ncol!r}"
@@ -149,22 +197,26 @@ class Collocation:
             raise ProblemError(f"unknown free parameter(s) {unknown}; known {list(bvp.parameters)}")
         if len(set(free)) != len(free):
             raise ProblemError(f"free parameters repeated: {free}")
-        self.bvp, self.ntst, self.ncol, self.free = bvp, ntst, ncol, list(free)
+        uniform = len(set(self.ntsts)) == 1
+        self.ntst: int | tuple[int, ...] = self.ntsts[0] if uniform else self.ntsts
+        self.bvp, self.ncol, self.free = bvp, ncol, list(free)
         self.basis = Basis.gauss(ncol)
         self.param_names = list(bvp.parameters)
         self.free_index = [self.param_names.index(f) for f in self.free]
         self.layout: list[SegmentLayout] = []
-        off = 0
-        for seg in bvp.segments:
-            nm, ns = seg.n * (ntst + 1), seg.n * ntst * ncol
+        off = moff = 0
+        for seg, nt in zip(bvp.segments, self.ntsts, strict=True):
+            nm, ns = seg.n * (nt + 1), seg.n * nt * ncol
             self.layout.append(
-                SegmentLayout(seg.name, seg.n, slice(off, off + nm), slice(off + nm, off + nm + ns))
-            )
+                SegmentLayout(seg.name, seg.n, slice(off, off + nm), slice(off + nm, off + nm + ns),
+                              nt, slice(moff, moff + nt + 1)))
             off += nm + ns
+            moff += nt + 1
         self.n_states_total = off
+        self.mesh_size = moff
         self.size = off + len(self.free)
         self._coeffs = [self._segment_coeffs(lay) for lay in self.layout]
-        self._unit_grid = np.linspace(0.0, 1.0, ntst + 1)
+        self._unit_grids = [np.linspace(0.0, 1.0, nt + 1) for nt in self.ntsts]
         # small caches keyed on array contents (see _mesh_data, _error_terms)
         self._mesh_cache: dict[tuple, _MeshData] = {}
         self._node_positions: dict[tuple[int, int], np.ndarray] = {}
@@ -236,10 +288,11 @@ class Collocation:
         (``x_j``, ``X_j``, ``x_{j+1}``, parameters, ``σ_j``, ``h_j``), and its start and end
         values by state: the layout of ``u`` for both residual builders (here and
         :func:`rodcont.compiled.residual_jacobian`)."""
-        N, m, seg, lay = self.ntst, self.ncol, self.bvp.segments[si], self.layout[si]
+        m, seg, lay = self.ncol, self.bvp.segments[si], self.layout[si]
+        N = lay.ntst
         xm = ca.reshape(u[lay.mesh_slice], seg.n, N + 1)
         Xs = ca.reshape(u[lay.stage_slice], seg.n, N * m)
-        sg = mesh[si * (N + 1) : (si + 1) * (N + 1)]
+        sg = mesh[lay.mesh_block]
         args = [xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T, (sg[1:] - sg[:-1]).T]
         return (args, {nm: xm[i, 0] for i, nm in enumerate(seg.states)},
                 {nm: xm[i, N] for i, nm in enumerate(seg.states)})
@@ -257,17 +310,18 @@ class Collocation:
         return conds
 
     def _build(self) -> None:
-        bvp, N = self.bvp, self.ntst
+        bvp = self.bvp
         u = ca.MX.sym("u", self.size)
         p_all = ca.MX.sym("p", len(self.param_names))
-        mesh = ca.MX.sym("mesh", len(bvp.segments) * (N + 1))
+        mesh = ca.MX.sym("mesh", self.mesh_size)
         pl = self._param_expr(u[self.n_states_total :], p_all)
         pvec = ca.vertcat(*pl)
         col, cont, integ_total = [], [], 0
         starts, ends = {}, {}
         for si, seg in enumerate(bvp.segments):
             args, starts[seg.name], ends[seg.name] = self._interval_args(u, mesh, pvec, si)
-            rc, rk, ri = self._interval_function(seg, self.param_names).map(N)(*args)
+            rc, rk, ri = self._interval_function(seg, self.param_names).map(
+                self.ntsts[si])(*args)
             col.append(ca.vec(rc))
             cont.append(ca.vec(rk))
             if bvp.integrals:
@@ -294,12 +348,12 @@ class Collocation:
         from . import compiled
 
         rng = np.random.default_rng(7)
-        segs = len(self.bvp.segments)
-        probes = [
-            [rng.standard_normal(self.size), rng.standard_normal(len(self.param_names)),
-             np.tile(np.sort(np.concatenate([[0.0, 1.0], rng.random(self.ntst - 1)])), segs)],
-            [0.1 * rng.standard_normal(self.size), self.param_vector(self.bvp.parameters),
-             np.tile(self._unit_grid, segs)]]
+        u0, p0 = rng.standard_normal(self.size), rng.standard_normal(len(self.param_names))
+        random_mesh = np.concatenate([np.sort(np.concatenate([[0.0, 1.0], rng.random(nt - 1)]))
+                                      for nt in self.ntsts])
+        probes = [[u0, p0, random_mesh],
+                  [0.1 * rng.standard_normal(self.size), self.param_vector(self.bvp.parameters),
+                   self.uniform_mesh()]]
         try:
             fn = compiled.compile_function(compiled.residual_jacobian(self))
             for probe in probes:
@@ -336,18 +390,19 @@ class Collocation:
         free parameters are global (−1). Collocation rows then touch one block, continuity
         rows two neighbours."""
         out = np.full(self.size, -1)
-        nt = self.ntst
-        for si, lay in enumerate(self.layout):
-            base = si * (nt + 1)
+        for lay in self.layout:
+            nt, base = lay.ntst, lay.mesh_block.start
             out[lay.mesh_slice] = base + np.repeat(np.arange(nt + 1), lay.n)
             out[lay.stage_slice] = base + np.repeat(np.arange(nt), self.ncol * lay.n)
         return out
 
     def uniform_mesh(self) -> np.ndarray:
-        return np.tile(np.linspace(0.0, 1.0, self.ntst + 1), len(self.bvp.segments))
+        """Uniform σ-mesh of every segment, concatenated."""
+        return np.concatenate(self._unit_grids)
 
     def segment_mesh(self, mesh: np.ndarray, si: int) -> np.ndarray:
-        return mesh[si * (self.ntst + 1) : (si + 1) * (self.ntst + 1)]
+        """The σ-mesh of segment ``si`` (a view into the mesh vector)."""
+        return mesh[self.layout[si].mesh_block]
 
     def stage_sigma(self, sg: np.ndarray) -> np.ndarray:
         """σ at the stage nodes, shape (NTST, m)."""
@@ -367,10 +422,10 @@ class Collocation:
         return d
 
     def unpack(self, u: np.ndarray, si: int) -> tuple[np.ndarray, np.ndarray]:
-        """Mesh values (NTST+1, n) and stage values (NTST, m, n) of segment ``si``."""
+        """Mesh values (NTST_i+1, n) and stage values (NTST_i, m, n) of segment ``si``."""
         lay = self.layout[si]
-        xm = u[lay.mesh_slice].reshape(self.ntst + 1, lay.n)
-        Xs = u[lay.stage_slice].reshape(self.ntst, self.ncol, lay.n)
+        xm = u[lay.mesh_slice].reshape(lay.ntst + 1, lay.n)
+        Xs = u[lay.stage_slice].reshape(lay.ntst, self.ncol, lay.n)
         return xm, Xs
 
     def pack(self, parts: list[tuple[np.ndarray, np.ndarray]], free: np.ndarray) -> np.ndarray:
@@ -384,9 +439,9 @@ class Collocation:
         parts = []
         for si, lay in enumerate(self.layout):
             sg = self.segment_mesh(mesh, si)
-            xm = np.asarray(fn_per_segment[si](sg), float).reshape(self.ntst + 1, lay.n)
+            xm = np.asarray(fn_per_segment[si](sg), float).reshape(lay.ntst + 1, lay.n)
             st = self.stage_sigma(sg).ravel()
-            Xs = np.asarray(fn_per_segment[si](st), float).reshape(self.ntst, self.ncol, lay.n)
+            Xs = np.asarray(fn_per_segment[si](st), float).reshape(lay.ntst, self.ncol, lay.n)
             parts.append((xm, Xs))
         return self.pack(parts, free)
 
@@ -406,7 +461,7 @@ class Collocation:
         if key not in self._node_positions:
             lay = self.layout[si]
             self._node_positions[key] = np.append(self._coeffs[si][:, :, k].ravel(),
-                                                  lay.mesh_slice.start + self.ntst * lay.n + k)
+                                                  lay.mesh_slice.start + lay.ntst * lay.n + k)
         return self._node_positions[key]
 
     def norm_weights(self, mesh: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -428,11 +483,10 @@ class Collocation:
         """Mesh equidistributing ∫ ‖x^{(m+1)}‖^{1/(m+1)} dσ (AUTO's criterion; the Euclidean
         norm over the states), per segment."""
         md = self._mesh_data(mesh)
-        nt = self.ntst
         new = np.empty_like(mesh)
         for si, phi in enumerate(self._error_terms(u, mesh)[1]):
             sg, h = md.sg[si], md.h[si]
-            block = slice(si * (nt + 1), (si + 1) * (nt + 1))
+            nt, block = self.layout[si].ntst, self.layout[si].mesh_block
             mean = float((phi * h).sum())
             if not math.isfinite(mean) or mean <= 0:
                 new[block] = sg
@@ -441,7 +495,7 @@ class Collocation:
             cum = np.empty(nt + 1)
             cum[0] = 0.0
             np.cumsum(phi * h, out=cum[1:])
-            ns = np.interp(cum[-1] * self._unit_grid, cum, sg)  # linspace: ~10 µs
+            ns = np.interp(cum[-1] * self._unit_grids[si], cum, sg)  # linspace: ~10 µs
             ns[0], ns[-1] = 0.0, 1.0
             new[block] = ns
         return new
@@ -469,7 +523,7 @@ class Collocation:
     # precomputed indices and per-mesh caches of the numeric helpers
     def _segment_coeffs(self, lay: SegmentLayout) -> np.ndarray:
         """``(NTST, m + 1, n)`` positions in ``u`` of the interval coefficients of a segment."""
-        nt, m = self.ntst, self.ncol
+        nt, m = lay.ntst, self.ncol
         xm = np.arange(lay.mesh_slice.start, lay.mesh_slice.stop).reshape(nt + 1, lay.n)
         Xs = np.arange(lay.stage_slice.start, lay.stage_slice.stop).reshape(nt, m, lay.n)
         return np.concatenate([xm[:-1, None, :], Xs], axis=1)
@@ -496,33 +550,39 @@ class Collocation:
         return md
 
     def _new_mesh_data(self, mesh: np.ndarray) -> _MeshData:
-        nseg, nt, m, B = len(self.layout), self.ntst, self.ncol, self.basis
-        sg = np.array(mesh[: nseg * (nt + 1)]).reshape(nseg, nt + 1)
-        h = sg[:, 1:] - sg[:, :-1]
-        hc = h[:, :, None]
-        stage = sg[:, :-1, None] + hc * B.c
+        m, B = self.ncol, self.basis
         weights = np.zeros(self.size)
-        hb = hc * B.b
-        for si, lay in enumerate(self.layout):  # h_j b_k for every state
-            weights[lay.stage_slice].reshape(nt, m, lay.n)[...] = hb[si, :, :, None]
-        md = _MeshData(sg=sg, h=h, weights=weights,
-                       nodes=np.concatenate([sg, stage.reshape(nseg, -1)], axis=1))
-        for a in vars(md).values():
+        sgs, hs, nodes = [], [], []
+        for lay in self.layout:
+            sg = np.array(mesh[lay.mesh_block])
+            h = sg[1:] - sg[:-1]
+            hc = h[:, None]
+            stage = sg[:-1, None] + hc * B.c
+            # h_j b_k for every state
+            weights[lay.stage_slice].reshape(lay.ntst, m, lay.n)[...] = (hc * B.b)[:, :, None]
+            sgs.append(sg)
+            hs.append(h)
+            nodes.append(np.concatenate([sg, stage.ravel()]))
+        for a in (*sgs, *hs, *nodes, weights):
             a.flags.writeable = False
-        return md
+        return _MeshData(sg=tuple(sgs), h=tuple(hs), nodes=tuple(nodes), weights=weights)
 
-    def _error_terms(self, u: np.ndarray, mesh: np.ndarray) -> tuple[float, np.ndarray]:
+    def _error_terms(self, u: np.ndarray, mesh: np.ndarray
+                     ) -> tuple[float, tuple[np.ndarray, ...]]:
         """Error estimate and the mesh density ``‖x^{(m+1)}‖₂^{1/(m+1)}`` (Euclidean norm over
-        the states) per interval, ``(S, NTST)``, in one compiled call (:meth:`_error_function`).
+        the states) per interval, one array (NTST_i,) per segment, in one compiled call
+        (:meth:`_error_function`).
         One cached entry: the continuation estimates the error of a point, then may adapt the
         mesh to it."""
         u = np.asarray(u, float)
         key = (u[: self.n_states_total].tobytes(), np.asarray(mesh, float).tobytes())
         if self._error_cache is None or self._error_cache[0] != key:
             err, phi = self._error_eval(u, mesh)
-            phi = phi.reshape(len(self.layout), self.ntst)  # a copy: the buffer is reused
+            phi = phi.copy()  # the buffer is reused
             phi.flags.writeable = False
-            self._error_cache = (key, (float(err[0]), phi))
+            ends = np.cumsum([0, *self.ntsts])
+            per = tuple(phi[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True))
+            self._error_cache = (key, (float(err[0]), per))
         return self._error_cache[1]
 
     def _error_function(self) -> ca.Function:
@@ -533,12 +593,13 @@ class Collocation:
         :meth:`adapted_mesh`. As SX arithmetic it costs one call instead of a dozen numpy ones
         per point. ``fmax`` skips NaN in the error; a NaN in the density leaves the mesh as it
         is (:meth:`adapted_mesh`)."""
-        m, nt, B = self.ncol, self.ntst, self.basis
+        m, B = self.ncol, self.basis
         u = ca.SX.sym("u", self.size)
-        mesh = ca.SX.sym("mesh", len(self.layout) * (nt + 1))
+        mesh = ca.SX.sym("mesh", self.mesh_size)
         errs, dens = [], []
         for si, lay in enumerate(self.layout):
-            sg = mesh[si * (nt + 1) : (si + 1) * (nt + 1)].T  # row
+            nt = lay.ntst
+            sg = mesh[lay.mesh_block].T  # row
             h = sg[1:] - sg[:-1]
             co = self._coeffs[si]  # (NTST, m+1, n)
             # m-th derivative, (n, NTST): column j from the coefficients of interval j
@@ -561,6 +622,70 @@ class Collocation:
         for e in errs[1:]:
             err = ca.fmax(err, e)
         return ca.Function("error_terms", [u, mesh], [err, ca.vertcat(*dens)])
+
+
+SourceSpec = str | tuple[str, float, float]
+
+
+def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
+             new_coll: Collocation, new_mesh: np.ndarray,
+             sources: Mapping[str, SourceSpec] | None = None,
+             params: Mapping[str, float] | None = None) -> np.ndarray:
+    """Carry the unknown vector ``u`` of ``old_coll`` on ``old_mesh`` over to another
+    discretisation (other NTSTs, meshes, segments, states or free parameters).
+
+    Every segment of ``new_coll`` takes its states, at its mesh and stage nodes, from the
+    piecewise polynomial of a segment of ``old_coll``: by default the segment of the same
+    name over the whole σ-range; ``sources[new_name]`` may name another segment, or
+    ``(old_name, σ_a, σ_b)`` a part of one (e.g. a segment split at a contact point: its
+    pieces take ``(name, 0, σ_c)`` and ``(name, σ_c, 1)``; σ in the old segment's own [0, 1]).
+    States are matched by name; a state (or a whole segment) without a source starts at 0 —
+    a new unknown such as a contact force. Free parameters are matched by name: a free
+    parameter of ``new_coll`` that was not free in ``old_coll`` takes ``params[name]``, else
+    its value in ``new_coll.bvp.parameters``.
+
+    Values are the old polynomial's (at σ = 1 the end's mesh value), so a solution on the
+    same segments and mesh is reproduced to rounding, and a piecewise polynomial of degree
+    ≤ NCOL is transferred exactly onto any mesh. The result is an initial guess: re-converge
+    it on ``new_coll``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The unknown vector of ``new_coll`` (length ``new_coll.size``).
+    """
+    sources = dict(sources or {})
+    old_names = [seg.name for seg in old_coll.bvp.segments]
+    unknown = {k: v for k, v in sources.items()
+               if (v if isinstance(v, str) else v[0]) not in old_names}
+    if unknown:
+        raise ProblemError(f"transfer: source segment(s) {unknown} not in {old_names}")
+    out = np.zeros(new_coll.size)
+    new_md = new_coll._mesh_data(np.asarray(new_mesh, float))
+    for si, seg in enumerate(new_coll.bvp.segments):
+        spec = sources.get(seg.name, seg.name if seg.name in old_names else None)
+        if spec is None:
+            continue
+        name, a, b = (spec, 0.0, 1.0) if isinstance(spec, str) else (spec[0], *map(float,
+                                                                                  spec[1:]))
+        oi = old_names.index(name)
+        old_states = old_coll.bvp.segments[oi].states
+        sigma = a + (b - a) * new_md.nodes[si]  # u order: mesh nodes, then stage nodes
+        sigma = np.clip(sigma, 0.0, 1.0)
+        vals = old_coll.evaluate(u, old_mesh, oi, sigma)
+        vals[sigma == 1.0] = old_coll.unpack(u, oi)[0][-1]  # the end's own mesh value
+        lay = new_coll.layout[si]
+        block = np.zeros((len(sigma), lay.n))
+        for k, state in enumerate(seg.states):
+            if state in old_states:
+                block[:, k] = vals[:, old_states.index(state)]
+        out[lay.mesh_slice.start : lay.stage_slice.stop] = block.ravel()
+    old_free = old_coll.free_values(u)
+    defaults = new_coll.bvp.parameters if params is None else {**new_coll.bvp.parameters,
+                                                                 **params}
+    for k, name in enumerate(new_coll.free):
+        out[new_coll.n_states_total + k] = old_free.get(name, defaults[name])
+    return out
 
 
 class _BufferedFunction:

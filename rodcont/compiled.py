@@ -127,21 +127,21 @@ def residual_jacobian(coll) -> ca.Function:
     """The residual and Jacobian of ``coll`` (same inputs, outputs and sparsity as
     ``coll.residual_jacobian``) built from one interval's local Jacobian mapped over the
     intervals, for compilation (:func:`compile_function`)."""
-    bvp, N, m = coll.bvp, coll.ntst, coll.ncol
+    bvp, m = coll.bvp, coll.ncol
     nint = len(bvp.integrals)
     u = ca.MX.sym("u", coll.size)
     p_all = ca.MX.sym("p", len(coll.param_names))
-    mesh = ca.MX.sym("mesh", len(bvp.segments) * (N + 1))
+    mesh = ca.MX.sym("mesh", coll.mesh_size)
     pl = coll._param_expr(u[coll.n_states_total :], p_all)
     pvec = ca.vertcat(*pl)
-    n_col_rows = sum(lay.n * m * N for lay in coll.layout)
+    n_col_rows = sum(lay.n * m * lay.ntst for lay in coll.layout)
     sources: dict[tuple[int, int], list[int]] = defaultdict(list)  # (row, col) -> indices
     parts, n_src = [], 0
     col, cont, integ = [], [], 0
     starts, ends = {}, {}
     row_col = row_cont = 0
     for si, (seg, lay) in enumerate(zip(bvp.segments, coll.layout, strict=True)):
-        n = seg.n
+        n, N = seg.n, lay.ntst
         xj, X, xj1 = ca.SX.sym("xj", n), ca.SX.sym("X", n, m), ca.SX.sym("xj1", n)
         pv = ca.SX.sym("p", len(coll.param_names))
         sig0, h = ca.SX.sym("sig0"), ca.SX.sym("h")

@@ -10,7 +10,9 @@ The bordered Newton matrix, rows and columns regrouped, is::
     O │ E            │ G                       │   continuity, conditions, integrals, border
       └──────────────┴─────────────────────────┘
 
-A has one small dense block (n·m × n·m) per interval: each is LU-factorised once (numpy's
+A has one small dense block (n·m × n·m) per interval (blocks of one size form a group: segments
+with different numbers of states give several groups, each handled as one batch): each is
+LU-factorised once (numpy's
 batched LAPACK for small blocks, a loop of LAPACK calls keeping the factors for larger ones),
 K = A⁻¹B is formed block by block, and only the Schur complement
 S = G − E K (the size of the mesh values plus parameters, block-bidiagonal plus borders) is
@@ -19,6 +21,8 @@ det A · det S (times the constant sign of the regrouping permutation).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sps
@@ -32,6 +36,26 @@ BATCHED_BLOCK_LIMIT = 16  # rows of an interval block up to which numpy's batche
 _gesv, _getrs = lapack.dgesv, lapack.dgetrs
 
 
+@dataclass
+class _Group:
+    """The interval blocks of one size ``q`` (``nb`` of them), with their index maps: rows
+    ``C_rows`` and columns ``I_cols`` (block-major), the R columns each block's B touches
+    (``B_cols``, padded to ``L``), the O rows touching its columns (``E_rows``, padded to
+    ``Rm``), and where its A | [B g] | E parts sit in the factorisation's buffer."""
+
+    q: int
+    nb: int
+    C_rows: np.ndarray
+    I_cols: np.ndarray
+    B_cols: np.ndarray
+    L: int
+    E_rows: np.ndarray
+    Rm: int
+    E_scatter: sps.csr_array
+    B_scatter: sps.csr_array
+    split: tuple[int, int, int, int]  # buffer offsets: A, [B g], E, end
+
+
 class CondensedBordered:
     """Factorises ``[J; border^T]`` by condensation; same interface as ``BorderedMatrix``.
 
@@ -41,7 +65,9 @@ class CondensedBordered:
         ``(rows, colind, shape)`` of the (N−1) × N Jacobian in CasADi's CSC order.
     blocks
         For every mesh interval of every segment: ``(row0, col0, size)`` — its collocation rows
-        ``row0 … row0+size`` and stage unknowns ``col0 … col0+size``. All blocks have one size.
+        ``row0 … row0+size`` and stage unknowns ``col0 … col0+size``. Blocks of different
+        sizes (segments with different numbers of states) are grouped by size, each group
+        factorised as one batch.
     chain
         Chain block of every unknown (:meth:`~rodcont.collocation.Collocation.chain_blocks`):
         the Schur complement is then factorised by a banded LU (:mod:`rodcont.banded`).
@@ -52,21 +78,21 @@ class CondensedBordered:
         rows, colind, (nr, nc) = sparsity
         rows, colind = np.asarray(rows), np.asarray(colind)
         self.n = nc
-        sizes = {b[2] for b in blocks}
-        if len(sizes) != 1:
-            raise ValueError("condensation needs blocks of one size")
-        q = sizes.pop()
-        nb = len(blocks)
-        self.nb, self.q = nb, q
+        if not blocks:
+            raise ValueError("condensation needs at least one interval block")
+        sizes = list(dict.fromkeys(b[2] for b in blocks))  # in order of first appearance
+        group_of = np.array([sizes.index(b[2]) for b in blocks])
+        local_of = np.zeros(len(blocks), int)  # block's index within its group
+        for g in range(len(sizes)):
+            members = np.flatnonzero(group_of == g)
+            local_of[members] = np.arange(len(members))
         row_block = np.full(nc, -1)  # row index (incl. the border row nr) -> block
         col_block = np.full(nc, -1)
         row_pos = np.zeros(nc, int)
         col_pos = np.zeros(nc, int)
-        for b, (r0, c0, _) in enumerate(blocks):
+        for b, (r0, c0, q) in enumerate(blocks):
             row_block[r0 : r0 + q], row_pos[r0 : r0 + q] = b, np.arange(q)
             col_block[c0 : c0 + q], col_pos[c0 : c0 + q] = b, np.arange(q)
-        self.C_rows = np.concatenate([np.arange(r0, r0 + q) for r0, _, _ in blocks])
-        self.I_cols = np.concatenate([np.arange(c0, c0 + q) for _, c0, _ in blocks])
         self.O_rows = np.flatnonzero(row_block < 0)  # includes the border row nr
         self.R_cols = np.flatnonzero(col_block < 0)
         r = len(self.R_cols)
@@ -77,9 +103,6 @@ class CondensedBordered:
         o_index[self.O_rows] = np.arange(r)
         r_index = np.full(nc, -1)
         r_index[self.R_cols] = np.arange(r)
-        perm_rows = np.concatenate([self.C_rows, self.O_rows])
-        perm_cols = np.concatenate([self.I_cols, self.R_cols])
-        self.perm_sign = _perm_parity(perm_rows) * _perm_parity(perm_cols)
 
         jr = rows
         jc = np.repeat(np.arange(nc), np.diff(colind))
@@ -96,44 +119,66 @@ class CondensedBordered:
         }
         if np.any(kinds["A"] & (rb != cb)):
             raise ValueError("collocation rows couple stage unknowns of different intervals")
-        # A: (nb, q, q), each block stored transposed (column-major), which is LAPACK's
-        # layout: the blocks are factorised in place, without copies
-        k = np.flatnonzero(kinds["A"])
-        a_src, a_dst = k, (rb[k] * q + col_pos[all_c[k]]) * q + row_pos[all_r[k]]
-        # B: per block, the R columns it touches (padded to L)
-        k = np.flatnonzero(kinds["B"])
-        self.B_cols, local = _padded_sets(rb[k], r_index[all_c[k]], nb, r)
-        self.L = L = self.B_cols.shape[1]
-        b_src = k
-        # [B g] column-major per block like A (its right-hand sides solved in place)
-        bg_dst = (rb[k] * (L + 1) + local[rb[k], r_index[all_c[k]]]) * q + row_pos[all_r[k]]
-        # E: per block, the O rows touching it (padded to Rm)
-        k = np.flatnonzero(kinds["E"])
-        self.E_rows, local_r = _padded_sets(cb[k], o_index[all_r[k]], nb, r)
-        self.Rm = Rm = self.E_rows.shape[1]
-        self.E_scatter = _scatter_matrix(self.E_rows, r)  # several right-hand sides
-        self.B_scatter = _scatter_matrix(self.B_cols, r)
-        e_src = k
-        e_dst = (cb[k] * Rm + local_r[cb[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
+        gr, gc = group_of[np.maximum(rb, 0)], group_of[np.maximum(cb, 0)]
+        lr, lc = local_of[np.maximum(rb, 0)], local_of[np.maximum(cb, 0)]
+        self.groups: list[_Group] = []
+        srcs, dsts, g_dsts, ek_flats = [], [], [], []
+        off = 0
+        for g, q in enumerate(sizes):
+            members = [blocks[b] for b in np.flatnonzero(group_of == g)]
+            nb = len(members)
+            # A: (nb, q, q), each block stored transposed (column-major), which is LAPACK's
+            # layout: the blocks are factorised in place, without copies
+            k = np.flatnonzero(kinds["A"] & (gr == g))
+            a_src, a_dst = k, (lr[k] * q + col_pos[all_c[k]]) * q + row_pos[all_r[k]]
+            # B: per block, the R columns it touches (padded to L)
+            k = np.flatnonzero(kinds["B"] & (gr == g))
+            B_cols, local = _padded_sets(lr[k], r_index[all_c[k]], nb, r)
+            L = B_cols.shape[1]
+            # [B g] column-major per block like A (its right-hand sides solved in place)
+            b_src = k
+            bg_dst = (lr[k] * (L + 1) + local[lr[k], r_index[all_c[k]]]) * q + row_pos[all_r[k]]
+            # E: per block, the O rows touching it (padded to Rm)
+            k = np.flatnonzero(kinds["E"] & (gc == g))
+            E_rows, local_r = _padded_sets(lc[k], o_index[all_r[k]], nb, r)
+            Rm = E_rows.shape[1]
+            e_src = k
+            e_dst = (lc[k] * Rm + local_r[lc[k], o_index[all_r[k]]]) * q + col_pos[all_c[k]]
+            nA, nBG, nE = nb * q * q, nb * q * (L + 1), nb * Rm * q
+            split = (off, off + nA, off + nA + nBG, off + nA + nBG + nE)
+            srcs += [a_src, b_src, e_src]
+            dsts += [off + a_dst, split[1] + bg_dst, split[2] + e_dst]
+            i = np.arange(nb * q)
+            g_dsts.append(split[1] + ((i // q) * (L + 1) + L) * q + i % q)
+            ek_flats.append((E_rows[:, :, None] + r * B_cols[:, None, :]).ravel())
+            self.groups.append(_Group(
+                q, nb, np.concatenate([np.arange(r0, r0 + q) for r0, _, _ in members]),
+                np.concatenate([np.arange(c0, c0 + q) for _, c0, _ in members]),
+                B_cols, L, E_rows, Rm, _scatter_matrix(E_rows, r), _scatter_matrix(B_cols, r),
+                split))
+            off = split[3]
+        self.C_rows = np.concatenate([gp.C_rows for gp in self.groups])
+        self.I_cols = np.concatenate([gp.I_cols for gp in self.groups])
+        perm_rows = np.concatenate([self.C_rows, self.O_rows])
+        perm_cols = np.concatenate([self.I_cols, self.R_cols])
+        self.perm_sign = _perm_parity(perm_rows) * _perm_parity(perm_cols)
         # G and the E K scatter: positions in the fixed sparsity of the Schur complement S
         # (G's pattern ∪ the E K pattern), numbered in CSC order, which is also the order of
         # a Fortran-ordered dense S
         k = np.flatnonzero(kinds["G"])
         g_flat = o_index[all_r[k]] + r * r_index[all_c[k]]  # column-major
-        ek_flat = (self.E_rows[:, :, None] + r * self.B_cols[:, None, :]).ravel()
+        ek_flat = np.concatenate(ek_flats)
         self._S_flat = np.unique(np.concatenate([g_flat, ek_flat]))
         g_src, g_dst = k, np.searchsorted(self._S_flat, g_flat)
-        self.S_dst = np.searchsorted(self._S_flat, ek_flat)  # (nb, Rm, L) raveled
+        self.S_dst = np.searchsorted(self._S_flat, ek_flat)  # per group (nb, Rm, L) raveled
         nS = len(self._S_flat)
         self._vals = np.empty(len(all_r))
-        # one buffer holding A | [B g] | E | G, filled by a single scatter per factorisation
-        nA, nBG, nE = nb * q * q, nb * q * (L + 1), nb * Rm * q
-        self._src = np.concatenate([a_src, b_src, e_src, g_src])
-        self._dst = np.concatenate([a_dst, nA + bg_dst, nA + nBG + e_dst,
-                                    nA + nBG + nE + g_dst])
-        self._split = (nA, nA + nBG, nA + nBG + nE, nA + nBG + nE + nS)
-        i = np.arange(nb * q)
-        self._g_dst = nA + ((i // q) * (L + 1) + L) * q + i % q
+        # one buffer holding A | [B g] | E of every group, then G, filled by a single scatter
+        # per factorisation
+        self._src = np.concatenate([*srcs, g_src])
+        self._dst = np.concatenate([*dsts, off + g_dst])
+        self._G_start, self._size = off, off + nS
+        self._g_dst = np.concatenate(g_dsts)
         rows_s, cols_s = self._S_flat % r, self._S_flat // r
         self._S_csc = sps.csc_matrix(
             (np.zeros(nS), rows_s.astype(np.int32),
@@ -157,25 +202,33 @@ class CondensedBordered:
         v = self._vals
         v[: self.nnz_j] = jac_nz
         v[self.nnz_j :] = border
-        nb, q, L, Rm, r = self.nb, self.q, self.L, self.Rm, self.r
-        buf = np.zeros(self._split[-1])
+        r = self.r
+        buf = np.zeros(self._size)
         buf[self._dst] = v[self._src]
         if rhs is not None:
             buf[self._g_dst] = rhs[self.C_rows]
-        i1, i2, i3, _ = self._split
-        A = buf[:i1].reshape(nb, q, q).swapaxes(1, 2)  # A[b]: a Fortran-ordered view
-        BG = buf[i1:i2].reshape(nb, L + 1, q).swapaxes(1, 2)
-        E = buf[i2:i3].reshape(nb, Rm, q)
-        G = buf[i3:]
-        # K = A⁻¹B and z = A⁻¹g_C in one solve
-        if q <= BATCHED_BLOCK_LIMIT:
-            blocks = BatchedBlocks(A)
-            KZ = blocks.solve(BG)
-        else:
-            blocks, KZ = LapackBlocks(A, BG), BG  # solved in place
-        K = KZ[:, :, :L]
-        EK = E @ K  # (nb, Rm, L)
-        S = G - np.bincount(self.S_dst, weights=EK.ravel(), minlength=len(G))
+        facs, Ks, Es, EKs, zs = [], [], [], [], []
+        for gp in self.groups:
+            nb, q, L, Rm = gp.nb, gp.q, gp.L, gp.Rm
+            i0, i1, i2, i3 = gp.split
+            A = buf[i0:i1].reshape(nb, q, q).swapaxes(1, 2)  # A[b]: a Fortran-ordered view
+            BG = buf[i1:i2].reshape(nb, L + 1, q).swapaxes(1, 2)
+            E = buf[i2:i3].reshape(nb, Rm, q)
+            # K = A⁻¹B and z = A⁻¹g_C in one solve
+            if q <= BATCHED_BLOCK_LIMIT:
+                blocks = BatchedBlocks(A)
+                KZ = blocks.solve(BG)
+            else:
+                blocks, KZ = LapackBlocks(A, BG), BG  # solved in place
+            K = KZ[:, :, :L]
+            facs.append(blocks)
+            Ks.append(K)
+            Es.append(E)
+            EKs.append((E @ K).ravel())  # (nb, Rm, L)
+            zs.append(KZ[:, :, L])
+        G = buf[self._G_start :]
+        EK = EKs[0] if len(EKs) == 1 else np.concatenate(EKs)
+        S = G - np.bincount(self.S_dst, weights=EK, minlength=len(G))
         if self._S_band is not None:
             fS = self._S_band.factor(S)
         elif r <= SCHUR_DENSE_LIMIT:
@@ -186,9 +239,9 @@ class CondensedBordered:
             # one CSC object per sparsity, its values overwritten (SuperLU copies them)
             self._S_csc.data[:] = S
             fS = SparseLU(self._S_csc)
-        f = CondensedLU(self, blocks, K, E, fS)
+        f = CondensedLU(self, facs, Ks, Es, fS)
         if rhs is not None:
-            f.presolved = f._finish(rhs, KZ[:, :, L])
+            f.presolved = f._finish(rhs, zs)
         return f
 
 
@@ -241,10 +294,12 @@ class BatchedBlocks:
 
 
 class CondensedLU:
-    """The factorised condensed system: the factorised interval blocks, K = A⁻¹B, E and the
-    factorised Schur complement. ``solve`` takes one right-hand side or a matrix of them."""
+    """The factorised condensed system: per group of blocks of one size, the factorised
+    interval blocks, K = A⁻¹B and E; the factorised Schur complement. ``solve`` takes one
+    right-hand side or a matrix of them."""
 
-    def __init__(self, st: CondensedBordered, blocks, K, E, fS):
+    def __init__(self, st: CondensedBordered, blocks: list, K: list[np.ndarray],
+                 E: list[np.ndarray], fS):
         self.st, self.blocks, self.K, self.E, self.fS = st, blocks, K, E, fS
         self.presolved: np.ndarray | None = None
 
@@ -252,45 +307,52 @@ class CondensedLU:
         if transpose:
             return self._solve_transposed(b)
         st = self.st
-        gC = b[st.C_rows].reshape(st.nb, st.q, *b.shape[1:])
-        if not np.any(gC):  # e.g. the tangent's: only the border row
+        gCs = [b[gp.C_rows].reshape(gp.nb, gp.q, *b.shape[1:]) for gp in st.groups]
+        if not any(np.any(gC) for gC in gCs):  # e.g. the tangent's: only the border row
             return self._finish(b, None)
-        return self._finish(b, self.blocks.solve(gC))
+        return self._finish(b, [f.solve(gC) for f, gC in zip(self.blocks, gCs, strict=True)])
 
-    def _finish(self, b: np.ndarray, z: np.ndarray | None) -> np.ndarray:
-        """The rest of a solve from z = A⁻¹ b_C (None: b_C = 0)."""
+    def _finish(self, b: np.ndarray, z: list[np.ndarray] | None) -> np.ndarray:
+        """The rest of a solve from z = A⁻¹ b_C per group (None: b_C = 0)."""
         st = self.st
         rhs = b[st.O_rows]
         if z is not None:
-            rhs = rhs - _scatter_add(st.E_rows, _bmv(self.E, z), st.r, st.E_scatter)
+            for gp, E, zg in zip(st.groups, self.E, z, strict=True):
+                rhs = rhs - _scatter_add(gp.E_rows, _bmv(E, zg), st.r, gp.E_scatter)
         yR = self.fS.solve(rhs)
-        yI = -_bmv(self.K, yR[st.B_cols])
-        if z is not None:
-            yI += z
         y = np.empty((st.n, *b.shape[1:]))
         y[st.R_cols] = yR
-        y[st.I_cols] = yI.reshape(st.nb * st.q, *b.shape[1:])
+        for g, (gp, K) in enumerate(zip(st.groups, self.K, strict=True)):
+            yI = -_bmv(K, yR[gp.B_cols])
+            if z is not None:
+                yI += z[g]
+            y[gp.I_cols] = yI.reshape(gp.nb * gp.q, *b.shape[1:])
         return y
 
     def slogdet(self) -> tuple[float, float]:
         """det = perm sign · Π det A_j · det S."""
-        sa, la = self.blocks.slogdet()
         s, l = self.fS.slogdet()
-        return float(s * sa * self.st.perm_sign), float(l + la)
+        s *= self.st.perm_sign
+        for f in self.blocks:
+            sa, la = f.slogdet()
+            s, l = s * sa, l + la
+        return float(s), float(l)
 
     def _solve_transposed(self, g: np.ndarray) -> np.ndarray:
         """``M^T y = g``: [Aᵀ Eᵀ; Bᵀ Gᵀ] [y_C; y_O] = [g_I; g_R] with the same blocks,
         Sᵀ y_O = g_R − Kᵀ g_I, then y_C = A⁻ᵀ (g_I − Eᵀ y_O)."""
         st = self.st
-        gI = g[st.I_cols].reshape(st.nb, st.q, *g.shape[1:])
-        KTg = _bmv(np.swapaxes(self.K, 1, 2), gI)
-        rhs = g[st.R_cols] - _scatter_add(st.B_cols, KTg, st.r, st.B_scatter)
+        gIs = [g[gp.I_cols].reshape(gp.nb, gp.q, *g.shape[1:]) for gp in st.groups]
+        rhs = g[st.R_cols]
+        for gp, K, gI in zip(st.groups, self.K, gIs, strict=True):
+            KTg = _bmv(np.swapaxes(K, 1, 2), gI)
+            rhs = rhs - _scatter_add(gp.B_cols, KTg, st.r, gp.B_scatter)
         yO = self.fS.solve(rhs, transpose=True)
-        w = gI - _bmv(np.swapaxes(self.E, 1, 2), yO[st.E_rows])
-        yC = self.blocks.solve(w, transpose=True)
         y = np.empty((st.n, *g.shape[1:]))
         y[st.O_rows] = yO
-        y[st.C_rows] = yC.reshape(st.nb * st.q, *g.shape[1:])
+        for gp, f, E, gI in zip(st.groups, self.blocks, self.E, gIs, strict=True):
+            w = gI - _bmv(np.swapaxes(E, 1, 2), yO[gp.E_rows])
+            y[gp.C_rows] = f.solve(w, transpose=True).reshape(gp.nb * gp.q, *g.shape[1:])
         return y
 
 
@@ -336,8 +398,8 @@ def collocation_blocks(coll) -> list[tuple[int, int, int]]:
     blocks, row = [], 0
     for lay in coll.layout:
         q = lay.n * coll.ncol
-        for j in range(coll.ntst):
+        for j in range(lay.ntst):
             blocks.append((row + j * q, lay.stage_slice.start + j * q, q))
-        row += coll.ntst * q
+        row += lay.ntst * q
     return blocks
 

@@ -73,7 +73,7 @@ SCHEMA: dict[str, Any] = {
         "restart": ((str, type(None)), None),
     },
     "discretization": {
-        "ntst": ((int,), 10),
+        "ntst": ((int, dict), 10),  # every segment, or segment -> NTST
         "ncol": ((int,), 4),
         "adapt": ((bool, int), True),
         "error_tolerance": (NUM, 1e-3),
@@ -142,8 +142,10 @@ def _apply(schema: dict, data: Any, path: str) -> dict:
 
 def _check_values(cfg: dict) -> None:
     d, c, s = cfg["discretization"], cfg["continuation"], cfg["solver"]
-    if d["ntst"] < 1:
-        raise ConfigError(f"discretization.ntst must be >= 1, got {d['ntst']}")
+    for seg, n in (d["ntst"].items() if isinstance(d["ntst"], dict) else [(None, d["ntst"])]):
+        key = "discretization.ntst" + ("" if seg is None else f".{seg}")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"{key} must be an integer >= 1, got {n!r}")
     if not NCOL_RANGE[0] <= d["ncol"] <= NCOL_RANGE[1]:
         raise ConfigError(f"discretization.ncol must be in {list(NCOL_RANGE)}, got {d['ncol']}")
     if not isinstance(d["adapt"], bool) and d["adapt"] < 0:

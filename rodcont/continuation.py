@@ -474,7 +474,7 @@ class Continuer:
         if B.error < 1e-12:  # e.g. a trivial branch: equidistributing rounding noise is harmful
             return B
         new = self.coll.adapted_mesh(B.u, self.mesh)
-        if np.abs(new - self.mesh).max() < 1e-3 / self.coll.ntst:
+        if np.abs(new - self.mesh).max() < 1e-3 / max(self.coll.ntsts):
             return B
         old = self.mesh
         self.use_mesh(new)

@@ -182,5 +182,5 @@ def bordered_solver(coll) -> BorderedSolver:
         pass
     try:
         return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll), chain)
-    except ValueError:  # mixed block sizes: plain LU
+    except ValueError:  # not a collocation layout (no interval blocks): plain LU
         return BorderedMatrix(coll.jac_sparsity)

@@ -87,8 +87,8 @@ def test_factorisations_match_the_dense_matrix(case, kind):
     coll, jnz, border, M = _system(prob, free or ["turns"] + prob.free, ntst, ncol)
     f = _solver(kind, coll).factor(jnz, border, None)
     if kind != "banded":
-        assert isinstance(f.blocks, LapackBlocks if coll.ncol * max(
-            s.n for s in prob.segments) > 16 else BatchedBlocks)
+        assert all(isinstance(blk, LapackBlocks if coll.ncol * max(
+            s.n for s in prob.segments) > 16 else BatchedBlocks) for blk in f.blocks)
     rng = np.random.default_rng(8)
     b = rng.standard_normal(coll.size)
     tol = 1e-14 * np.linalg.cond(M)  # backward-stable solvers: error ≲ cond · eps

@@ -73,7 +73,7 @@ class RodKernel:
 
     def __init__(self, coll, si: int = 0, half: bool = False):
         self.coll, self.si = coll, si
-        nt, p = coll.ntst, coll.ncol
+        nt, p = coll.ntsts[si], coll.ncol
         seg = coll.bvp.segments[si]
         col = {k: i for i, k in enumerate(seg.states)}
         B = coll.basis
