@@ -49,10 +49,17 @@ class Segment:
     length: float | Callable[[Mapping[str, Expr]], Expr] = 1.0
     guess: GuessFn | None = None
     ntst: int | None = None  # mesh intervals when the discretisation does not say
+    algebraic: list[str] = field(default_factory=list)  # index-1 unknowns at the stage points
 
     @property
     def n(self) -> int:
+        """Number of (differential) states."""
         return len(self.states)
+
+    @property
+    def nz(self) -> int:
+        """Number of algebraic unknowns."""
+        return len(self.algebraic)
 
 
 @dataclass
@@ -157,22 +164,31 @@ class BVP:
         length: float | Callable[[Mapping[str, Expr]], Expr] = 1.0,
         guess: GuessFn | None = None,
         ntst: int | None = None,
+        algebraic: Sequence[str] | None = None,
     ) -> Segment:
         """Add a segment; ``rhs(s, x, p)`` returns ``dx/ds`` in the order of ``states``.
 
-        ``guess(sigma, p)`` returns an array ``(len(sigma), n)`` of starting values.
+        ``guess(sigma, p)`` returns an array ``(len(sigma), n)`` of starting values (or
+        ``(len(sigma), n + len(algebraic))``, the algebraic unknowns' after the states').
+        ``algebraic``: names of index-1 algebraic unknowns ``z(s)`` (e.g. a distributed
+        contact pressure): they have no derivative and no end values, exist only at the Gauss
+        points, and ``rhs`` then returns the derivatives of the states followed by one residual
+        ``g(s, x, z, p) = 0`` per algebraic unknown (``x`` holds both kinds by name), imposed
+        at every Gauss point. ``∂g/∂z`` must be nonsingular (index 1).
         ``ntst``: the segment's number of mesh intervals where the discretisation gives none
         for it (:class:`~rodcont.collocation.Collocation`'s ``ntst`` a mapping without this
         segment, or ``None``).
         """
         if any(s.name == name for s in self.segments):
             raise ProblemError(f"segment {name!r} defined twice")
-        if len(set(states)) != len(states):
-            raise ProblemError(f"segment {name!r}: repeated state names {list(states)}")
+        algebraic = list(algebraic or [])
+        if len(set(states) | set(algebraic)) != len(states) + len(algebraic):
+            raise ProblemError(f"segment {name!r}: repeated state names {list(states)} "
+                               f"(algebraic {algebraic})")
         if ntst is not None and (isinstance(ntst, bool) or not isinstance(ntst, int)
                                  or ntst < 1):
             raise ProblemError(f"segment {name!r}: ntst must be an integer >= 1, got {ntst!r}")
-        seg = Segment(name, list(states), rhs, length, guess, ntst)
+        seg = Segment(name, list(states), rhs, length, guess, ntst, algebraic)
         self.segments.append(seg)
         return seg
 

@@ -82,6 +82,22 @@ class Basis:
         A = np.linalg.inv(D[:, 1:])  # D X + D_0 x_0 = h f with D_0 = −D 1 (constants)
         return Basis(m, c, b, nodes, w, D, E, Dm, float(err_const), A)
 
+    def gauss_values(self, tau: np.ndarray) -> np.ndarray:
+        """Values ``L[a, k]`` at ``τ_a`` of the Lagrange basis on the Gauss nodes alone
+        (degree m − 1: the interpolant of the algebraic unknowns)."""
+        tau = np.asarray(tau, float)
+        diff = self.c[:, None] - self.c[None, :]
+        np.fill_diagonal(diff, 1.0)
+        w = 1.0 / np.prod(diff, axis=1)
+        d = tau[:, None] - self.c[None, :]
+        exact = d == 0
+        d[exact] = 1.0
+        t = w / d
+        L = t / t.sum(axis=1, keepdims=True)
+        rows = exact.any(axis=1)
+        L[rows] = exact[rows]
+        return L
+
     def values(self, tau: np.ndarray) -> np.ndarray:
         """Basis values ``L[a, i] = ℓ_i(τ_a)`` (barycentric formula, exact at the nodes)."""
         tau = np.asarray(tau, float)
@@ -106,6 +122,12 @@ class SegmentLayout:
     stage_slice: slice
     ntst: int  # the segment's mesh intervals
     mesh_block: slice  # its σ-mesh within the mesh vector
+    nz: int = 0  # algebraic unknowns (at the stage points only)
+
+    @property
+    def stride(self) -> int:
+        """Unknowns per stage point: the states, then the algebraic unknowns."""
+        return self.n + self.nz
 
 
 NtstSpec = int | Mapping[str, int] | Sequence[int] | None
@@ -206,10 +228,10 @@ class Collocation:
         self.layout: list[SegmentLayout] = []
         off = moff = 0
         for seg, nt in zip(bvp.segments, self.ntsts, strict=True):
-            nm, ns = seg.n * (nt + 1), seg.n * nt * ncol
+            nm, ns = seg.n * (nt + 1), (seg.n + seg.nz) * nt * ncol
             self.layout.append(
                 SegmentLayout(seg.name, seg.n, slice(off, off + nm), slice(off + nm, off + nm + ns),
-                              nt, slice(moff, moff + nt + 1)))
+                              nt, slice(moff, moff + nt + 1), seg.nz))
             off += nm + ns
             moff += nt + 1
         self.n_states_total = off
@@ -248,26 +270,30 @@ class Collocation:
         return p
 
     def _interval_function(self, seg, p_names) -> ca.Function:
-        m, n, B = self.ncol, seg.n, self.basis
+        m, n, nz, B = self.ncol, seg.n, seg.nz, self.basis
         xj = ca.SX.sym("xj", n)
-        X = ca.SX.sym("X", n, m)
+        X = ca.SX.sym("X", n + nz, m)  # stage values: the states, then the algebraic unknowns
         xj1 = ca.SX.sym("xj1", n)
         pv = ca.SX.sym("p", len(p_names))
         sig0, h = ca.SX.sym("sig0"), ca.SX.sym("h")
         pd = {nm: pv[i] for i, nm in enumerate(p_names)}
         ell = seg.length(pd) if callable(seg.length) else seg.length
-        P = ca.horzcat(xj, X)  # n × (m+1)
+        P = ca.horzcat(xj, X[:n, :]) if nz else ca.horzcat(xj, X)  # n × (m+1)
+        names = seg.states + seg.algebraic
         res_col = []
         for k in range(m):
-            xk = {nm: X[i, k] for i, nm in enumerate(seg.states)}
+            xk = {nm: X[i, k] for i, nm in enumerate(names)}
             s = ell * (sig0 + B.c[k] * h)
             f = seg.rhs(s, xk, pd)
-            if len(f) != n:
+            if len(f) != n + nz:
                 raise ProblemError(
                     f"segment {seg.name!r}: rhs returns {len(f)} components for {n} states"
-                )
+                    + (f" and {nz} algebraic residuals" if nz else ""))
             dP = P @ B.D[k]
-            res_col.append(dP / h - ell * ca.vertcat(*f))
+            if nz:  # the algebraic residuals beside the collocation rows of their point
+                res_col.append(ca.vertcat(dP / h - ell * ca.vertcat(*f[:n]), *f[n:]))
+            else:
+                res_col.append(dP / h - ell * ca.vertcat(*f))
         res_cont = xj1 - P @ B.E
         integ = []
         for itg in self.bvp.integrals:
@@ -276,7 +302,7 @@ class Collocation:
                 continue
             acc = 0
             for k in range(m):
-                xk = {nm: X[i, k] for i, nm in enumerate(seg.states)}
+                xk = {nm: X[i, k] for i, nm in enumerate(names)}
                 acc += B.b[k] * itg.fn(ell * (sig0 + B.c[k] * h), xk, pd)
             integ.append(ell * h * acc)
         outs = [ca.vertcat(*res_col), res_cont, ca.vertcat(*integ) if integ else ca.SX(0, 1)]
@@ -291,7 +317,7 @@ class Collocation:
         m, seg, lay = self.ncol, self.bvp.segments[si], self.layout[si]
         N = lay.ntst
         xm = ca.reshape(u[lay.mesh_slice], seg.n, N + 1)
-        Xs = ca.reshape(u[lay.stage_slice], seg.n, N * m)
+        Xs = ca.reshape(u[lay.stage_slice], lay.stride, N * m)
         sg = mesh[lay.mesh_block]
         args = [xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T, (sg[1:] - sg[:-1]).T]
         return (args, {nm: xm[i, 0] for i, nm in enumerate(seg.states)},
@@ -393,7 +419,7 @@ class Collocation:
         for lay in self.layout:
             nt, base = lay.ntst, lay.mesh_block.start
             out[lay.mesh_slice] = base + np.repeat(np.arange(nt + 1), lay.n)
-            out[lay.stage_slice] = base + np.repeat(np.arange(nt), self.ncol * lay.n)
+            out[lay.stage_slice] = base + np.repeat(np.arange(nt), self.ncol * lay.stride)
         return out
 
     def uniform_mesh(self) -> np.ndarray:
@@ -422,13 +448,32 @@ class Collocation:
         return d
 
     def unpack(self, u: np.ndarray, si: int) -> tuple[np.ndarray, np.ndarray]:
-        """Mesh values (NTST_i+1, n) and stage values (NTST_i, m, n) of segment ``si``."""
+        """Mesh values (NTST_i+1, n) and stage values (NTST_i, m, n) of the states of segment
+        ``si`` (views; the algebraic unknowns: :meth:`algebraic_values`)."""
         lay = self.layout[si]
         xm = u[lay.mesh_slice].reshape(lay.ntst + 1, lay.n)
-        Xs = u[lay.stage_slice].reshape(lay.ntst, self.ncol, lay.n)
-        return xm, Xs
+        Xs = u[lay.stage_slice].reshape(lay.ntst, self.ncol, lay.stride)
+        return xm, (Xs[:, :, : lay.n] if lay.nz else Xs)
+
+    def algebraic_values(self, u: np.ndarray, si: int) -> np.ndarray:
+        """Values (NTST_i, m, nz) of the algebraic unknowns of segment ``si`` at its Gauss
+        points (a view)."""
+        lay = self.layout[si]
+        return u[lay.stage_slice].reshape(lay.ntst, self.ncol, lay.stride)[:, :, lay.n :]
+
+    def evaluate_algebraic(self, u: np.ndarray, mesh: np.ndarray, si: int, sigma
+                           ) -> np.ndarray:
+        """Algebraic unknowns of segment ``si`` at arbitrary ``sigma`` (array (len, nz)): on
+        each interval the polynomial of degree m − 1 through the Gauss-point values."""
+        sigma = np.atleast_1d(np.asarray(sigma, float))
+        sg = self.segment_mesh(mesh, si)
+        j = self._interval_of(sg, sigma)
+        L = self.basis.gauss_values((sigma - sg[j]) / (sg[j + 1] - sg[j]))  # (len, m)
+        return np.einsum("ak,akn->an", L, self.algebraic_values(u, si)[j])
 
     def pack(self, parts: list[tuple[np.ndarray, np.ndarray]], free: np.ndarray) -> np.ndarray:
+        """The unknown vector from ``(mesh values (NTST+1, n), stage values (NTST, m, n + nz))``
+        per segment and the free parameters."""
         chunks = []
         for xm, Xs in parts:
             chunks += [np.asarray(xm).ravel(), np.asarray(Xs).ravel()]
@@ -439,10 +484,20 @@ class Collocation:
         parts = []
         for si, lay in enumerate(self.layout):
             sg = self.segment_mesh(mesh, si)
-            xm = np.asarray(fn_per_segment[si](sg), float).reshape(lay.ntst + 1, lay.n)
-            st = self.stage_sigma(sg).ravel()
-            Xs = np.asarray(fn_per_segment[si](st), float).reshape(lay.ntst, self.ncol, lay.n)
-            parts.append((xm, Xs))
+            if lay.nz == 0:
+                xm = np.asarray(fn_per_segment[si](sg), float).reshape(lay.ntst + 1, lay.n)
+                st = self.stage_sigma(sg).ravel()
+                Xs = np.asarray(fn_per_segment[si](st), float).reshape(lay.ntst, self.ncol,
+                                                                        lay.n)
+                parts.append((xm, Xs))
+                continue
+            # with algebraic unknowns: their columns (after the states') optional, else 0
+            xm = np.asarray(fn_per_segment[si](sg), float).reshape(lay.ntst + 1, -1)[:, : lay.n]
+            vs = np.asarray(fn_per_segment[si](self.stage_sigma(sg).ravel()), float)
+            vs = vs.reshape(lay.ntst * self.ncol, -1)
+            Xs = np.zeros((lay.ntst * self.ncol, lay.stride))
+            Xs[:, : vs.shape[1]] = vs[:, : lay.stride]
+            parts.append((xm, Xs.reshape(lay.ntst, self.ncol, lay.stride)))
         return self.pack(parts, free)
 
     def evaluate(self, u: np.ndarray, mesh: np.ndarray, si: int, sigma) -> np.ndarray:
@@ -506,6 +561,13 @@ class Collocation:
         old, new = self._mesh_data(mesh), self._mesh_data(new_mesh)
         out = np.empty((len(vectors), self.size))
         for si, lay in enumerate(self.layout):
+            if lay.nz:
+                for k, v in enumerate(vectors):
+                    out[k, lay.mesh_slice.start : lay.stage_slice.stop] = self._segment_block(
+                        lambda s, v=v, si=si: self.evaluate(v, mesh, si, s),
+                        lambda s, v=v, si=si: self.evaluate_algebraic(v, mesh, si, s), lay,
+                        new.nodes[si])
+                continue
             sig, sg = new.nodes[si], old.sg[si]
             j = self._interval_of(sg, sig)
             L = self.basis.values((sig - sg[j]) / old.h[si][j])  # shared by all vectors
@@ -519,13 +581,28 @@ class Collocation:
             out[k, self.n_states_total :] = v[self.n_states_total :]
         return list(out)
 
+    def _segment_block(self, states, algebraic, lay: SegmentLayout, nodes: np.ndarray
+                       ) -> np.ndarray:
+        """Segment ``lay``'s part of ``u`` from ``states(σ) -> (len, n)`` at its mesh and stage
+        nodes ``nodes`` (σ of the mesh nodes, then of the stage nodes) and, when it has
+        algebraic unknowns, ``algebraic(σ) -> (len, nz)`` at the stage nodes."""
+        nm = lay.ntst + 1
+        x = states(nodes)
+        if not lay.nz:
+            return x.ravel()
+        stage = np.empty((len(nodes) - nm, lay.stride))
+        stage[:, : lay.n] = x[nm:]
+        stage[:, lay.n :] = algebraic(nodes[nm:])
+        return np.concatenate([x[:nm].ravel(), stage.ravel()])
+
     # ------------------------------------------------------------------------------------
     # precomputed indices and per-mesh caches of the numeric helpers
     def _segment_coeffs(self, lay: SegmentLayout) -> np.ndarray:
         """``(NTST, m + 1, n)`` positions in ``u`` of the interval coefficients of a segment."""
         nt, m = lay.ntst, self.ncol
         xm = np.arange(lay.mesh_slice.start, lay.mesh_slice.stop).reshape(nt + 1, lay.n)
-        Xs = np.arange(lay.stage_slice.start, lay.stage_slice.stop).reshape(nt, m, lay.n)
+        Xs = np.arange(lay.stage_slice.start, lay.stage_slice.stop).reshape(nt, m, lay.stride)
+        Xs = Xs[:, :, : lay.n]
         return np.concatenate([xm[:-1, None, :], Xs], axis=1)
 
     @staticmethod
@@ -559,7 +636,7 @@ class Collocation:
             hc = h[:, None]
             stage = sg[:-1, None] + hc * B.c
             # h_j b_k for every state
-            weights[lay.stage_slice].reshape(lay.ntst, m, lay.n)[...] = (hc * B.b)[:, :, None]
+            weights[lay.stage_slice].reshape(lay.ntst, m, lay.stride)[...] = (hc * B.b)[:, :, None]
             sgs.append(sg)
             hs.append(h)
             nodes.append(np.concatenate([sg, stage.ravel()]))
@@ -639,7 +716,8 @@ def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
     name over the whole σ-range; ``sources[new_name]`` may name another segment, or
     ``(old_name, σ_a, σ_b)`` a part of one (e.g. a segment split at a contact point: its
     pieces take ``(name, 0, σ_c)`` and ``(name, σ_c, 1)``; σ in the old segment's own [0, 1]).
-    States are matched by name; a state (or a whole segment) without a source starts at 0 —
+    States (and algebraic unknowns, from the old polynomials through their Gauss-point values)
+    are matched by name; a state (or a whole segment) without a source starts at 0 —
     a new unknown such as a contact force. Free parameters are matched by name: a free
     parameter of ``new_coll`` that was not free in ``old_coll`` takes ``params[name]``, else
     its value in ``new_coll.bvp.parameters``.
@@ -669,22 +747,38 @@ def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
         name, a, b = (spec, 0.0, 1.0) if isinstance(spec, str) else (spec[0], *map(float,
                                                                                   spec[1:]))
         oi = old_names.index(name)
-        old_states = old_coll.bvp.segments[oi].states
-        sigma = a + (b - a) * new_md.nodes[si]  # u order: mesh nodes, then stage nodes
-        sigma = np.clip(sigma, 0.0, 1.0)
-        vals = old_coll.evaluate(u, old_mesh, oi, sigma)
-        vals[sigma == 1.0] = old_coll.unpack(u, oi)[0][-1]  # the end's own mesh value
+        oseg = old_coll.bvp.segments[oi]
+
+        def states(nodes, a=a, b=b, oi=oi, oseg=oseg, seg=seg):
+            sigma = np.clip(a + (b - a) * nodes, 0.0, 1.0)
+            vals = old_coll.evaluate(u, old_mesh, oi, sigma)
+            vals[sigma == 1.0] = old_coll.unpack(u, oi)[0][-1]  # the end's own mesh value
+            return _by_name(vals, oseg.states, seg.states)
+
+        def algebraic(nodes, a=a, b=b, oi=oi, oseg=oseg, seg=seg):
+            if not oseg.nz:
+                return np.zeros((len(nodes), seg.nz))
+            sigma = np.clip(a + (b - a) * nodes, 0.0, 1.0)
+            vals = old_coll.evaluate_algebraic(u, old_mesh, oi, sigma)
+            return _by_name(vals, oseg.algebraic, seg.algebraic)
+
         lay = new_coll.layout[si]
-        block = np.zeros((len(sigma), lay.n))
-        for k, state in enumerate(seg.states):
-            if state in old_states:
-                block[:, k] = vals[:, old_states.index(state)]
-        out[lay.mesh_slice.start : lay.stage_slice.stop] = block.ravel()
+        out[lay.mesh_slice.start : lay.stage_slice.stop] = new_coll._segment_block(
+            states, algebraic, lay, new_md.nodes[si])
     old_free = old_coll.free_values(u)
     defaults = new_coll.bvp.parameters if params is None else {**new_coll.bvp.parameters,
                                                                  **params}
     for k, name in enumerate(new_coll.free):
         out[new_coll.n_states_total + k] = old_free.get(name, defaults[name])
+    return out
+
+
+def _by_name(vals: np.ndarray, have: list[str], want: list[str]) -> np.ndarray:
+    """Columns ``want`` of ``vals`` (columns named ``have``); zero where absent."""
+    out = np.zeros((len(vals), len(want)))
+    for k, name in enumerate(want):
+        if name in have:
+            out[:, k] = vals[:, have.index(name)]
     return out
 
 

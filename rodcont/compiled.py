@@ -134,7 +134,7 @@ def residual_jacobian(coll) -> ca.Function:
     mesh = ca.MX.sym("mesh", coll.mesh_size)
     pl = coll._param_expr(u[coll.n_states_total :], p_all)
     pvec = ca.vertcat(*pl)
-    n_col_rows = sum(lay.n * m * lay.ntst for lay in coll.layout)
+    n_col_rows = sum(lay.stride * m * lay.ntst for lay in coll.layout)
     sources: dict[tuple[int, int], list[int]] = defaultdict(list)  # (row, col) -> indices
     parts, n_src = [], 0
     col, cont, integ = [], [], 0
@@ -142,7 +142,8 @@ def residual_jacobian(coll) -> ca.Function:
     row_col = row_cont = 0
     for si, (seg, lay) in enumerate(zip(bvp.segments, coll.layout, strict=True)):
         n, N = seg.n, lay.ntst
-        xj, X, xj1 = ca.SX.sym("xj", n), ca.SX.sym("X", n, m), ca.SX.sym("xj1", n)
+        nq = lay.stride * m  # collocation (and algebraic) rows = stage unknowns of an interval
+        xj, X, xj1 = ca.SX.sym("xj", n), ca.SX.sym("X", lay.stride, m), ca.SX.sym("xj1", n)
         pv = ca.SX.sym("p", len(coll.param_names))
         sig0, h = ca.SX.sym("sig0"), ca.SX.sym("h")
         rc, rk, ri = coll._interval_function(seg, coll.param_names)(xj, X, xj1, pv, sig0, h)
@@ -151,22 +152,22 @@ def residual_jacobian(coll) -> ca.Function:
         local = ca.Function(f"local_{si}", [xj, X, xj1, pv, sig0, h], [r, Jl])
         args, starts[seg.name], ends[seg.name] = coll._interval_args(u, mesh, pvec, si)
         R, JL = local.map(N, "serial")(*args)
-        col.append(ca.vec(R[: n * m, :]))
-        cont.append(ca.vec(R[n * m : n * m + n, :]))
+        col.append(ca.vec(R[:nq, :]))
+        cont.append(ca.vec(R[nq : nq + n, :]))
         if nint:
-            integ = integ + ca.sum2(R[n * m + n :, :])
+            integ = integ + ca.sum2(R[nq + n :, :])
         # where every local nonzero goes: interval j's block is nonzeros j·nnz … of JL
         lr, lc = np.array(Jl.sparsity().get_triplet())
         for j in range(N):
-            rows = np.where(lr < n * m, row_col + j * n * m + lr,
-                            np.where(lr < n * m + n, n_col_rows + row_cont + j * n + lr - n * m,
-                                     -1 - (lr - n * m - n)))  # integral rows: placed below
+            rows = np.where(lr < nq, row_col + j * nq + lr,
+                            np.where(lr < nq + n, n_col_rows + row_cont + j * n + lr - nq,
+                                     -1 - (lr - nq - n)))  # integral rows: placed below
             cols = _local_columns(coll, lay, j, lc)
             for k in np.flatnonzero(cols >= 0):
                 sources[(int(rows[k]), int(cols[k]))].append(n_src + j * Jl.nnz() + k)
         parts.append(JL.nz[:])
         n_src += N * Jl.nnz()
-        row_col += n * m * N
+        row_col += nq * N
         row_cont += n * N
     cond = ca.vertcat(*coll._conditions(starts, ends, pl))
     n_local = n_col_rows + row_cont + cond.numel()
@@ -206,15 +207,15 @@ def residual_jacobian(coll) -> ca.Function:
 def _local_columns(coll, lay, j: int, lc: np.ndarray) -> np.ndarray:
     """Columns of ``u`` of interval ``j``'s local unknowns ``[x_j, vec X_j, x_{j+1}, p]``
     (−1 for a parameter that is not free)."""
-    n, m = lay.n, coll.ncol
+    n, nq = lay.n, lay.stride * coll.ncol
     out = np.full(lc.shape, -1)
     a = lc < n
     out[a] = lay.mesh_slice.start + j * n + lc[a]
-    b = (lc >= n) & (lc < n + n * m)
-    out[b] = lay.stage_slice.start + j * n * m + lc[b] - n
-    c = (lc >= n + n * m) & (lc < 2 * n + n * m)
-    out[c] = lay.mesh_slice.start + (j + 1) * n + lc[c] - n - n * m
-    q = lc - (2 * n + n * m)
+    b = (lc >= n) & (lc < n + nq)
+    out[b] = lay.stage_slice.start + j * nq + lc[b] - n
+    c = (lc >= n + nq) & (lc < 2 * n + nq)
+    out[c] = lay.mesh_slice.start + (j + 1) * n + lc[c] - n - nq
+    q = lc - (2 * n + nq)
     for k, fi in enumerate(coll.free_index):
         out[q == fi] = coll.n_states_total + k
     return out

@@ -397,7 +397,7 @@ def collocation_blocks(coll) -> list[tuple[int, int, int]]:
     """``(row0, col0, size)`` of every interval's collocation rows and stage unknowns."""
     blocks, row = [], 0
     for lay in coll.layout:
-        q = lay.n * coll.ncol
+        q = lay.stride * coll.ncol  # states and algebraic unknowns of the stage points
         for j in range(lay.ntst):
             blocks.append((row + j * q, lay.stage_slice.start + j * q, q))
         row += lay.ntst * q

@@ -267,3 +267,96 @@ def test_transfer_reconverges_a_point_on_a_finer_discretisation():
                         0.3 + 0.7 * fine.segment_mesh(cont2.mesh, 1)])
     u = np.concatenate([sol.nodes("u", "left")[::4], sol.nodes("u", "right")[::4]])
     assert np.max(np.abs(u - bratu.exact_solution(theta, x))) < 2e-9
+
+
+# -- algebraic unknowns ---------------------------------------------------------------------
+def _bratu_algebraic() -> BVP:
+    """Bratu with the curvature as an algebraic unknown: u' = v, v' = z, 0 = z + λ e^u."""
+    prob = BVP("bratu_alg", parameters={"lambda": 0.0})
+    prob.add_segment("s", ["u", "v"],
+                     lambda s, x, p: [x["v"], x["z"], x["z"] + p["lambda"] * ca.exp(x["u"])],
+                     guess=lambda s, p: np.zeros((len(s), 2)), algebraic=["z"])
+    prob.add_conditions("dirichlet", lambda a, b, p: [a["u"], b["u"]])
+    return prob
+
+
+def test_algebraic_unknown_gives_the_same_fold():
+    """Eliminating Z_k = −λ e^{U_k} at every Gauss point gives plain Bratu's collocation
+    equations: the same fold on a fixed mesh (measured 9e-16), and λ* of the closed form.
+    With mesh adaptation (z is in the arclength norm, so the points differ) the fold stays
+    within the discretisation error (measured 4e-11)."""
+    alg = _fold(_bratu_algebraic(), 10, 4)
+    plain = _fold(bratu.build(), 10, 4)
+    assert abs(alg - plain) < 1e-12
+    assert abs(alg - LSTAR) < 1e-9  # measured 1.9e-10
+    prob = _bratu_algebraic()
+    coll = Collocation(prob, 10, 4, ["lambda"], compiled=True)
+    assert coll.compiled  # the generated C agrees with the virtual machine
+    cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
+                     Settings("lambda", ds=0.1, ds_max=0.5, max_steps=60, adapt_every=3),
+                     prob.parameters)
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    lp = next(p for p in br.special if p.type == "LP")
+    assert abs(lp.params["lambda"] - LSTAR) < 1e-9
+    # z at the Gauss points is −λ e^u there (the algebraic equation), z = v' of the states
+    z = coll.algebraic_values(lp.u, 0)[:, :, 0]
+    _, Xs = coll.unpack(lp.u, 0)
+    np.testing.assert_allclose(z, -lp.params["lambda"] * np.exp(Xs[:, :, 0]), rtol=0,
+                               atol=1e-10)
+
+
+def test_algebraic_layout_condensation_remesh_and_transfer():
+    prob = _bratu_algebraic()
+    coll = Collocation(prob, 6, 3, ["lambda"])
+    lay = coll.layout[0]
+    assert (lay.n, lay.nz, lay.stride) == (2, 1, 3)
+    assert coll.size == 2 * 7 + 3 * 3 * 6 + 1
+    # the interval blocks hold the algebraic unknowns: condensed like the states
+    ev = Evaluator(coll, coll.param_vector(prob.parameters), coll.uniform_mesh())
+    rng = np.random.default_rng(2)
+    _, jnz = ev(0.3 * rng.standard_normal(coll.size))
+    border = rng.standard_normal(coll.size)
+    rows, colind, (nr, nc) = coll.jac_sparsity
+    M = np.zeros((nc, nc))
+    M[np.asarray(rows), np.repeat(np.arange(nc), np.diff(colind))] = jnz
+    M[-1] = border
+    f = CondensedBordered(coll.jac_sparsity, _blocks(coll), coll.chain_blocks()).factor(
+        jnz.copy(), border)
+    assert [g.q for g in f.st.groups] == [9]
+    b = rng.standard_normal(nc)
+    x = np.linalg.solve(M, b)
+    assert np.max(np.abs(f.solve(b) - x)) <= 1e-14 * np.linalg.cond(M) * np.max(np.abs(x))
+    assert f.slogdet()[0] == np.linalg.slogdet(M)[0]
+    # polynomials of degree ≤ m (states) and ≤ m − 1 (algebraic) move exactly between meshes
+
+    def poly(s):
+        return np.column_stack([1 + s - 2 * s**3, s**2, 3 - s + 4 * s**2])
+
+    mesh = np.r_[0, np.sort(rng.uniform(size=5)), 1]
+    other = np.r_[0, np.sort(rng.uniform(size=5)), 1]
+    u = coll.from_function(mesh, [poly], [0.7])
+    np.testing.assert_array_equal(coll.algebraic_values(u, 0)[:, :, 0],
+                                  poly(coll.stage_sigma(mesh).ravel())[:, 2].reshape(6, 3))
+    (moved,) = coll.remesh([u], mesh, other)
+    np.testing.assert_allclose(moved, coll.from_function(other, [poly], [0.7]), rtol=0,
+                               atol=1e-13)
+    np.testing.assert_allclose(coll.evaluate_algebraic(u, mesh, 0, [0.123, 0.9])[:, 0],
+                               poly(np.array([0.123, 0.9]))[:, 2], rtol=0, atol=1e-13)
+    fine = Collocation(prob, 11, 3, ["lambda"])
+    fm = fine.uniform_mesh()
+    np.testing.assert_allclose(transfer(u, coll, mesh, fine, fm),
+                               fine.from_function(fm, [poly], [0.7]), rtol=0, atol=1e-13)
+    # into a problem without the algebraic unknown: states only
+    pp = BVP("plain", parameters={"lambda": 0.0})
+    pp.add_segment("s", ["u", "v"], lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])])
+    pp.add_conditions("dirichlet", lambda a, b, p: [a["u"], b["u"]])
+    plain = Collocation(pp, 4, 3, ["lambda"])
+    pm = plain.uniform_mesh()
+    np.testing.assert_allclose(transfer(u, coll, mesh, plain, pm),
+                               plain.from_function(pm, [lambda s: poly(s)[:, :2]], [0.7]),
+                               rtol=0, atol=1e-13)
+    with pytest.raises(ProblemError, match="1 algebraic residuals"):
+        bad = BVP("bad", parameters={"lambda": 0.0})
+        bad.add_segment("s", ["u"], lambda s, x, p: [x["z"]], algebraic=["z"])
+        bad.add_conditions("bc", lambda a, b, p: [a["u"]])
+        Collocation(bad, 3, 2, ["lambda"])
