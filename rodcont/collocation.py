@@ -509,6 +509,17 @@ class Collocation:
         L = self.basis.values(tau)  # (len, m+1)
         return np.einsum("ai,ain->an", L, u[self._coeffs[si][j]])
 
+    def unknown_sigma(self, mesh: np.ndarray) -> np.ndarray:
+        """σ of every state and algebraic unknown (length ``n_states_total``, ``u`` order):
+        the node each value sits at, within its segment."""
+        md = self._mesh_data(mesh)
+        out = np.empty(self.n_states_total)
+        for si, lay in enumerate(self.layout):
+            nm = lay.ntst + 1
+            out[lay.mesh_slice] = np.repeat(md.nodes[si][:nm], lay.n)
+            out[lay.stage_slice] = np.repeat(md.nodes[si][nm:], lay.stride)
+        return out
+
     def node_positions(self, si: int, k: int) -> np.ndarray:
         """Positions in ``u`` of state ``k`` of segment ``si`` at all mesh and stage nodes,
         in σ order (cached)."""

@@ -355,6 +355,12 @@ def test_algebraic_layout_condensation_remesh_and_transfer():
     np.testing.assert_allclose(transfer(u, coll, mesh, plain, pm),
                                plain.from_function(pm, [lambda s: poly(s)[:, :2]], [0.7]),
                                rtol=0, atol=1e-13)
+    # σ of every unknown: the states' mesh and stage nodes, the algebraic unknowns' stages
+    sig = coll.unknown_sigma(mesh)
+    np.testing.assert_array_equal(sig[coll.node_positions(0, 1)],
+                                  np.sort(np.concatenate([mesh, coll.stage_sigma(mesh).ravel()])))
+    np.testing.assert_array_equal(sig[lay.stage_slice][lay.n :: lay.stride],
+                                  coll.stage_sigma(mesh).ravel())
     with pytest.raises(ProblemError, match="1 algebraic residuals"):
         bad = BVP("bad", parameters={"lambda": 0.0})
         bad.add_segment("s", ["u"], lambda s, x, p: [x["z"]], algebraic=["z"])
