@@ -123,11 +123,10 @@ class SegmentLayout:
     ntst: int  # the segment's mesh intervals
     mesh_block: slice  # its σ-mesh within the mesh vector
     nz: int = 0  # algebraic unknowns (at the stage points only)
+    stride: int = 0  # unknowns per stage point: n states, then nz algebraic (set from n, nz)
 
-    @property
-    def stride(self) -> int:
-        """Unknowns per stage point: the states, then the algebraic unknowns."""
-        return self.n + self.nz
+    def __post_init__(self) -> None:
+        self.stride = self.n + self.nz
 
 
 NtstSpec = int | Mapping[str, int] | Sequence[int] | None
@@ -239,6 +238,8 @@ class Collocation:
         self.size = off + len(self.free)
         self._coeffs = [self._segment_coeffs(lay) for lay in self.layout]
         self._unit_grids = [np.linspace(0.0, 1.0, nt + 1) for nt in self.ntsts]
+        ends = np.cumsum([0, *self.ntsts]).tolist()
+        self._interval_blocks = [slice(a, b) for a, b in zip(ends[:-1], ends[1:], strict=True)]
         # small caches keyed on array contents (see _mesh_data, _error_terms)
         self._mesh_cache: dict[tuple, _MeshData] = {}
         self._node_positions: dict[tuple[int, int], np.ndarray] = {}
@@ -668,8 +669,7 @@ class Collocation:
             err, phi = self._error_eval(u, mesh)
             phi = phi.copy()  # the buffer is reused
             phi.flags.writeable = False
-            ends = np.cumsum([0, *self.ntsts])
-            per = tuple(phi[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True))
+            per = tuple(phi[b] for b in self._interval_blocks)  # views, read-only
             self._error_cache = (key, (float(err[0]), per))
         return self._error_cache[1]
 

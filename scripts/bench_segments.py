@@ -11,8 +11,10 @@ Cases (NCOL = 4, Newton with the chord step, mesh adapted every 3 steps):
   batch) — against the same discretisation factorised by the generic sparse LU (what mixed
   block sizes fell back to before), and against the 7 + 7 chain (one block size).
 
-Per-point cost = continuation wall time / points; medians of ``--repeats`` runs. The machine
-may be shared: the 1-minute load average before and after is recorded.
+Per-point cost = continuation wall time / points (medians of ``--repeats`` runs; the problems'
+Newton iteration counts differ); the linear algebra alone = one factorisation with a
+right-hand side at the last point (best of 100 calls per run, best over the runs). The
+machine may be shared: the 1-minute load average before and after is recorded.
 
     python scripts/bench_segments.py [--repeats 5] [--out benchmarks/bench_segments.json]
 """
@@ -93,7 +95,17 @@ def one_run(name: str) -> dict:
     br = cont.follow(start)
     wall = time.perf_counter() - t0
     lp = [p for p in br.special if p.type == "LP"]
-    out = {"case": name, "ntst": list(coll.ntsts), "states": [s.n for s in prob.segments],
+    # one factorisation with a right-hand side (the Newton corrector's call) at the last
+    # point: the linear algebra alone, best of 100 (robust to a loaded machine)
+    _, jnz = cont.ev(br.points[-1].u)
+    jnz, border, rhs = jnz.copy(), cont.W * br.points[-1].tangent, np.ones(coll.size)
+    times = []
+    for _ in range(100):
+        t1 = time.perf_counter()
+        cont.bm.factor(jnz, border, rhs)
+        times.append(time.perf_counter() - t1)
+    out = {"factor_us": 1e6 * min(times), "case": name, "ntst": list(coll.ntsts),
+           "states": [s.n for s in prob.segments],
            "unknowns": coll.size, "solver": type(cont.bm).__name__, "points": len(br.points),
            "wall_s": wall, "ms_per_point": 1e3 * wall / len(br.points),
            "newton_iterations": cont.stats.newton_iterations}
@@ -118,9 +130,11 @@ def main(argv=None) -> int:
         row["ms_per_point"] = statistics.median(r["ms_per_point"] for r in runs)
         row["ms_per_point_runs"] = [round(r["ms_per_point"], 4) for r in runs]
         row["wall_s"] = statistics.median(r["wall_s"] for r in runs)
+        row["factor_us"] = min(r["factor_us"] for r in runs)
         rows.append(row)
         print(f"{name:34s} {row['solver']:18s} {row['points']:3d} points "
-              f"{row['ms_per_point']:7.3f} ms/point", flush=True)
+              f"{row['ms_per_point']:7.3f} ms/point {row['factor_us']:8.1f} µs/factorisation",
+              flush=True)
     load_after = os.getloadavg()[0]
     from rodcont.results import versions
 
@@ -141,13 +155,15 @@ def table(rows, meta) -> str:
     out = [f"Medians of {meta['repeats']} runs, NCOL = 4; load average "
            f"{meta['load_1min_before']:.1f} before, {meta['load_1min_after']:.1f} after "
            f"({meta['cpus']} CPUs).", "",
-           "| case | states | NTST | unknowns | solver | points | ms / point | fold error |",
-           "|---|---|---|---|---|---|---|---|"]
+           "| case | states | NTST | unknowns | solver | points | Newton its | ms / point | "
+           "µs / factorisation | fold error |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         fe = r.get("fold_error")
         out.append(f"| {r['case']} | {'+'.join(map(str, r['states']))} | "
                    f"{'+'.join(map(str, r['ntst']))} | {r['unknowns']} | {r['solver']} | "
-                   f"{r['points']} | {r['ms_per_point']:.3f} | "
+                   f"{r['points']} | {r['newton_iterations']} | {r['ms_per_point']:.3f} | "
+                   f"{r['factor_us']:.0f} | "
                    f"{'' if fe is None else f'{fe:+.1e}'} |")
     return "\n".join(out) + "\n"
 

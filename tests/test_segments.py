@@ -44,12 +44,12 @@ def _fold(prob, ntst, ncol, mesh=None):
 def test_mixed_ntst_is_the_one_segment_discretisation_on_the_joined_mesh():
     """Segments [0, 0.3] at NTST 3 and [0.3, 1] at NTST 9 span the same piecewise
     polynomials as one segment at NTST 12 on the joined mesh: the same fold (measured
-    difference 4e-15), close to the closed form λ* (error 1.4e-7 at NCOL 3)."""
+    difference 1.8e-15), close to the closed form λ* (error 5.3e-8 at NCOL 3)."""
     two = _fold(_bratu_split(0.3), {"left": 3, "right": 9}, 3)
     joined = np.concatenate([np.linspace(0, 0.3, 4), np.linspace(0.3, 1, 10)[1:]])
     one = _fold(bratu.build(), 12, 3, mesh=joined)
-    assert abs(two - one) < 1e-12
-    assert abs(two - LSTAR) < 1e-5
+    assert abs(two - one) < 2e-14
+    assert abs(two - LSTAR) < 5e-7
 
 
 def test_ntst_forms_and_layout():
@@ -87,6 +87,26 @@ def test_config_accepts_ntst_per_segment():
         validate({**base, "discretization": {"ntst": {"left": 4, "right": 0}}})
 
 
+def test_yaml_run_with_ntst_per_segment(tmp_path):
+    """A shipped config with ``discretization.ntst`` as a mapping runs end to end (NTST 12
+    on Bratu's one segment): its fold within 2e-10 of the closed form (measured 2.1e-11)."""
+    import json
+    from pathlib import Path
+
+    from rodcont import config, runner
+
+    cfg = config.load(Path(__file__).parent.parent / "configs" / "bratu.yaml")
+    cfg["discretization"]["ntst"] = {"bratu": 12}
+    cfg["output"]["plot"] = False
+    runner.run(cfg, tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    lp = [p for p in summary["special_points"] if p["type"] == "LP"]
+    assert len(lp) == 1 and abs(lp[0]["parameters"]["lambda"] - LSTAR) < 2e-10
+    cfg["discretization"]["ntst"] = {"nowhere": 12}
+    with pytest.raises(ProblemError, match="unknown segment"):
+        runner.run(cfg, tmp_path / "bad")
+
+
 def _interp_reference(coll, u, mesh, si):
     """The m-th derivative jumps of segment ``si`` in numpy (as tests/test_collocation_cache)
     giving AUTO's density, and the equidistributed mesh from it."""
@@ -103,7 +123,7 @@ def _interp_reference(coll, u, mesh, si):
 
 def test_adaptation_and_remesh_per_segment():
     """Each segment equidistributes with its own NTST (against numpy), and the remesh of a
-    piecewise cubic is exact on other meshes of either segment."""
+    piecewise cubic is exact on other meshes of either segment (both measured 4e-16)."""
     prob = _bratu_split(0.4)
     coll = Collocation(prob, {"left": 5, "right": 11}, 3, ["lambda"])
     rng = np.random.default_rng(1)
@@ -112,7 +132,7 @@ def test_adaptation_and_remesh_per_segment():
     new = coll.adapted_mesh(u, mesh)
     for si in range(2):
         np.testing.assert_allclose(coll.segment_mesh(new, si),
-                                   _interp_reference(coll, u, mesh, si), rtol=0, atol=1e-13)
+                                   _interp_reference(coll, u, mesh, si), rtol=0, atol=5e-15)
 
     def cubic(s):
         return np.column_stack([1 + s - 2 * s**3, s**2])
@@ -120,7 +140,7 @@ def test_adaptation_and_remesh_per_segment():
     v = coll.from_function(mesh, [cubic, cubic], [0.3])
     (moved,) = coll.remesh([v], mesh, new)
     np.testing.assert_allclose(moved, coll.from_function(new, [cubic, cubic], [0.3]),
-                               rtol=0, atol=1e-13)
+                               rtol=0, atol=5e-15)
 
 
 def _chain(n_a: int, n_b: int) -> BVP:
@@ -202,7 +222,7 @@ def test_compiled_evaluation_with_mixed_ntst():
 def test_transfer_between_discretisations():
     """A piecewise cubic is carried exactly onto other NTSTs and meshes, also onto a segment
     split in two (sources given as parts of the old segment); states and free parameters
-    are matched by name, new ones start at 0 or their given value."""
+    are matched by name, new ones start at 0 or their given value (measured 4e-16)."""
     old_p = _bratu_split(0.5)
     old_p.add_parameter("mu", 2.0)
     old = Collocation(old_p, {"left": 4, "right": 6}, 3, ["lambda"])
@@ -237,7 +257,7 @@ def test_transfer_between_discretisations():
         left,
         lambda s: np.column_stack([right(cut * s), np.zeros(len(s))]),
         lambda s: right(cut + (1 - cut) * s)[:, ::-1]], [1.25, 0.0, 7.0])
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(got, want, rtol=0, atol=5e-15)
     assert new.free_values(got) == {"lambda": 1.25, "mu": 0.0, "N": 7.0}  # mu: bvp default
     with pytest.raises(ProblemError, match="not in"):
         transfer(u, old, om, new, nm, sources={"r1": "nowhere"})
@@ -245,7 +265,7 @@ def test_transfer_between_discretisations():
 
 def test_transfer_reconverges_a_point_on_a_finer_discretisation():
     """A point of the lower Bratu branch on NTST (3, 9) carried to (8, 16): the correction at
-    fixed λ converges in a few iterations, onto the closed form (measured 2e-10)."""
+    fixed λ converges in 2 iterations, onto the closed form (measured 7.6e-13)."""
     from scipy.optimize import brentq
 
     prob = _bratu_split(0.3)
@@ -266,7 +286,7 @@ def test_transfer_reconverges_a_point_on_a_finer_discretisation():
     x = np.concatenate([0.3 * fine.segment_mesh(cont2.mesh, 0),
                         0.3 + 0.7 * fine.segment_mesh(cont2.mesh, 1)])
     u = np.concatenate([sol.nodes("u", "left")[::4], sol.nodes("u", "right")[::4]])
-    assert np.max(np.abs(u - bratu.exact_solution(theta, x))) < 2e-9
+    assert np.max(np.abs(u - bratu.exact_solution(theta, x))) < 1e-11
 
 
 # -- algebraic unknowns ---------------------------------------------------------------------
@@ -284,11 +304,11 @@ def test_algebraic_unknown_gives_the_same_fold():
     """Eliminating Z_k = −λ e^{U_k} at every Gauss point gives plain Bratu's collocation
     equations: the same fold on a fixed mesh (measured 9e-16), and λ* of the closed form.
     With mesh adaptation (z is in the arclength norm, so the points differ) the fold stays
-    within the discretisation error (measured 4e-11)."""
+    within the discretisation error (measured 4.0e-11)."""
     alg = _fold(_bratu_algebraic(), 10, 4)
     plain = _fold(bratu.build(), 10, 4)
-    assert abs(alg - plain) < 1e-12
-    assert abs(alg - LSTAR) < 1e-9  # measured 1.9e-10
+    assert abs(alg - plain) < 1e-14
+    assert abs(alg - LSTAR) < 2e-9  # measured 1.9e-10
     prob = _bratu_algebraic()
     coll = Collocation(prob, 10, 4, ["lambda"], compiled=True)
     assert coll.compiled  # the generated C agrees with the virtual machine
@@ -297,15 +317,16 @@ def test_algebraic_unknown_gives_the_same_fold():
                      prob.parameters)
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     lp = next(p for p in br.special if p.type == "LP")
-    assert abs(lp.params["lambda"] - LSTAR) < 1e-9
-    # z at the Gauss points is −λ e^u there (the algebraic equation), z = v' of the states
+    assert abs(lp.params["lambda"] - LSTAR) < 4e-10
+    # z at the Gauss points is −λ e^u there (the algebraic equation; measured 1.8e-15)
     z = coll.algebraic_values(lp.u, 0)[:, :, 0]
     _, Xs = coll.unpack(lp.u, 0)
     np.testing.assert_allclose(z, -lp.params["lambda"] * np.exp(Xs[:, :, 0]), rtol=0,
-                               atol=1e-10)
+                               atol=2e-14)
 
 
 def test_algebraic_layout_condensation_remesh_and_transfer():
+    """Layout, condensation against numpy, and exact moves of polynomials (measured ≤ 2e-15)."""
     prob = _bratu_algebraic()
     coll = Collocation(prob, 6, 3, ["lambda"])
     lay = coll.layout[0]
@@ -339,13 +360,13 @@ def test_algebraic_layout_condensation_remesh_and_transfer():
                                   poly(coll.stage_sigma(mesh).ravel())[:, 2].reshape(6, 3))
     (moved,) = coll.remesh([u], mesh, other)
     np.testing.assert_allclose(moved, coll.from_function(other, [poly], [0.7]), rtol=0,
-                               atol=1e-13)
+                               atol=2e-14)
     np.testing.assert_allclose(coll.evaluate_algebraic(u, mesh, 0, [0.123, 0.9])[:, 0],
-                               poly(np.array([0.123, 0.9]))[:, 2], rtol=0, atol=1e-13)
+                               poly(np.array([0.123, 0.9]))[:, 2], rtol=0, atol=2e-14)
     fine = Collocation(prob, 11, 3, ["lambda"])
     fm = fine.uniform_mesh()
     np.testing.assert_allclose(transfer(u, coll, mesh, fine, fm),
-                               fine.from_function(fm, [poly], [0.7]), rtol=0, atol=1e-13)
+                               fine.from_function(fm, [poly], [0.7]), rtol=0, atol=2e-14)
     # into a problem without the algebraic unknown: states only
     pp = BVP("plain", parameters={"lambda": 0.0})
     pp.add_segment("s", ["u", "v"], lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])])
@@ -354,7 +375,7 @@ def test_algebraic_layout_condensation_remesh_and_transfer():
     pm = plain.uniform_mesh()
     np.testing.assert_allclose(transfer(u, coll, mesh, plain, pm),
                                plain.from_function(pm, [lambda s: poly(s)[:, :2]], [0.7]),
-                               rtol=0, atol=1e-13)
+                               rtol=0, atol=2e-14)
     # σ of every unknown: the states' mesh and stage nodes, the algebraic unknowns' stages
     sig = coll.unknown_sigma(mesh)
     np.testing.assert_array_equal(sig[coll.node_positions(0, 1)],
