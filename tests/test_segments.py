@@ -387,3 +387,27 @@ def test_algebraic_layout_condensation_remesh_and_transfer():
         bad.add_segment("s", ["u"], lambda s, x, p: [x["z"]], algebraic=["z"])
         bad.add_conditions("bc", lambda a, b, p: [a["u"]])
         Collocation(bad, 3, 2, ["lambda"])
+
+
+def test_two_segment_rod_with_different_ntst_finds_the_linear_stability_branch_point():
+    """The full isotropic rod (segments left, right) at NTST 6 + 12: its first branch point
+    at the linear-stability value (F = 10, K3 = 1.5; measured 2.7e-10, tolerance as in
+    tests/test_rod_scenes.py)."""
+    import math
+
+    from rodcont.rod import scenes
+    from rodcont.rod.stability import critical_turns
+
+    nc = critical_turns(10.0, 1.0, 1.5, 1.0)
+    prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5, "formulation": "full"},
+                              load={"tension": 10.0})
+    prob.parameters["turns"] = nc - 0.03
+    coll = Collocation(prob, {"left": 6, "right": 12}, 4, ["turns"] + prob.free)
+    ds = 0.01 * math.sqrt((2 * math.pi * 1.5) ** 2 + 2.0)
+    cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
+                     Settings("turns", ds=ds, ds_max=ds, max_steps=40,
+                              bounds={"turns": (0.0, nc + 0.05)}), prob.parameters)
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    bps = [p for p in br.special if p.type == "BP"]
+    assert len(bps) == 1
+    assert abs(bps[0].params["turns"] - nc) <= 1e-7
