@@ -459,8 +459,6 @@ def _orientation(cont: Continuer, d: np.ndarray) -> float:
     p = d[n + 1 :]
     if p.size and np.abs(p).max() > 1e-6 * np.abs(d).max():
         return float(np.sign(p[np.argmax(np.abs(p))]))
-    nodes = cont.coll._mesh_data(cont.mesh).nodes  # σ of the nodes, per segment, u order
-    ramp = np.concatenate([np.repeat(nodes[si], lay.n)  # node-major, the states within
-                           for si, lay in enumerate(cont.coll.layout)])
+    ramp = cont.coll.unknown_sigma(cont.mesh)  # σ of every state unknown, u order
     value = float(cont.W[:n] @ ((1.0 + ramp) * d[:n]))
     return -1.0 if value < 0 else 1.0
