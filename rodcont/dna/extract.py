@@ -28,9 +28,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from .errors import DataError, DNAError, ExtractionError
-from .linear_regime import DetectionOptions, LinearFit, detect_linear_regime, fit_line
+from .errors import DataError, DNAError, ExtractionError, NoLinearRegimeError
+from .linear_regime import (
+    DetectionOptions,
+    LinearFit,
+    detect_linear_regime,
+    fit_line,
+    hinge_breakpoint,
+)
 from .ply import QUARTER_PI, Phi3, load_phi3, rho_from_theta
+from .top import TopFit, fit_top
 from .units import helical_pitch_nm, linking_number_relaxed
 from .wlc import WLC_MODELS, fit_persistence_length
 
@@ -60,10 +67,12 @@ RESULT_COLUMNS = (
 
 @dataclass(frozen=True)
 class CurveAnalysis:
-    """Fits of one curve that do not need K0: z(0) and the linear regime.
+    """Fits of one curve that do not need K0: z(0), the hat centre and the linear regime.
 
-    ``alpha`` and ``z_beta`` are in the (sigma, z) plane; ``fit`` is the line in
-    (turns, z) with the window in turns.
+    ``alpha`` and ``z_beta`` are in the (sigma, z) plane with sigma measured from the hat
+    centre; ``fit`` is the line in (centred turns, z) with the window in centred turns;
+    ``turns`` are the input turns (NaN rows removed) and ``turns - centre_turns`` the
+    centred ones.
     """
 
     force_pN: float
@@ -77,6 +86,9 @@ class CurveAnalysis:
     cov_alpha_beta: np.ndarray
     turns: np.ndarray = field(repr=False)
     z: np.ndarray = field(repr=False)
+    top: TopFit | None = None
+    cov_z0_beta: float = 0.0
+    n_dropped: int = 0
 
     @property
     def alpha_err(self) -> float:
@@ -85,6 +97,14 @@ class CurveAnalysis:
     @property
     def z_beta_err(self) -> float:
         return float(math.sqrt(self.cov_alpha_beta[1, 1]))
+
+    @property
+    def centre_turns(self) -> float:
+        return self.top.centre_turns if self.top is not None else 0.0
+
+    @property
+    def centred_turns(self) -> np.ndarray:
+        return self.turns - self.centre_turns
 
 
 @dataclass(frozen=True)
@@ -143,30 +163,59 @@ class ExtractionResult:
 
 def analyse_curve(
     force_pN: float, turns, z, lk0: float, *, window: tuple[float, float] | None = None,
-    options: DetectionOptions | None = None, z0_tolerance_turns: float = 1e-9,
+    options: DetectionOptions | None = None, centre="fit", top_half_width: float | None = None,
+    top_fraction: float = 0.5,
 ) -> CurveAnalysis:
-    """z(0) and the linear-regime fit of one curve.
+    """z(0), the hat centre and the linear-regime fit of one curve.
 
     Parameters
     ----------
     force_pN : float
         Force of the curve (for messages).
     turns, z : array_like
-        Turns and relative extension of the curve's points.
+        Turns and relative extension of the curve's points, in any order; repeated turns
+        are welcome; pairs with a NaN are dropped (and counted).
     lk0 : float
         Relaxed linking number ``L / H`` (converts turns to sigma).
     window : (float, float), optional
-        Manual window ``(n_min, n_max)`` in turns, inclusive; automatic detection if None.
+        Manual window ``(n_min, n_max)`` in the input's turns, inclusive; automatic
+        detection (on the centred turns) if None.
     options : DetectionOptions, optional
         Thresholds of the automatic detection.
-    z0_tolerance_turns : float
-        Points with ``|n| <=`` this define z(0).
+    centre : {"fit", "none"} or float
+        Hat centre: fitted to the top, the encoder zero, or given (see
+        :func:`rodcont.dna.top.fit_top`).
+    top_half_width : float, optional
+        Half-width (turns) of the top window for z(0); by default ``top_fraction`` times
+        the breakpoint of a plateau + line fit of the positive side.
+    top_fraction : float
+        See ``top_half_width``.
     """
     label = f"f = {force_pN:g} pN"
-    n = np.asarray(turns, dtype=float)
-    zz = np.asarray(z, dtype=float)
+    n_in = np.asarray(turns, dtype=float)
+    z_in = np.asarray(z, dtype=float)
+    if n_in.shape != z_in.shape:
+        raise DataError(f"{label}: turns and extension have different lengths "
+                        f"({n_in.size} and {z_in.size})")
+    good = np.isfinite(n_in) & np.isfinite(z_in)
+    n_dropped = int(n_in.size - np.count_nonzero(good))
+    if n_dropped:
+        log.info("%s: %d point(s) with NaN ignored", label, n_dropped)
+    n, zz = n_in[good], z_in[good]
+    opt = options or DetectionOptions()
+    hw = top_half_width
+    if hw is None:
+        xb = hinge_breakpoint(n, zz, opt.min_points)
+        if xb is None:
+            raise NoLinearRegimeError(
+                f"no linear regime ({label}): the extension does not decrease with positive "
+                f"turns, so neither the top nor the plectonemic line can be located "
+                f"(flipped turn sign?)")
+        hw = top_fraction * xb
+    top = fit_top(n, zz, half_width=hw, centre=centre, label=label)
+    nc = n - top.centre_turns
     if window is None:
-        fit = detect_linear_regime(n, zz, options, label=label)
+        fit = detect_linear_regime(nc, zz, opt, label=label)
     else:
         lo, hi = float(window[0]), float(window[1])
         if not hi > lo:
@@ -175,24 +224,20 @@ def analyse_curve(
         if sel.size < 3:
             raise DataError(
                 f"{label}: manual window [{lo:g}, {hi:g}] turns holds {sel.size} points, need 3")
-        fit = fit_line(n[sel], zz[sel], automatic=False, indices=sel)
+        fit = fit_line(nc[sel], zz[sel], automatic=False, indices=sel)
         log.info("linear regime (%s): manual window [%g, %g] turns, %d points",
                  label, lo, hi, sel.size)
-    at0 = np.flatnonzero(np.abs(n) <= z0_tolerance_turns)
-    if at0.size == 0:
-        raise DataError(f"{label}: no point at zero turns, cannot get z(0)")
-    z0 = float(np.mean(zz[at0]))
-    noise = fit.residual_std
-    if at0.size >= 3:
-        noise = float(np.std(zz[at0], ddof=1))
-    z0_err = noise / math.sqrt(at0.size)
     alpha = fit.slope * lk0
     z_beta = fit.intercept
     J = np.diag([lk0, 1.0])
     cov = J @ fit.cov @ J.T
-    return CurveAnalysis(force_pN=float(force_pN), z0=z0, z0_err=float(z0_err),
-                         z0_npoints=int(at0.size), fit=fit, lk0=lk0, alpha=float(alpha),
-                         z_beta=float(z_beta), cov_alpha_beta=cov, turns=n, z=zz)
+    # the intercept is taken at the fitted centre: it moves by slope x (centre error)
+    cov[1, 1] += fit.slope**2 * top.centre_err**2
+    cov_z0_beta = fit.slope * top.cov_z0_centre
+    return CurveAnalysis(force_pN=float(force_pN), z0=top.z0, z0_err=top.z0_err,
+                         z0_npoints=top.n_points, fit=fit, lk0=lk0, alpha=float(alpha),
+                         z_beta=float(z_beta), cov_alpha_beta=cov, turns=n, z=zz, top=top,
+                         cov_z0_beta=float(cov_z0_beta), n_dropped=n_dropped)
 
 
 def _alpha_model(theta, z0, K0, force, pitch, phi3):
@@ -392,6 +437,8 @@ def extract(
         C[1:3, 1:3] = a.cov_alpha_beta
         C[3, 3] = (kT * A_e) ** 2
         C[0, 3] = C[3, 0] = kT * dA[i] * a.z0_err**2
+        C[0, 2] = C[2, 0] = a.cov_z0_beta
+        C[2, 3] = C[3, 2] = kT * dA[i] * a.cov_z0_beta
         J = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
         cy = J @ C @ J.T
         err = np.sqrt(np.clip(np.diag(cy), 0, None))

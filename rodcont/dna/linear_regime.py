@@ -28,7 +28,8 @@ import numpy as np
 
 from .errors import NoLinearRegimeError
 
-__all__ = ["DetectionOptions", "LinearFit", "robust_noise", "fit_line", "detect_linear_regime"]
+__all__ = ["DetectionOptions", "LinearFit", "robust_noise", "fit_line", "detect_linear_regime",
+           "hinge_breakpoint"]
 
 log = logging.getLogger(__name__)
 
@@ -162,6 +163,23 @@ def _hinge_fit(x, y, min_after: int):
         if best is None or rss < best[0]:
             best = (rss, xb, coef[0], coef[1])
     return best
+
+
+def hinge_breakpoint(turns, z, min_after: int = 6) -> float | None:
+    """Breakpoint (turns) of the best plateau + line fit on the ``n >= 0`` side.
+
+    A first guess of where buckling starts, used to size the top window of the
+    z(0) fit; None when there are too few points or the fitted line does not descend.
+    """
+    n = np.asarray(turns, dtype=float)
+    y = np.asarray(z, dtype=float)
+    pos = np.flatnonzero(n >= 0)
+    order = pos[np.argsort(n[pos], kind="stable")]
+    x, y = n[order], y[order]
+    if x.size < min_after + 3:
+        return None
+    _, xb, _, b = _hinge_fit(x, y, min_after)
+    return float(xb) if b < 0 and xb > 0 else None
 
 
 def _window_stats(x, y, m: int, starts: np.ndarray):
