@@ -14,6 +14,7 @@ real acquisition has and the paper's model has not:
 * up and down sweeps with buckling hysteresis (the up sweep stays on the top for
   ``hysteresis_turns`` beyond the crossing, then jumps);
 * a denaturing (nearly flat) negative side above ``symmetric_below_pN``;
+* optionally the bead reaching the surface (an end plateau at ``surface_nm``);
 * Gaussian noise, linear drift over each force's acquisition, a constant extension
   offset (bead-height reference), an encoder zero offset, force-calibration jitter.
 
@@ -91,6 +92,7 @@ def make_curve(force: float, theta: float, k3k0: float, *, basepairs: float = 48
                end_fraction: float = 0.25, c2: float | None = None, c4: float = 0.005,
                corner_nm: float = 15.0, hysteresis_turns: float = 2.0,
                symmetric_below_pN: float = 0.5, force_jitter: float = 0.0,
+               surface_nm: float | None = None,
                sweeps: str = "updown", dwell_s: float = 1.0) -> LabCurve:
     """One force's hat curve as recorded (see the module docstring)."""
     rng = np.random.default_rng() if rng is None else rng
@@ -135,6 +137,8 @@ def make_curve(force: float, theta: float, k3k0: float, *, basepairs: float = 48
         return z
 
     Z = np.where(sweep == "up", branch(n_true, True), branch(n_true, False))
+    if surface_nm is not None:      # the bead meets the surface: an end plateau
+        Z = -_softmin(-Z, -np.full(Z.shape, surface_nm), corner_nm)
     Z = Z + offset_nm + drift_nm * t / max(t[-1], 1.0)
     if noise_nm > 0:
         Z = Z + rng.normal(0, noise_nm, Z.size)

@@ -95,10 +95,13 @@ def test_phi3_table_and_callable_agree_with_paper(tmp_path):
         for a, b in zip(r.forces, ref.forces, strict=True):
             assert a.theta_rad == pytest.approx(b.theta_rad, rel=tol)
             assert a.rho_nm == pytest.approx(b.rho_nm, rel=tol)
-    # a table that does not reach the root is reported
+    # a table that does not reach the root is reported, per force
     p.write_text("theta,phi\n0.05,1e-5\n0.2,0.0026\n")
-    with pytest.raises(ExtractionError, match="no root"):
-        ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51, phi3=str(p))
+    bad = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51, phi3=str(p))
+    for x in bad.forces:
+        assert x.status == "failed" and "no root" in x.status_reason
+        assert np.isnan(x.theta_rad) and np.isnan(x.K3_over_K0)
+    assert bad.any_failed
 
 
 @pytest.mark.parametrize("wlc_model", ["marko-siggia", "asymptote"])
@@ -129,11 +132,16 @@ def test_manual_window_override():
     x = r.forces[1]
     assert not x.window_auto and 200 <= x.window_turns_min and x.window_turns_max <= 300
     assert x.theta_rad == pytest.approx(c.theta_rad, rel=1e-9)
-    # a window inside the transition gives a different (wrong) answer: it is really used
+    # a window inside the transition is really used, and refused: it starts before the
+    # buckling point and is curved (issue 16: it used to give a wrong theta silently)
     sb = c.sigma_buckle * L48 / H
     r2 = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
                     windows={c.force_pN: (0.75 * sb, 1.25 * sb)})
-    assert abs(r2.forces[1].theta_rad / c.theta_rad - 1) > 1e-3
+    bad = r2.forces[1]
+    assert bad.status == "failed" and "before the buckling point" in bad.status_reason
+    assert "curved" in bad.status_reason and np.isnan(bad.theta_rad)
+    assert bad.window_turns_min >= 0.75 * sb and not bad.window_auto
+    assert [x.status for x in r2.forces] == ["ok", "failed", "ok"]
 
 
 def test_linearised_uncertainty_matches_monte_carlo():

@@ -117,15 +117,16 @@ def test_cli_temperature_and_length_options(good_csv, tmp_path, capsys):
                  "--no-plot"], capsys)[0] == 0
     assert _run(["extract", str(good_csv), "--basepairs", "48000", "--persistence-length",
                  "51", "--kT", "4.17", "--out", str(b), "--no-plot"], capsys)[0] == 0
-    ra = (a / "extraction.csv").read_text().splitlines()[1].split(",")
-    rb = (b / "extraction.csv").read_text().splitlines()[1].split(",")
-    np.testing.assert_allclose(np.array(ra[:7], float), np.array(rb[:7], float), rtol=1e-9)
+    keys = ["force_pN", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0"]
+    with (a / "extraction.csv").open() as fa, (b / "extraction.csv").open() as fb:
+        ra, rb = next(csv.DictReader(fa)), next(csv.DictReader(fb))
+    np.testing.assert_allclose([float(ra[k]) for k in keys], [float(rb[k]) for k in keys],
+                               rtol=1e-9)
 
 
 @pytest.mark.parametrize("case, match", [
     ("missing", "no such file"),
     ("onef", "need at least 2"),
-    ("flat", "no linear regime"),
     ("negext", "negative extension_nm"),
     ("badwin", "not in the data"),
     ("badphi", "phi3 table file not found"),
@@ -140,9 +141,6 @@ def test_cli_bad_input_exit_2(good_csv, tmp_path, capsys, case, match):
     elif case == "onef":
         data = _write(tmp_path / "x.csv", "\n".join(ls[:1] + [r for r in ls[1:]
                                                               if r.startswith("0.25,")]))
-    elif case == "flat":
-        rows = [f"{f},{n},{0.8 * L}" for f in (0.5, 1.0) for n in range(-20, 60)]
-        data = _write(tmp_path / "x.csv", "\n".join(["force_pN,turns,extension_nm", *rows]))
     elif case == "negext":
         data = _write(tmp_path / "x.csv", "\n".join(ls[:2] + ["1.1,2,-1"] + ls[2:]))
     elif case == "badwin":
@@ -155,6 +153,40 @@ def test_cli_bad_input_exit_2(good_csv, tmp_path, capsys, case, match):
     assert code == 2
     assert match in se and "Traceback" not in se
     assert len(se.strip().splitlines()) == 1
+
+
+def test_cli_failed_forces_exit_1_with_rows(good_csv, tmp_path, capsys):
+    # one flat force (no plectonemic regime) and one with its turn sign flipped: both get a
+    # failed row with the reason, the good forces are still extracted, exit code 1
+    ls = _lines(good_csv)
+    flat = [f"0.5,{n},{0.8 * L}" for n in range(-20, 60)]
+    flipped = [f"0.7,{-float(r.split(',')[1])!r},{r.split(',')[2]}" for r in ls[1:]
+               if r.startswith("1.1,") and float(r.split(",")[1]) >= -20]
+    data = _write(tmp_path / "x.csv", "\n".join(ls + flat + flipped) + "\n")
+    out = tmp_path / "o"
+    code, so, se = _run(["extract", str(data), "--basepairs", "48000", "--persistence-length",
+                         "51", "--kT", "4.17", "--out", str(out), "--no-plot"], capsys)
+    assert code == 1
+    with (out / "extraction.csv").open() as fh:
+        rows = {float(r["force_pN"]): r for r in csv.DictReader(fh)}
+    assert [rows[f]["status"] for f in (0.25, 1.1, 2.95)] == ["ok"] * 3
+    assert rows[0.5]["status"] == "failed" and "does not decrease" in rows[0.5]["status_reason"]
+    assert rows[0.7]["status"] == "failed" and "flipped" in rows[0.7]["status_reason"]
+    assert rows[0.5]["theta_rad"] == "nan"
+    assert "f = 0.5 pN failed" in se and "Traceback" not in se
+    assert "status" in so and "K3/K0" in so          # the printed summary table
+    # -q: nothing on stdout, same exit code
+    code, so, se = _run(["extract", str(data), "--basepairs", "48000", "--persistence-length",
+                         "51", "--kT", "4.17", "--out", str(out), "--no-plot", "-q"], capsys)
+    assert code == 1 and so == ""
+
+
+def test_cli_repeated_window_refused(good_csv, tmp_path, capsys):
+    code, so, se = _run(["extract", str(good_csv), "--basepairs", "48000",
+                         "--persistence-length", "51", "--kT", "4.17", "--out",
+                         str(tmp_path / "o"), "--window", "1.1:150:300", "--window",
+                         "1.1:160:280"], capsys)
+    assert code == 2 and "--window given twice for force 1.1 pN" in se
 
 
 def test_cli_usage_error_is_exit_2(capsys):

@@ -2,7 +2,8 @@
 
 The main ``rodcont`` CLI registers the sub-command with :func:`add_extract_parser` and
 dispatches to :func:`run_extract`; ``python -m rodcont.dna.cli extract ...`` works on
-its own.  Bad input gives a one-line message on stderr and exit code 2.
+its own.  Bad input gives a one-line message on stderr and exit code 2; a force that
+fails gets a ``failed`` row with its reason, the others are extracted, exit code 1.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from .extract import RESULT_COLUMNS, extract, monte_carlo_uncertainties
 from .io import read_response_csv, write_rows_csv
 from .linear_regime import DetectionOptions
 from .ply import load_phi3
+from .report import summary_table
 from .units import (
     HELICAL_REPEAT_BP,
     RISE_NM_PER_BP,
@@ -86,17 +88,58 @@ def add_extract_parser(subparsers) -> argparse.ArgumentParser:
                    help="drop rows with NaN (they are reported) instead of failing")
     p.add_argument("--monte-carlo", type=int, default=0, metavar="N",
                    help="also estimate the uncertainties from N Monte Carlo samples")
+    p.add_argument("--centre", default="fit", metavar="fit|none|N",
+                   help="hat centre: fitted to the top (default), the encoder zero (none), or "
+                        "given in turns; turns are measured from it")
+    p.add_argument("--top-half-width", type=float, metavar="TURNS",
+                   help="half-width of the top window for z(0) (default: half the first "
+                        "buckling estimate)")
     p.add_argument("--no-plot", action="store_true", help="do not write the figure")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    v = p.add_mutually_exclusive_group()
+    v.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    v.add_argument("-q", "--quiet", action="store_true",
+                   help="print nothing but errors (the exit code still tells)")
     p.set_defaults(func=run_extract)
     return p
 
 
-def run_extract(args: argparse.Namespace) -> int:
-    """Run the extraction described by parsed ``args``; returns the exit code."""
-    if getattr(args, "verbose", False):
+def _centre(text: str):
+    if text in ("fit", "none"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise DNAError(f"--centre {text!r}: expected fit, none or a number of turns") from None
+
+
+def _windows(items) -> dict[float, tuple[float, float]]:
+    windows: dict[float, tuple[float, float]] = {}
+    for f, lo, hi in items:
+        for g in windows:
+            if abs(g - f) <= 1e-6 * max(abs(f), 1.0):
+                raise DNAError(f"--window given twice for force {f:g} pN "
+                               f"({g:g}:{windows[g][0]:g}:{windows[g][1]:g} and "
+                               f"{f:g}:{lo:g}:{hi:g}); give one window per force")
+        windows[f] = (lo, hi)
+    return windows
+
+
+def _set_verbosity(args) -> None:
+    level = (logging.INFO if getattr(args, "verbose", False) else
+             logging.ERROR if getattr(args, "quiet", False) else logging.WARNING)
+    logging.getLogger("rodcont.dna").setLevel(level)
+    if getattr(args, "verbose", False) and not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+
+
+def run_extract(args: argparse.Namespace) -> int:
+    """Run the extraction described by parsed ``args``; returns the exit code.
+
+    0: every force extracted (ok or warning); 1: at least one force failed (the table
+    is written, the failed rows say why); 2: bad input, nothing extracted.
+    """
+    _set_verbosity(args)
     try:
         kT = args.kT if args.kT is not None else kT_from_temperature(args.temperature_K)
         if not (kT > 0):
@@ -107,16 +150,16 @@ def run_extract(args: argparse.Namespace) -> int:
         phi = load_phi3(args.phi)
         if args.min_window_points < 3:
             raise DNAError("--min-window-points must be at least 3")
+        windows = _windows(args.window)
+        centre = _centre(args.centre)
         data = read_response_csv(args.data, drop_nan_rows=args.drop_nan_rows)
-        windows = {}
-        for f, lo, hi in args.window:
-            windows[f] = (lo, hi)
         res = extract(
             data, length_nm=L, kT=kT,
             A_nm=None if args.fit_persistence else args.persistence_length,
             A_err=args.persistence_length_err, fit_persistence=args.fit_persistence,
             wlc_model=args.wlc, pitch_nm=H, phi3=phi, windows=windows,
-            options=DetectionOptions(min_points=args.min_window_points))
+            options=DetectionOptions(min_points=args.min_window_points), centre=centre,
+            top_half_width=args.top_half_width)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         rows = res.rows()
@@ -135,8 +178,15 @@ def run_extract(args: argparse.Namespace) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     log.info("wrote %s", csv_path)
-    print(f"{PROG}: {len(rows)} forces, A = {res.A_nm:.4g} nm, kT = {kT:.4g} pN nm -> {csv_path}")
-    return 0
+    n_failed = sum(r.status == "failed" for r in res.forces)
+    for r in res.forces:
+        if r.status == "failed":
+            print(f"{PROG}: f = {r.force_pN:g} pN failed: {r.status_reason}", file=sys.stderr)
+    if not args.quiet:
+        print(summary_table(res))
+        print(f"{PROG}: {len(rows)} forces ({n_failed} failed), A = {res.A_nm:.4g} nm, "
+              f"kT = {kT:.4g} pN nm -> {csv_path}")
+    return 1 if n_failed else 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
+from .checks import PlausibilityOptions, check_curve, check_result
 from .errors import DataError, DNAError, ExtractionError, NoLinearRegimeError
 from .linear_regime import (
     DetectionOptions,
@@ -51,6 +52,7 @@ __all__ = [
     "extract",
     "monte_carlo_uncertainties",
     "RESULT_COLUMNS",
+    "PlausibilityOptions",
 ]
 
 log = logging.getLogger(__name__)
@@ -58,11 +60,14 @@ log = logging.getLogger(__name__)
 
 #: Columns of ``extraction.csv`` in order.
 RESULT_COLUMNS = (
-    "force_pN", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0",
+    "force_pN", "status", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0",
     "z0_err", "slope_err", "intercept_err", "theta_rad_err", "rho_nm_err", "K3_over_K0_err",
-    "slope_intercept_corr", "window_turns_min", "window_turns_max", "window_npoints",
-    "window_auto", "A_nm", "A_nm_err", "kT_pN_nm", "C_nm", "C_nm_err",
+    "slope_intercept_corr", "slope_nm_per_turn", "slope_nm_per_turn_err", "buckling_turns",
+    "buckling_turns_err", "hat_centre_turns", "hat_centre_turns_err", "z0_npoints",
+    "window_turns_min", "window_turns_max", "window_npoints", "window_auto", "A_nm", "A_nm_err",
+    "kT_pN_nm", "C_nm", "C_nm_err", "status_reason", "z0_method",
 )
+
 
 
 @dataclass(frozen=True)
@@ -109,7 +114,13 @@ class CurveAnalysis:
 
 @dataclass(frozen=True)
 class ForceResult:
-    """Extraction at one force (values and standard uncertainties)."""
+    """Extraction at one force (values and standard uncertainties) and its status.
+
+    ``status`` is ``"ok"``, ``"warning"`` (values given, ``status_reason`` says what is
+    doubtful) or ``"failed"`` (values NaN, ``status_reason`` says why); see
+    :mod:`rodcont.dna.checks`.  Turns (window, buckling) are measured from the hat
+    centre ``hat_centre_turns`` (input turns).
+    """
 
     force_pN: float
     z0: float
@@ -131,14 +142,55 @@ class ForceResult:
     window_auto: bool
     cov_params: np.ndarray = field(repr=False)
     jacobian: np.ndarray = field(repr=False)
+    status: str = "ok"
+    status_reason: str = ""
+    slope_nm_per_turn: float = float("nan")
+    slope_nm_per_turn_err: float = float("nan")
+    buckling_turns: float = float("nan")
+    buckling_turns_err: float = float("nan")
+    hat_centre_turns: float = float("nan")
+    hat_centre_turns_err: float = float("nan")
+    z0_npoints: int = 0
+    z0_method: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True unless the force failed."""
+        return self.status != "failed"
+
+    @classmethod
+    def failed(cls, force_pN: float, reason: str, analysis: CurveAnalysis | None = None
+               ) -> ForceResult:
+        """A failed row: NaN values, the reason, and what is known of the curve."""
+        nan = float("nan")
+        kw = {k: nan for k in ("z0", "z0_err", "slope", "slope_err", "intercept",
+                               "intercept_err", "slope_intercept_corr", "theta_rad",
+                               "theta_rad_err", "rho_nm", "rho_nm_err", "K3_over_K0",
+                               "K3_over_K0_err", "window_turns_min", "window_turns_max")}
+        kw.update(window_npoints=0, window_auto=False)
+        if analysis is not None:
+            kw.update(z0=analysis.z0, z0_err=analysis.z0_err, z0_npoints=analysis.z0_npoints,
+                      z0_method=analysis.top.method if analysis.top else "",
+                      hat_centre_turns=analysis.centre_turns,
+                      hat_centre_turns_err=analysis.top.centre_err if analysis.top else nan,
+                      window_turns_min=analysis.fit.x_min, window_turns_max=analysis.fit.x_max,
+                      window_npoints=analysis.fit.n_points, window_auto=analysis.fit.automatic,
+                      slope=analysis.alpha, intercept=analysis.z_beta)
+        return cls(force_pN=float(force_pN), cov_params=np.full((4, 4), nan),
+                   jacobian=np.full((3, 4), nan), status="failed", status_reason=reason, **kw)
 
 
 @dataclass
 class ExtractionResult:
-    """Whole-dataset extraction."""
+    """Whole-dataset extraction: one :class:`ForceResult` per force, in force order.
+
+    ``analyses`` holds the curve fits of the forces that got that far (None for a force
+    that failed before).  :meth:`rows` gives the table written to ``extraction.csv``,
+    :meth:`table` the same as a numpy structured array.
+    """
 
     forces: list[ForceResult]
-    analyses: list[CurveAnalysis]
+    analyses: list[CurveAnalysis | None]
     A_nm: float
     A_err: float
     A_fitted: bool
@@ -148,6 +200,10 @@ class ExtractionResult:
     phi3_name: str
     wlc_model: str
     phi3: Phi3 = field(repr=False, default=None)
+
+    @property
+    def any_failed(self) -> bool:
+        return any(r.status == "failed" for r in self.forces)
 
     def rows(self) -> list[dict]:
         """One dict per force with the :data:`RESULT_COLUMNS` keys."""
@@ -159,6 +215,22 @@ class ExtractionResult:
             d.update(A_nm=self.A_nm, A_nm_err=self.A_err, kT_pN_nm=self.kT, C_nm=C, C_nm_err=C_err)
             out.append({k: d[k] for k in RESULT_COLUMNS})
         return out
+
+    def table(self) -> np.ndarray:
+        """The rows as a numpy structured array (strings as unicode fields)."""
+        rows = self.rows()
+        dtype = []
+        for k in RESULT_COLUMNS:
+            v = rows[0][k] if rows else 0.0
+            if isinstance(v, str):
+                dtype.append((k, f"U{max(1, max(len(r[k]) for r in rows))}"))
+            elif isinstance(v, bool | np.bool_):
+                dtype.append((k, bool))
+            elif isinstance(v, int | np.integer):
+                dtype.append((k, int))
+            else:
+                dtype.append((k, float))
+        return np.array([tuple(r[k] for k in RESULT_COLUMNS) for r in rows], dtype=dtype)
 
 
 def analyse_curve(
@@ -209,8 +281,7 @@ def analyse_curve(
         if xb is None:
             raise NoLinearRegimeError(
                 f"no linear regime ({label}): the extension does not decrease with positive "
-                f"turns, so neither the top nor the plectonemic line can be located "
-                f"(flipped turn sign?)")
+                f"turns, so neither the top nor the plectonemic line can be located")
         hw = top_fraction * xb
     top = fit_top(n, zz, half_width=hw, centre=centre, label=label)
     nc = n - top.centre_turns
@@ -353,17 +424,44 @@ def _match_windows(windows, forces) -> dict[int, tuple[float, float]]:
             avail = ", ".join(f"{f:g}" for f in forces)
             raise DataError(f"window given for force {float(wf):g} pN, which is not in the data "
                             f"(forces: {avail})")
+        if hits[0] in out:
+            raise DataError(f"two windows given for force {forces[hits[0]]:g} pN; give one")
         out[hits[0]] = (float(lo), float(hi))
     return out
+
+
+def _reason(force_pN: float, msg: str) -> str:
+    """The message without a leading "f = ... pN: " or "(f = ... pN)" (the row has it)."""
+    label = f"f = {force_pN:g} pN"
+    msg = msg.replace(f" ({label})", "")
+    return msg[len(label) + 2:] if msg.startswith(label + ": ") else msg
+
+
+def _flip_hint(f, n, z, lk0, options, popt, centre, top_half_width) -> str:
+    """A hint when the curve with its turn sign flipped passes the curve checks."""
+    try:
+        a = analyse_curve(f, -np.asarray(n, float), z, lk0, options=options, centre=centre,
+                          top_half_width=top_half_width)
+    except DNAError:
+        return ""
+    if check_curve(a, popt)[0]:
+        return ""
+    return "; with the turn sign flipped the curve passes: is the turn sign flipped?"
 
 
 def extract(
     data, *, length_nm: float, kT: float, A_nm: float | None = None, A_err: float = 0.0,
     fit_persistence: bool = False, wlc_model: str = "marko-siggia",
     pitch_nm: float | None = None, phi3=None, windows: Mapping | None = None,
-    options: DetectionOptions | None = None,
+    options: DetectionOptions | None = None, centre="fit", top_half_width: float | None = None,
+    plausibility: PlausibilityOptions | None = None,
 ) -> ExtractionResult:
-    """Run the whole extraction on a dataset.
+    """Run the whole extraction on a dataset; every force gets a row with a status.
+
+    A force whose curve cannot be analysed or inverted, or whose result fails a
+    plausibility check (:mod:`rodcont.dna.checks`), becomes a ``failed`` row with the
+    reason; the other forces are still extracted.  Bad arguments (kT, L, A, model,
+    windows) raise :class:`DNAError`.
 
     Parameters
     ----------
@@ -379,7 +477,8 @@ def extract(
     A_err : float
         Uncertainty of a given A (nm), propagated into the results.
     fit_persistence : bool
-        Fit A to the zero-turn extensions with ``wlc_model``.
+        Fit A to the zero-turn extensions with ``wlc_model`` (forces whose z(0) could be
+        measured and is plausible).
     wlc_model : {"marko-siggia", "asymptote"}
         WLC relation used by the persistence fit.
     pitch_nm : float, optional
@@ -387,9 +486,15 @@ def extract(
     phi3 : spec, optional
         Ply relation (see :func:`rodcont.dna.ply.load_phi3`).
     windows : mapping, optional
-        Manual windows ``{force_pN: (n_min, n_max)}`` in turns.
+        Manual windows ``{force_pN: (n_min, n_max)}`` in the input's turns.
     options : DetectionOptions, optional
         Automatic detection thresholds.
+    centre : {"fit", "none"} or float
+        Hat centre (see :func:`rodcont.dna.top.fit_top`).
+    top_half_width : float, optional
+        Half-width of the top window for z(0) (turns); automatic by default.
+    plausibility : PlausibilityOptions, optional
+        Thresholds of the checks.
 
     Returns
     -------
@@ -397,6 +502,8 @@ def extract(
     """
     H = helical_pitch_nm() if pitch_nm is None else float(pitch_nm)
     phi = load_phi3(phi3)
+    popt = plausibility or PlausibilityOptions()
+    opt = options or DetectionOptions()
     if not (np.isfinite(kT) and kT > 0):
         raise DNAError(f"kT must be positive, got {kT!r}")
     if not (np.isfinite(length_nm) and length_nm > 0):
@@ -405,59 +512,106 @@ def extract(
         raise DNAError(f"unknown WLC model {wlc_model!r}; choose one of {', '.join(WLC_MODELS)}")
     if fit_persistence == (A_nm is not None):
         raise DNAError("give either a persistence length or fit_persistence=True, not both/neither")
+    if not fit_persistence and not (np.isfinite(A_nm) and A_nm > 0):
+        raise DNAError(f"persistence length must be positive, got {A_nm!r}")
     curves = _as_curves(data)
     forces = [c[0] for c in curves]
     wmap = _match_windows(windows, forces)
     lk0 = linking_number_relaxed(length_nm, H)
-    for f, _, ext in curves:
-        zmax = float(np.max(ext)) / length_nm
-        if zmax > 1.0:
-            log.warning("f = %g pN: extension reaches %.3g L, above the contour length %g nm; "
-                        "check --contour-length-nm / --basepairs", f, zmax, length_nm)
-    analyses = [
-        analyse_curve(f, n, ext / length_nm, lk0, window=wmap.get(i), options=options)
-        for i, (f, n, ext) in enumerate(curves)
-    ]
-    z0s = np.array([a.z0 for a in analyses])
+    analyses: list[CurveAnalysis | None] = []
+    failures: dict[int, str] = {}
+    warnings: dict[int, list[str]] = {i: [] for i in range(len(curves))}
+    for i, (f, n, ext) in enumerate(curves):
+        a = None
+        try:
+            a = analyse_curve(f, n, ext / length_nm, lk0, window=wmap.get(i), options=opt,
+                              centre=centre, top_half_width=top_half_width)
+            fail, warn = check_curve(a, popt)
+            warnings[i] += warn
+        except DNAError as exc:
+            fail = [_reason(f, str(exc))]
+        if fail:
+            hint = "" if i in wmap else _flip_hint(f, n, ext / length_nm, lk0, opt, popt,
+                                                  centre, top_half_width)
+            failures[i] = "; ".join(fail) + hint
+        analyses.append(a)
+    # forces whose z(0) is usable (it may be even if the window is not)
+    z0_ok = [i for i, a in enumerate(analyses)
+             if a is not None and popt.z0_min_failed <= a.z0 <= 1.0]
+    A_err_out = float(A_err)
+    dA = np.zeros(len(curves))
     if fit_persistence:
-        pf = fit_persistence_length(forces, z0s, kT, z0_err=[a.z0_err for a in analyses],
+        if not z0_ok:
+            raise ExtractionError("no force has a usable z(0): cannot fit the persistence length")
+        pf = fit_persistence_length([forces[i] for i in z0_ok], [analyses[i].z0 for i in z0_ok],
+                                    kT, z0_err=[analyses[i].z0_err for i in z0_ok],
                                     model=wlc_model)
-        A, A_e, dA = pf.A_nm, pf.A_err, pf.dA_dz0
+        A, A_err_out = pf.A_nm, pf.A_err
+        dA[z0_ok] = pf.dA_dz0
+        if not 10.0 <= A <= 300.0:
+            for i in z0_ok:
+                warnings[i].append(f"fitted persistence length A = {A:.3g} nm is implausible "
+                                   f"for DNA (units of the extension?)")
     else:
         A = float(A_nm)
-        if not (np.isfinite(A) and A > 0):
-            raise DNAError(f"persistence length must be positive, got {A_nm!r}")
-        A_e, dA = float(A_err), np.zeros(len(forces))
     K0 = A * kT
     results = []
     for i, a in enumerate(analyses):
-        theta, rho, k3k0 = derive_parameters(a.z0, a.alpha, a.z_beta, K0, a.force_pN, H, phi)
-        C = np.zeros((4, 4))
-        C[0, 0] = a.z0_err**2
-        C[1:3, 1:3] = a.cov_alpha_beta
-        C[3, 3] = (kT * A_e) ** 2
-        C[0, 3] = C[3, 0] = kT * dA[i] * a.z0_err**2
-        C[0, 2] = C[2, 0] = a.cov_z0_beta
-        C[2, 3] = C[3, 2] = kT * dA[i] * a.cov_z0_beta
-        J = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
+        f = forces[i]
+        if i in failures:
+            log.warning("f = %g pN: failed: %s", f, failures[i])
+            results.append(ForceResult.failed(f, failures[i], a))
+            continue
+        try:
+            theta, rho, k3k0 = derive_parameters(a.z0, a.alpha, a.z_beta, K0, a.force_pN, H, phi)
+            C = np.zeros((4, 4))
+            C[0, 0] = a.z0_err**2
+            C[1:3, 1:3] = a.cov_alpha_beta
+            C[3, 3] = (kT * A_err_out) ** 2
+            C[0, 3] = C[3, 0] = kT * dA[i] * a.z0_err**2
+            C[0, 2] = C[2, 0] = a.cov_z0_beta
+            C[2, 3] = C[3, 2] = kT * dA[i] * a.cov_z0_beta
+            J = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
+        except DNAError as exc:
+            log.warning("f = %g pN: failed: %s", f, _reason(f, str(exc)))
+            results.append(ForceResult.failed(f, _reason(f, str(exc)), a))
+            continue
         cy = J @ C @ J.T
         err = np.sqrt(np.clip(np.diag(cy), 0, None))
-        fit = a.fit
-        denom = math.sqrt(fit.cov[0, 0] * fit.cov[1, 1])
-        corr = fit.cov[0, 1] / denom if denom > 0 else 0.0
-        results.append(ForceResult(
-            force_pN=a.force_pN, z0=a.z0, z0_err=a.z0_err, slope=a.alpha, slope_err=a.alpha_err,
-            intercept=a.z_beta, intercept_err=a.z_beta_err, slope_intercept_corr=float(corr),
-            theta_rad=theta, theta_rad_err=float(err[0]), rho_nm=rho, rho_nm_err=float(err[1]),
-            K3_over_K0=k3k0, K3_over_K0_err=float(err[2]), window_turns_min=fit.x_min,
-            window_turns_max=fit.x_max, window_npoints=fit.n_points, window_auto=fit.automatic,
-            cov_params=C, jacobian=J))
+        warnings[i] += check_result(theta, rho, k3k0, float(err[2]), popt)
+        results.append(_force_row(a, theta, rho, k3k0, err, C, J, length_nm, warnings[i]))
         log.info("f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
                  a.force_pN, theta, err[0], rho, err[1], k3k0, err[2])
-    return ExtractionResult(forces=results, analyses=analyses, A_nm=A, A_err=A_e,
+        for w in warnings[i]:
+            log.warning("f = %g pN: %s", f, w)
+    return ExtractionResult(forces=results, analyses=analyses, A_nm=A, A_err=A_err_out,
                             A_fitted=bool(fit_persistence), kT=float(kT),
                             length_nm=float(length_nm),
                             pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi)
+
+
+def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings):
+    fit = a.fit
+    denom = math.sqrt(fit.cov[0, 0] * fit.cov[1, 1])
+    corr = fit.cov[0, 1] / denom if denom > 0 else 0.0
+    # buckling where the line meets z(0): n_b = (z_beta - z0) / (-slope per turn)
+    s_t = fit.slope
+    n_b = (a.z_beta - a.z0) / (-s_t)
+    g = np.array([-1.0 / (-s_t), (a.z_beta - a.z0) / s_t**2 / a.lk0, 1.0 / (-s_t)])
+    cz = np.array([[C[0, 0], 0.0, C[0, 2]], [0.0, C[1, 1], C[1, 2]], [C[2, 0], C[2, 1], C[2, 2]]])
+    cz[0, 1] = cz[1, 0] = C[0, 1]
+    n_b_err = math.sqrt(max(float(g @ cz @ g), 0.0))
+    return ForceResult(
+        force_pN=a.force_pN, z0=a.z0, z0_err=a.z0_err, slope=a.alpha, slope_err=a.alpha_err,
+        intercept=a.z_beta, intercept_err=a.z_beta_err, slope_intercept_corr=float(corr),
+        theta_rad=theta, theta_rad_err=float(err[0]), rho_nm=rho, rho_nm_err=float(err[1]),
+        K3_over_K0=k3k0, K3_over_K0_err=float(err[2]), window_turns_min=fit.x_min,
+        window_turns_max=fit.x_max, window_npoints=fit.n_points, window_auto=fit.automatic,
+        cov_params=C, jacobian=J, status="warning" if warnings else "ok",
+        status_reason="; ".join(warnings), slope_nm_per_turn=s_t * length_nm,
+        slope_nm_per_turn_err=fit.slope_err * length_nm, buckling_turns=float(n_b),
+        buckling_turns_err=n_b_err, hat_centre_turns=a.centre_turns,
+        hat_centre_turns_err=a.top.centre_err, z0_npoints=a.z0_npoints, z0_method=a.top.method)
 
 
 def monte_carlo_uncertainties(result: ExtractionResult, n_samples: int = 2000,
@@ -466,7 +620,7 @@ def monte_carlo_uncertainties(result: ExtractionResult, n_samples: int = 2000,
 
     Draws ``(z0, alpha, z_beta, K0)`` from the normal distribution with each force's
     parameter covariance and re-derives ``(theta, rho, K3/K0)``; samples for which the
-    inversion fails are discarded (their fraction is logged).
+    inversion fails are discarded (their fraction is logged).  Failed forces give NaN.
 
     Returns
     -------
@@ -474,9 +628,11 @@ def monte_carlo_uncertainties(result: ExtractionResult, n_samples: int = 2000,
         Sample standard deviations of theta, rho and K3/K0.
     """
     rng = np.random.default_rng(seed)
-    out = np.zeros((len(result.forces), 3))
+    out = np.full((len(result.forces), 3), np.nan)
     K0 = result.A_nm * result.kT
     for i, r in enumerate(result.forces):
+        if not r.ok:
+            continue
         mean = np.array([r.z0, r.slope, r.intercept, K0])
         draws = rng.multivariate_normal(mean, r.cov_params, size=n_samples, method="eigh")
         vals, failed = [], 0

@@ -151,18 +151,33 @@ def fit_line(x, y, *, automatic: bool = False, noise_estimate: float = float("na
 
 
 def _hinge_fit(x, y, min_after: int):
-    """Best continuous plateau + line model over breakpoints at the data abscissae."""
-    best = None
+    """Best continuous plateau + line model over breakpoints at the data abscissae.
+
+    ``x`` sorted.  For the breakpoint ``x[k-1]`` the regressor ``h = max(0, x - x[k-1])``
+    is non-zero only on the suffix ``j >= k``, so the normal equations of every
+    breakpoint come from suffix sums (vectorised, O(n)).
+    """
     n = x.size
-    for k in range(1, n - min_after + 1):
-        xb = x[k - 1]
-        h = np.maximum(0.0, x - xb)
-        X = np.column_stack([np.ones(n), h])
-        coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-        rss = float(np.sum((y - X @ coef) ** 2))
-        if best is None or rss < best[0]:
-            best = (rss, xb, coef[0], coef[1])
-    return best
+    x0, y0 = float(x[0]), float(np.mean(y))     # shifts that limit cancellation in rss
+    x, y = x - x0, y - y0
+    ks = np.arange(1, n - min_after + 1)
+    xb = x[ks - 1]
+    cs = lambda v: np.concatenate([np.cumsum(v[::-1])[::-1], [0.0]])  # noqa: E731
+    S1, S2, Sxy = cs(x)[ks], cs(x * x)[ks], cs(x * y)[ks]
+    Sy_suf = cs(y)[ks]
+    m = (n - ks).astype(float)
+    sh = S1 - m * xb
+    shh = S2 - 2 * xb * S1 + m * xb * xb
+    shy = Sxy - xb * Sy_suf
+    sy, syy = float(np.sum(y)), float(np.sum(y * y))
+    det = n * shh - sh * sh
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = (n * shy - sh * sy) / det
+        c = (sy - b * sh) / n
+        rss = syy - c * sy - b * shy
+    rss = np.where(det > 1e-300 * max(1.0, n * float(np.max(shh))), rss, np.inf)
+    k = int(np.argmin(rss))
+    return float(rss[k]), float(xb[k]) + x0, float(c[k]) + y0, float(b[k])
 
 
 def hinge_breakpoint(turns, z, min_after: int = 6) -> float | None:

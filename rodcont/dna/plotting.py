@@ -28,8 +28,10 @@ def plot_extraction(result: ExtractionResult, path: str | Path) -> Path:
     cmap = plt.get_cmap("viridis")
     nf = len(result.forces)
     for i, (a, r) in enumerate(zip(result.analyses, result.forces, strict=True)):
+        if a is None:
+            continue
         col = cmap(i / max(nf - 1, 1))
-        sig = a.turns / a.lk0
+        sig = a.centred_turns / a.lk0
         ax[0].plot(sig, a.z, ".", ms=3, color=col, alpha=0.5, label=f"{r.force_pN:g} pN")
         s_win = np.linspace(r.window_turns_min, r.window_turns_max, 2) / a.lk0
         ax[0].plot(s_win, r.intercept + r.slope * s_win, "-", color="k", lw=1.2)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -59,6 +59,9 @@ class TopFit:
         Extent of the top window (input turns).
     residual_std : float
         Residual standard deviation of the quadratic.
+    quad_ref, quad_coef, quad_cov
+        The fitted quadratic ``a + b u + c u^2``, ``u = n - quad_ref``, and its covariance
+        (see :meth:`predict`).
     method : str
         One line saying how z(0) was obtained (written to the outputs).
     """
@@ -76,6 +79,15 @@ class TopFit:
     turns_max: float
     residual_std: float
     method: str
+    quad_ref: float = 0.0
+    quad_coef: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    quad_cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)), repr=False)
+
+    def predict(self, turns) -> tuple[np.ndarray, np.ndarray]:
+        """The top quadratic at ``turns`` (input turns) and its standard error."""
+        u = np.asarray(turns, dtype=float) - self.quad_ref
+        X = np.column_stack([np.ones_like(u), u, u * u])
+        return X @ self.quad_coef, np.sqrt(np.einsum("ij,jk,ik->i", X, self.quad_cov, X))
 
 
 def _quad_fit(u, y, s_floor: float):
@@ -188,4 +200,5 @@ def fit_top(turns, z, *, half_width: float, centre="fit", min_points: int = 5,
                   cov_z0_centre=float(cov_zn), centre_fitted=bool(resolved),
                   curvature=float(c), curvature_t=float(t), n_points=m,
                   turns_min=float(sel_n.min()), turns_max=float(sel_n.max()),
-                  residual_std=float(s), method=method)
+                  residual_std=float(s), method=method, quad_ref=float(ref),
+                  quad_coef=np.asarray(coef, float), quad_cov=np.asarray(cov, float))

@@ -1,0 +1,43 @@
+"""Printed summary of an extraction (the table the ``extract`` command prints)."""
+
+from __future__ import annotations
+
+import math
+
+from .extract import ExtractionResult
+
+__all__ = ["summary_table", "format_value"]
+
+
+def format_value(v: float, e: float) -> str:
+    """``v ± e`` with the value rounded to two significant digits of the error."""
+    if not math.isfinite(v):
+        return "-"
+    if not (math.isfinite(e) and e > 0):
+        return f"{v:.4g}"
+    d = max(0, 1 - int(math.floor(math.log10(e))))
+    return f"{v:.{d}f} ± {e:.{d}f}"
+
+
+def summary_table(result: ExtractionResult) -> str:
+    """One line per force: status, theta, rho, K3/K0, slope, buckling, hat centre."""
+    cols = [("f (pN)", 7), ("status", 8), ("theta (rad)", 19), ("rho (nm)", 16),
+            ("K3/K0", 15), ("slope (nm/turn)", 16), ("buckling (turns)", 16),
+            ("centre (turns)", 15)]
+    lines = ["  ".join(f"{c:<{w}}" for c, w in cols)]
+    notes = []
+    for r in result.forces:
+        cells = [f"{r.force_pN:g}", r.status,
+                 format_value(r.theta_rad, r.theta_rad_err),
+                 format_value(r.rho_nm, r.rho_nm_err),
+                 format_value(r.K3_over_K0, r.K3_over_K0_err),
+                 format_value(r.slope_nm_per_turn, r.slope_nm_per_turn_err),
+                 format_value(r.buckling_turns, r.buckling_turns_err),
+                 format_value(r.hat_centre_turns, r.hat_centre_turns_err)]
+        lines.append("  ".join(f"{c:<{w}}" for c, (_, w) in zip(cells, cols, strict=True)))
+        if r.status_reason:
+            notes.append(f"  f = {r.force_pN:g} pN {r.status}: {r.status_reason}")
+    A = format_value(result.A_nm, result.A_err)
+    lines.append(f"A = {A} nm ({'fitted' if result.A_fitted else 'given'}), "
+                 f"kT = {result.kT:.4g} pN nm, L = {result.length_nm:.6g} nm")
+    return "\n".join(lines + notes)
