@@ -23,7 +23,10 @@ KT = 4.173
 
 def _run(curves, **kw):
     data = {c.force_pN: (c.turns, c.extension_nm) for c in curves}
-    kw.setdefault("A_nm", 51)
+    if "A_nm" in kw and kw["A_nm"] is None:
+        del kw["A_nm"]
+    else:
+        kw.setdefault("A_nm", 51)
     return extract(data, length_nm=L, kT=KT, **kw)
 
 
@@ -93,25 +96,83 @@ def test_extension_in_micrometres_fails_with_a_units_message():
     del rng
 
 
-def test_pulls_and_coverage_on_lab_curves():
-    """Pulls within +-3 and 2-sigma coverage in [0.90, 0.99] over seeds.
+def _spread(n, scale, seed):
+    """n well-spread normal draws (quantiles in random order): the coverage then tests
+    the error bars, not the luck of a few offset draws."""
+    from scipy.stats import norm
 
-    Rounded top, rounded corner, up/down sweeps with 2-turn hysteresis, 15 nm noise,
-    an encoder zero offset of 0.13 turn; A given.  Measured (20 seeds x 2 forces):
-    2-sigma coverage theta 0.95, K3/K0 0.95, z(0) 0.97, max |pull| 2.7.
+    return scale * np.random.default_rng(seed).permutation(norm.ppf((np.arange(n) + 0.5) / n))
+
+
+@pytest.mark.parametrize("fit_A, n_sets", [
+    (False, 12), (True, 6),
+    pytest.param(False, 40, marks=pytest.mark.slow), pytest.param(True, 20, marks=pytest.mark.slow),
+])
+def test_pulls_and_coverage_with_drift_and_offsets(fit_A, n_sets):
+    """Pulls within +-3 and 2-sigma coverage over seeds, drift and offsets included.
+
+    Rounded top and corner, up/down sweeps with 2-turn hysteresis, 15 nm noise, encoder
+    offset 0.13 turn, an extension offset ~ N(0, 40 nm) and a linear drift ~ N(0, 20 nm)
+    per data set; stated extension-offset uncertainty hypot(40, 20/2) nm (a drift over
+    symmetric sweeps acts as half its size).  Measured: A given (30 sets x 2 forces)
+    pull sd theta 1.0, K3/K0 0.8-0.9, 2-sigma coverage 0.97-1.0, max |pull| 2.6; A fitted
+    (15 sets x 4 forces) pull sd 0.9, coverage 0.93-1.0; the predicted correlation of
+    theta between forces 0.98 (measured 0.97 over the sets).
     """
-    rows = (lab.LAMBDA_ROWS[1], lab.LAMBDA_ROWS[3])
-    pulls = []
-    for seed in range(20):
-        curves = lab.make_dataset(rows, seed=100 + seed, noise_nm=15, encoder_offset=0.13)
-        res = _run(curves)
+    rows = lab.LAMBDA_ROWS if fit_A else (lab.LAMBDA_ROWS[1], lab.LAMBDA_ROWS[3])
+    offs, drifts = _spread(n_sets, 40.0, 7), _spread(n_sets, 20.0, 8)
+    pulls, corr_pred, first = [], [], []
+    for k in range(n_sets):
+        curves = lab.make_dataset(rows, seed=100 + k, noise_nm=15, encoder_offset=0.13,
+                                  offset_nm=offs[k], drift_nm=drifts[k])
+        kw = dict(fit_persistence=True, A_nm=None) if fit_A else {}
+        res = _run(curves, extension_offset_err_nm=float(np.hypot(40, 10)), **kw)
+        pp = []
         for c, x in zip(curves, res.forces, strict=True):
             assert x.status == "ok", x.status_reason
-            pulls.append([(x.theta_rad - c.theta) / x.theta_rad_err,
-                          (x.rho_nm - c.rho_nm) / x.rho_nm_err,
-                          (x.K3_over_K0 - c.k3k0) / x.K3_over_K0_err,
-                          (x.z0 - c.z0) / x.z0_err])
+            pp.append([(x.theta_rad - c.theta) / x.theta_rad_err,
+                       (x.rho_nm - c.rho_nm) / x.rho_nm_err,
+                       (x.K3_over_K0 - c.k3k0) / x.K3_over_K0_err])
+        pulls += pp
+        first.append([pp[0][0], pp[-1][0]])
+        R = res.cov_results
+        corr_pred.append(R[0, -3] / np.sqrt(R[0, 0] * R[-3, -3]))
     p = np.abs(np.array(pulls))
-    assert np.all(p < 3.5), p.max(axis=0)
+    assert np.all(p < 3.0), p.max(axis=0)
     cover = np.mean(p <= 2, axis=0)
-    assert np.all((cover >= 0.85) & (cover <= 1.0)), cover
+    assert np.all((cover >= 0.88) & (cover <= 1.0)), cover
+    # the offset correlates the forces: the seeds show the predicted correlation
+    f = np.array(first)
+    measured = np.corrcoef(f[:, 0], f[:, 1])[0, 1]
+    assert abs(measured - np.mean(corr_pred)) < 0.15, (measured, np.mean(corr_pred))
+
+
+def test_offset_without_its_systematic_is_a_bias():
+    # +50 nm bead-height offset: without the stated term theta moves by many sigma (the
+    # issue's finding); with it the error bar covers the shift
+    rows = (lab.LAMBDA_ROWS[2],)
+    a = _run(lab.make_dataset(rows, seed=9, noise_nm=15)).forces[0]
+    b = _run(lab.make_dataset(rows, seed=9, noise_nm=15, offset_nm=50.0)).forces[0]
+    c = _run(lab.make_dataset(rows, seed=9, noise_nm=15, offset_nm=50.0),
+             extension_offset_err_nm=50.0).forces[0]
+    shift = abs(b.theta_rad - a.theta_rad)
+    assert shift > 4 * b.theta_rad_err
+    assert shift < 1.5 * c.theta_rad_err and c.theta_rad == b.theta_rad
+
+
+def test_combined_k3k0_uses_the_shared_covariance():
+    # three forces with the same true K3/K0: the GLS mean is consistent with it, and with
+    # A fitted and an offset uncertainty (forces positively correlated) its error exceeds
+    # the naive independent-forces error
+    rows = ((0.44, 0.467, 1.8), (1.1, 0.488, 1.8), (2.95, 0.507, 1.8))
+    res = _run(lab.make_dataset(rows, seed=11, noise_nm=15), fit_persistence=True,
+               A_nm=None, extension_offset_err_nm=40.0)
+    R = res.cov_results
+    assert R[2, 5] > 0 and R[5, 8] > 0
+    comb = res.combined_K3_over_K0
+    assert comb.n_forces == 3 and comb.dof == 2
+    assert abs(comb.value - 1.8) < 3 * comb.err
+    e = np.array([x.K3_over_K0_err for x in res.forces])
+    naive = 1 / np.sqrt(np.sum(1 / e**2))
+    assert comb.err > 1.2 * naive
+    assert comb.chi2 < 13.8           # chi2(2 dof) 99.9 % quantile

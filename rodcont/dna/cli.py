@@ -18,7 +18,7 @@ from .extract import RESULT_COLUMNS, extract, monte_carlo_uncertainties
 from .io import read_response_csv, write_rows_csv
 from .linear_regime import DetectionOptions
 from .ply import load_phi3
-from .report import summary_table
+from .report import summary_table, write_covariance_csv
 from .units import (
     HELICAL_REPEAT_BP,
     RISE_NM_PER_BP,
@@ -94,6 +94,10 @@ def add_extract_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--top-half-width", type=float, metavar="TURNS",
                    help="half-width of the top window for z(0) (default: half the first "
                         "buckling estimate)")
+    p.add_argument("--extension-offset-err", type=float, default=0.0, metavar="NM",
+                   help="uncertainty of an extension offset common to all curves (bead-height "
+                        "reference; add half of a drift over up/down sweeps), propagated as a "
+                        "correlated systematic (default 0)")
     p.add_argument("--no-plot", action="store_true", help="do not write the figure")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     v = p.add_mutually_exclusive_group()
@@ -159,7 +163,8 @@ def run_extract(args: argparse.Namespace) -> int:
             A_err=args.persistence_length_err, fit_persistence=args.fit_persistence,
             wlc_model=args.wlc, pitch_nm=H, phi3=phi, windows=windows,
             options=DetectionOptions(min_points=args.min_window_points), centre=centre,
-            top_half_width=args.top_half_width)
+            top_half_width=args.top_half_width,
+            extension_offset_err_nm=args.extension_offset_err)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         rows = res.rows()
@@ -170,6 +175,7 @@ def run_extract(args: argparse.Namespace) -> int:
                 r["theta_rad_err_mc"], r["rho_nm_err_mc"], r["K3_over_K0_err_mc"] = map(float, s)
             cols += ["theta_rad_err_mc", "rho_nm_err_mc", "K3_over_K0_err_mc"]
         csv_path = write_rows_csv(rows, out / "extraction.csv", cols)
+        write_covariance_csv(res, out / "covariance.csv")
         if not args.no_plot:
             from .plotting import plot_extraction
 

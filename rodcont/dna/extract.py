@@ -29,6 +29,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .checks import PlausibilityOptions, check_curve, check_result
+from .covariance import CombinedValue, combine, propagate
 from .errors import DataError, DNAError, ExtractionError, NoLinearRegimeError
 from .linear_regime import (
     DetectionOptions,
@@ -185,7 +186,11 @@ class ExtractionResult:
     """Whole-dataset extraction: one :class:`ForceResult` per force, in force order.
 
     ``analyses`` holds the curve fits of the forces that got that far (None for a force
-    that failed before).  :meth:`rows` gives the table written to ``extraction.csv``,
+    that failed before).  ``cov_results`` is the full ``3m x 3m`` covariance of
+    ``(theta, rho, K3/K0)`` over the forces (correlated through a fitted A and the
+    extension offset; NaN for failed forces); ``combined_K3_over_K0`` the GLS mean over
+    the forces that did not fail, with that covariance.  ``A_err`` includes the offset
+    term.  :meth:`rows` gives the table written to ``extraction.csv``,
     :meth:`table` the same as a numpy structured array.
     """
 
@@ -200,6 +205,9 @@ class ExtractionResult:
     phi3_name: str
     wlc_model: str
     phi3: Phi3 = field(repr=False, default=None)
+    cov_results: np.ndarray = field(repr=False, default=None)
+    combined_K3_over_K0: CombinedValue | None = None
+    extension_offset_err_nm: float = 0.0
 
     @property
     def any_failed(self) -> bool:
@@ -454,7 +462,7 @@ def extract(
     fit_persistence: bool = False, wlc_model: str = "marko-siggia",
     pitch_nm: float | None = None, phi3=None, windows: Mapping | None = None,
     options: DetectionOptions | None = None, centre="fit", top_half_width: float | None = None,
-    plausibility: PlausibilityOptions | None = None,
+    plausibility: PlausibilityOptions | None = None, extension_offset_err_nm: float = 0.0,
 ) -> ExtractionResult:
     """Run the whole extraction on a dataset; every force gets a row with a status.
 
@@ -495,6 +503,10 @@ def extract(
         Half-width of the top window for z(0) (turns); automatic by default.
     plausibility : PlausibilityOptions, optional
         Thresholds of the checks.
+    extension_offset_err_nm : float
+        Standard uncertainty (nm) of an extension offset common to all curves (bead
+        height reference; include half of a linear drift over up/down sweeps), propagated
+        as a fully correlated systematic (see :mod:`rodcont.dna.covariance`).
 
     Returns
     -------
@@ -512,6 +524,9 @@ def extract(
         raise DNAError(f"unknown WLC model {wlc_model!r}; choose one of {', '.join(WLC_MODELS)}")
     if fit_persistence == (A_nm is not None):
         raise DNAError("give either a persistence length or fit_persistence=True, not both/neither")
+    if not (np.isfinite(extension_offset_err_nm) and extension_offset_err_nm >= 0):
+        raise DNAError(f"extension offset uncertainty must be >= 0 nm, got "
+                       f"{extension_offset_err_nm!r}")
     if not fit_persistence and not (np.isfinite(A_nm) and A_nm > 0):
         raise DNAError(f"persistence length must be positive, got {A_nm!r}")
     curves = _as_curves(data)
@@ -538,16 +553,18 @@ def extract(
     # forces whose z(0) is usable (it may be even if the window is not)
     z0_ok = [i for i, a in enumerate(analyses)
              if a is not None and popt.z0_min_failed <= a.z0 <= 1.0]
-    A_err_out = float(A_err)
     dA = np.zeros(len(curves))
+    A_var_extra = float(A_err) ** 2
     if fit_persistence:
         if not z0_ok:
             raise ExtractionError("no force has a usable z(0): cannot fit the persistence length")
         pf = fit_persistence_length([forces[i] for i in z0_ok], [analyses[i].z0 for i in z0_ok],
                                     kT, z0_err=[analyses[i].z0_err for i in z0_ok],
                                     model=wlc_model)
-        A, A_err_out = pf.A_nm, pf.A_err
+        A = pf.A_nm
         dA[z0_ok] = pf.dA_dz0
+        explained = float(sum(dA[i] ** 2 * analyses[i].z0_err ** 2 for i in z0_ok))
+        A_var_extra = max(pf.A_err**2 - explained, 0.0)
         if not 10.0 <= A <= 300.0:
             for i in z0_ok:
                 warnings[i].append(f"fitted persistence length A = {A:.3g} nm is implausible "
@@ -555,6 +572,28 @@ def extract(
     else:
         A = float(A_nm)
     K0 = A * kT
+    derived: dict[int, tuple[float, float, float]] = {}
+    jac: dict[int, np.ndarray] = {}
+    for i, a in enumerate(analyses):
+        if i in failures:
+            continue
+        try:
+            derived[i] = derive_parameters(a.z0, a.alpha, a.z_beta, K0, a.force_pN, H, phi)
+            jac[i] = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
+        except DNAError as exc:
+            failures[i] = _reason(forces[i], str(exc))
+            derived.pop(i, None)
+    cov3 = {}
+    for i, a in enumerate(analyses):
+        if a is None or (i not in jac and dA[i] == 0.0):
+            continue
+        c = np.zeros((3, 3))
+        c[0, 0] = a.z0_err**2
+        c[1:, 1:] = a.cov_alpha_beta
+        c[0, 2] = c[2, 0] = a.cov_z0_beta
+        cov3[i] = c
+    joint = propagate(cov3, jac, len(curves), dA_dz0=dA, A_var_extra=A_var_extra,
+                      offset_var_z=(float(extension_offset_err_nm) / length_nm) ** 2, kT=kT)
     results = []
     for i, a in enumerate(analyses):
         f = forces[i]
@@ -562,32 +601,28 @@ def extract(
             log.warning("f = %g pN: failed: %s", f, failures[i])
             results.append(ForceResult.failed(f, failures[i], a))
             continue
-        try:
-            theta, rho, k3k0 = derive_parameters(a.z0, a.alpha, a.z_beta, K0, a.force_pN, H, phi)
-            C = np.zeros((4, 4))
-            C[0, 0] = a.z0_err**2
-            C[1:3, 1:3] = a.cov_alpha_beta
-            C[3, 3] = (kT * A_err_out) ** 2
-            C[0, 3] = C[3, 0] = kT * dA[i] * a.z0_err**2
-            C[0, 2] = C[2, 0] = a.cov_z0_beta
-            C[2, 3] = C[3, 2] = kT * dA[i] * a.cov_z0_beta
-            J = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
-        except DNAError as exc:
-            log.warning("f = %g pN: failed: %s", f, _reason(f, str(exc)))
-            results.append(ForceResult.failed(f, _reason(f, str(exc)), a))
-            continue
-        cy = J @ C @ J.T
-        err = np.sqrt(np.clip(np.diag(cy), 0, None))
+        theta, rho, k3k0 = derived[i]
+        C, J = joint.params[i], jac[i]
+        err = np.sqrt(np.clip(np.diag(J @ C @ J.T), 0, None))
         warnings[i] += check_result(theta, rho, k3k0, float(err[2]), popt)
         results.append(_force_row(a, theta, rho, k3k0, err, C, J, length_nm, warnings[i]))
         log.info("f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
                  a.force_pN, theta, err[0], rho, err[1], k3k0, err[2])
         for w in warnings[i]:
             log.warning("f = %g pN: %s", f, w)
-    return ExtractionResult(forces=results, analyses=analyses, A_nm=A, A_err=A_err_out,
+    ok = [i for i, r in enumerate(results) if r.ok]
+    k_idx = [3 * i + 2 for i in ok]
+    comb = combine([results[i].K3_over_K0 for i in ok], joint.results[np.ix_(k_idx, k_idx)])
+    if ok:
+        log.info("combined K3/K0 over %d forces: %.4g +- %.2g (chi2 %.3g / %d dof)",
+                 comb.n_forces, comb.value, comb.err, comb.chi2, comb.dof)
+    return ExtractionResult(forces=results, analyses=analyses, A_nm=A,
+                            A_err=math.sqrt(max(joint.A_var, 0.0)),
                             A_fitted=bool(fit_persistence), kT=float(kT),
                             length_nm=float(length_nm),
-                            pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi)
+                            pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi,
+                            cov_results=joint.results, combined_K3_over_K0=comb,
+                            extension_offset_err_nm=float(extension_offset_err_nm))
 
 
 def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings):

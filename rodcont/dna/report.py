@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import csv
 import math
+from pathlib import Path
 
 from .extract import ExtractionResult
 
-__all__ = ["summary_table", "format_value"]
+__all__ = ["summary_table", "format_value", "write_covariance_csv"]
 
 
 def format_value(v: float, e: float) -> str:
@@ -37,7 +39,27 @@ def summary_table(result: ExtractionResult) -> str:
         lines.append("  ".join(f"{c:<{w}}" for c, (_, w) in zip(cells, cols, strict=True)))
         if r.status_reason:
             notes.append(f"  f = {r.force_pN:g} pN {r.status}: {r.status_reason}")
+    comb = result.combined_K3_over_K0
+    if comb is not None and comb.n_forces > 0:
+        agree = (f", chi2 = {comb.chi2:.3g} / {comb.dof} dof (p = {comb.p_value:.2g})"
+                 if comb.dof > 0 else "")
+        lines.append(f"combined K3/K0 over {comb.n_forces} forces (GLS, correlated errors): "
+                     f"{format_value(comb.value, comb.err)}{agree}")
     A = format_value(result.A_nm, result.A_err)
     lines.append(f"A = {A} nm ({'fitted' if result.A_fitted else 'given'}), "
                  f"kT = {result.kT:.4g} pN nm, L = {result.length_nm:.6g} nm")
     return "\n".join(lines + notes)
+
+
+def write_covariance_csv(result: ExtractionResult, path: str | Path) -> Path:
+    """Write the full covariance of (theta, rho, K3/K0) over the forces as a labelled CSV."""
+    path = Path(path)
+    names = [f"{q}@{r.force_pN:g}" for r in result.forces
+             for q in ("theta_rad", "rho_nm", "K3_over_K0")]
+    R = result.cov_results
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["", *names])
+        for name, row in zip(names, R, strict=True):
+            w.writerow([name, *(repr(float(v)) for v in row)])
+    return path

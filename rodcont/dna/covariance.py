@@ -1,0 +1,143 @@
+"""Joint error propagation over all forces, and the combined K3/K0.
+
+The independent error sources are
+
+* per force ``i``: the fit errors ``e_i`` of ``(z0_i, alpha_i, z_beta_i)`` with their
+  3x3 covariance (top fit, line fit, hat centre);
+* the persistence length: its given uncertainty, or, when A is fitted, the part of the
+  fit's variance not explained by the z0 errors (the Birge inflation);
+* an extension offset ``delta`` (nm) common to every point of every curve (the
+  bead-height reference; a linear drift over symmetric up/down sweeps acts as an offset
+  of half the drift): it shifts every ``z0_i`` and ``z_beta_i`` by ``delta / L``, and a
+  fitted A through ``dA/dz0``.
+
+A fitted A depends on every ``z0_j``, so the results of different forces are
+correlated; the full covariance of ``(theta_i, rho_i, K3/K0_i)`` over the forces is the
+linear map of the sources.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["JointCovariance", "propagate", "CombinedValue", "combine"]
+
+
+@dataclass(frozen=True)
+class JointCovariance:
+    """Covariances from :func:`propagate`.
+
+    ``params[i]`` is the 4x4 covariance of ``(z0_i, alpha_i, z_beta_i, K0)`` of force
+    ``i``; ``results`` the ``3m x 3m`` covariance of ``(theta, rho, K3/K0)`` of all
+    forces in order (NaN rows for forces without results); ``A_var`` the total variance
+    of A (nm^2).
+    """
+
+    params: dict[int, np.ndarray]
+    results: np.ndarray
+    A_var: float
+
+
+def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *,
+              dA_dz0: np.ndarray, A_var_extra: float, offset_var_z: float, kT: float
+              ) -> JointCovariance:
+    """Linear propagation of the sources (module docstring) to every force.
+
+    Parameters
+    ----------
+    cov3 : dict
+        ``{i: 3x3 covariance of (z0_i, alpha_i, z_beta_i)}`` of every force that has a
+        curve fit (also those that failed later: their z0 may enter a fitted A).
+    jac : dict
+        ``{i: 3x4 Jacobian of (theta, rho, K3/K0) w.r.t. (z0, alpha, z_beta, K0)}`` of
+        the forces with results.
+    m : int
+        Number of forces.
+    dA_dz0 : ndarray
+        Sensitivity of A to each force's z0 (zeros when A is given).
+    A_var_extra : float
+        Variance of A not due to the z0 errors (nm^2).
+    offset_var_z : float
+        Variance of the common extension offset in units of z (``(sigma_delta / L)^2``).
+    kT : float
+        Thermal energy (K0 = A kT).
+    """
+    src = sorted(cov3)
+    ns = 3 * len(src) + 2                    # e_i blocks, A extra, offset
+    S = np.zeros((ns, ns))
+    for k, i in enumerate(src):
+        S[3 * k:3 * k + 3, 3 * k:3 * k + 3] = cov3[i]
+    S[-2, -2] = A_var_extra
+    S[-1, -1] = offset_var_z
+    # parameter map: q = (z0_i, alpha_i, z_beta_i for every i in src, A)
+    N = np.zeros((3 * len(src) + 1, ns))
+    for k, i in enumerate(src):
+        N[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.eye(3)
+        N[3 * k, -1] = N[3 * k + 2, -1] = 1.0
+        N[-1, 3 * k] = dA_dz0[i]
+    N[-1, -2] = 1.0
+    N[-1, -1] = float(sum(dA_dz0[i] for i in src))
+    P = N @ S @ N.T
+    A_var = float(P[-1, -1])
+    pos = {i: k for k, i in enumerate(src)}
+    params = {}
+    for i in jac:
+        idx = [3 * pos[i], 3 * pos[i] + 1, 3 * pos[i] + 2, P.shape[0] - 1]
+        C = P[np.ix_(idx, idx)].copy()
+        C[3, :] *= kT
+        C[:, 3] *= kT
+        params[i] = C
+    # results: Y_i = J_i (q_i, K0)
+    R = np.full((3 * m, 3 * m), np.nan)
+    rows = sorted(jac)
+    G = np.zeros((3 * len(rows), P.shape[0]))
+    for r, i in enumerate(rows):
+        k = pos[i]
+        G[3 * r:3 * r + 3, 3 * k:3 * k + 3] = jac[i][:, :3]
+        G[3 * r:3 * r + 3, -1] = jac[i][:, 3] * kT
+    Y = G @ P @ G.T
+    ridx = np.concatenate([[3 * i, 3 * i + 1, 3 * i + 2] for i in rows]) if rows else []
+    if rows:
+        R[np.ix_(ridx, ridx)] = Y
+    return JointCovariance(params=params, results=R, A_var=A_var)
+
+
+@dataclass(frozen=True)
+class CombinedValue:
+    """Generalised-least-squares mean over forces with their full covariance.
+
+    ``chi2`` over ``dof`` tests whether the forces agree (K3/K0 may depend on the
+    force: then ``chi2 / dof`` well above 1 says so and the mean is an average).
+    """
+
+    value: float
+    err: float
+    chi2: float
+    dof: int
+    n_forces: int
+
+    @property
+    def p_value(self) -> float:
+        from scipy.stats import chi2 as _chi2
+
+        return float(_chi2.sf(self.chi2, self.dof)) if self.dof > 0 else float("nan")
+
+
+def combine(values, cov) -> CombinedValue:
+    """GLS mean ``(1' V^-1 y) / (1' V^-1 1)``, its error ``(1' V^-1 1)^-1/2``, chi2."""
+    y = np.asarray(values, float)
+    V = np.asarray(cov, float)
+    if y.size == 0:
+        nan = float("nan")
+        return CombinedValue(nan, nan, nan, 0, 0)
+    one = np.ones_like(y)
+    Vi = np.linalg.pinv(V, hermitian=True)
+    w = Vi @ one
+    den = float(one @ w)
+    mean = float(w @ y) / den
+    r = y - mean
+    return CombinedValue(value=mean, err=math.sqrt(1.0 / den), chi2=float(r @ Vi @ r),
+                         dof=int(y.size - 1), n_forces=int(y.size))
