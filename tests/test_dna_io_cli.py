@@ -52,8 +52,6 @@ def test_read_any_row_order(good_csv, tmp_path):
 @pytest.mark.parametrize("mutate, match", [
     (lambda ls: [], "empty file"),
     (lambda ls: ["# only a comment"], "empty file"),
-    (lambda ls: ["force_pN,turns,extension_nm,temperature"] + [r + ",1" for r in ls[1:]],
-     r"unknown column 'temperature'"),
     (lambda ls: ["force_pN,turns"] + [",".join(r.split(",")[:2]) for r in ls[1:]],
      "missing column 'extension_nm'"),
     (lambda ls: ls[:1] + [r for r in ls[1:] if r.startswith("0.25,")], "1 force"),
@@ -61,7 +59,7 @@ def test_read_any_row_order(good_csv, tmp_path):
     (lambda ls: ls[:3] + ["1.1,nan,1000"] + ls[3:], r":4: NaN in column 'turns'"),
     (lambda ls: ls[:3] + ["1.1,2,abc"] + ls[3:], r":4: non-numeric value 'abc' in column "
                                                   r"'extension_nm'"),
-    (lambda ls: ls[:3] + ["1.1,,1000"] + ls[3:], r":4: non-numeric value '<empty>'"),
+    (lambda ls: ls[:3] + ["1.1,,1000"] + ls[3:], r":4: empty cell in column 'turns'"),
     (lambda ls: ls[:3] + ["0,2,1000"] + ls[3:], r":4: force_pN must be positive"),
     (lambda ls: ls[:3] + ["1.1,2"] + ls[3:], r":4: expected 3 cells"),
 ])

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import DNAError
 from .extract import RESULT_COLUMNS, extract, monte_carlo_uncertainties
-from .io import read_response_csv, write_rows_csv
+from .io import ColumnMap, read_response_files, write_rows_csv
 from .linear_regime import DetectionOptions
 from .ply import load_phi3
 from .report import summary_table, write_covariance_csv
@@ -55,7 +55,25 @@ def add_extract_parser(subparsers) -> argparse.ArgumentParser:
         description="Extract the ply angle theta, the effective supercoiling radius rho and "
                     "the stiffness ratio K3/K0 from magnetic-tweezer extension-rotation curves "
                     "(Neukirch's method). See docs/dna.md.")
-    p.add_argument("data", help="CSV with columns force_pN, turns, extension_nm")
+    p.add_argument("data", nargs="+",
+                   help="data files or directories (columns force, turns, extension; see "
+                        "docs/dna.md), or a CALISTO HDF5 file (.h5) with --force-table")
+    p.add_argument("--columns", metavar="ROLE=NAME,...",
+                   help="column names and extension unit, e.g. 'force=Force (pN),"
+                        "turns=rotations,extension=z,unit=um' (default: recognised by name)")
+    p.add_argument("--force", type=float, action="append", metavar="F",
+                   help="force (pN) of a file without a force column; repeat once per file, "
+                        "in order (default: from a name like ..._0.5pN.csv)")
+    p.add_argument("--force-tolerance", type=float, default=0.02, metavar="REL",
+                   help="row forces within this relative gap are one force (calibration "
+                        "jitter; default %(default)s)")
+    p.add_argument("--force-table", metavar="CSV",
+                   help="HDF5 input: magnet position (mm) to force (pN) table, columns "
+                        "mag_pos_mm, force_pN")
+    p.add_argument("--bead", metavar="NAME", help="HDF5 input: bead group (default: first)")
+    p.add_argument("--settle-s", type=float, default=0.5, metavar="S",
+                   help="HDF5 input: seconds dropped after each rotation or magnet step "
+                        "(default %(default)s)")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--contour-length-nm", type=float, metavar="L", help="contour length (nm)")
     g.add_argument("--basepairs", type=float, metavar="N", help="number of base pairs")
@@ -137,6 +155,20 @@ def _set_verbosity(args) -> None:
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 
 
+def _read_data(args):
+    if len(args.data) == 1 and Path(args.data[0]).suffix.lower() in (".h5", ".hdf5"):
+        from .hdf5 import read_calisto_h5
+
+        if not args.force_table:
+            raise DNAError("an HDF5 input needs --force-table (magnet position -> force)")
+        return read_calisto_h5(args.data[0], force_table=args.force_table, bead=args.bead,
+                               settle_s=args.settle_s, force_rel_tol=args.force_tolerance)
+    cmap = ColumnMap.parse(args.columns) if args.columns else None
+    return read_response_files(args.data, columns=cmap, forces=args.force,
+                               drop_nan_rows=args.drop_nan_rows,
+                               force_rel_tol=args.force_tolerance)
+
+
 def run_extract(args: argparse.Namespace) -> int:
     """Run the extraction described by parsed ``args``; returns the exit code.
 
@@ -156,7 +188,7 @@ def run_extract(args: argparse.Namespace) -> int:
             raise DNAError("--min-window-points must be at least 3")
         windows = _windows(args.window)
         centre = _centre(args.centre)
-        data = read_response_csv(args.data, drop_nan_rows=args.drop_nan_rows)
+        data = _read_data(args)
         res = extract(
             data, length_nm=L, kT=kT,
             A_nm=None if args.fit_persistence else args.persistence_length,
