@@ -28,6 +28,24 @@ HAND_KT = [
 ]
 H_NM = 3.57
 
+# the printed rows (f, theta, rho) typed from the paper's TeX source, and A
+PRINTED = [
+    ("51", [("0.25", "0.427", "6.85"), ("0.33", "0.449", "6.60"), ("0.44", "0.467", "6.17"),
+            ("0.57", "0.469", "5.47"), ("0.74", "0.504", "5.55"), ("1.1", "0.488", "4.26"),
+            ("1.31", "0.471", "3.64"), ("2.2", "0.503", "3.21"), ("2.95", "0.507", "2.81")]),
+    ("57", [("0.45", "0.307", "2.79"), ("1.45", "0.319", "1.67"), ("4.3", "0.348", "1.15")]),
+]
+
+
+def _kT_decimal(f, th, rho, A):
+    """kT = f rho^2 / (A 1.65805 theta^4) in 40-digit decimal arithmetic (eq. (7))."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 40
+        f, th, rho, A = (Decimal(str(v)) for v in (f, th, rho, A))
+        return f * rho * rho / (A * Decimal("1.65805") * th**4)
+
 
 @pytest.mark.parametrize("table, hand", zip(TABLES, HAND_KT, strict=True),
                          ids=["table1", "table2"])
@@ -46,20 +64,36 @@ def test_self_consistent_kT(table, hand):
         zb = z0 * (1 + (1 / np.cos(2 * th) - 1) / k)
         got = derive_parameters(z0, alpha, zb, table.A_nm * kT, f, H_NM)
         np.testing.assert_allclose(got, (th, rho, k), rtol=1e-13, atol=0)
-    # k_B = 1.380649e-23 J/K (exact since 2019) = 1.380649e-2 pN nm / K; measured equal
-    assert res.temperature_K == pytest.approx(res.adopted / 1.380649e-2, rel=1e-15)
-    # 3-digit rounding: theta to +-5e-4 rad, rho to +-5e-3 nm; kT ~ rho^2 / theta^4, so a
-    # row fixes kT only within 2 d_rho/rho + 4 d_theta/theta (worst case).  A single kT
-    # makes the table self-consistent iff it lies in every row's interval.
-    bound = 2 * 0.005 / table.rho + 4 * 0.0005 / table.theta
-    np.testing.assert_allclose(res.rel_bound, bound, rtol=1e-14)  # measured: equal
-    assert np.all(np.abs(res.adopted / res.per_row - 1) <= bound)
+    # k_B = 1.380649e-23 J/K (exact since 2019) = 1.380649e-2 pN nm / K, i.e. the 2019
+    # SI value in pN nm (1 J = 1e21 pN nm); measured equal
+    assert res.temperature_K == pytest.approx(res.adopted / (1.380649e-23 * 1e21), rel=1e-15)
+    # every row against 40-digit decimal arithmetic on the printed strings (not the float
+    # code path nor rodcont.dna.paper's table): measured <= 2.3e-16 relative
+    A_str, printed = PRINTED[TABLES.index(table)]
+    dec = np.array([float(_kT_decimal(f, th, rho, A_str)) for f, th, rho in printed])
+    np.testing.assert_allclose(res.per_row, dec, rtol=1e-14, atol=0)
+    # 3-digit rounding: theta to +-5e-4 rad, rho to +-5e-3 nm.  Reference: the exact
+    # extreme kT over the corners of each row's rounding box (kT is monotone in theta and
+    # rho), in decimal arithmetic.  The code's first-order bound 2x + 4y (x = drho/rho,
+    # y = dtheta/theta) must agree with it to second order: (1+x)^2/(1-y)^4 - 1 - (2x+4y)
+    # = x^2 + 8xy + 10y^2 + ..., at most 0.625 (2x+4y)^2; measured 0.56 (bound^2 units)
+    exact = []
+    for f, th, rho in printed:
+        k0 = _kT_decimal(f, th, rho, A_str)
+        corners = [_kT_decimal(f, float(th) + a, float(rho) + b, A_str)
+                   for a in (-5e-4, 5e-4) for b in (-5e-3, 5e-3)]
+        exact.append(float(max(abs(c / k0 - 1) for c in corners)))
+    exact = np.array(exact)
+    b = res.rel_bound
+    assert np.all(exact >= b) and np.all(exact - b <= 0.7 * b**2)
+    # a single kT makes the table self-consistent iff it lies in every row's interval
+    assert np.all(np.abs(res.adopted / res.per_row - 1) <= exact)
     lo, hi = res.interval
     assert lo <= res.adopted <= hi
     # equivalently, every pair of rows differs by no more than their rounding allows
     kt = res.per_row
     diff = np.abs(kt[:, None] / kt[None, :] - 1)
-    assert np.all(diff <= bound[:, None] + bound[None, :] + bound[:, None] * bound[None, :])
+    assert np.all(diff <= exact[:, None] + exact[None, :] + exact[:, None] * exact[None, :])
     # and it is a room temperature
     assert 290 < res.temperature_K < 310
 
