@@ -162,3 +162,30 @@ def test_hdf5_route_gives_the_csv_numbers(tmp_path):
     with pytest.raises(DataError, match="outside the force table"):
         (tmp_path / "narrow.csv").write_text("mag_pos_mm,force_pN\n1.3,1.0\n1.7,0.5\n")
         read_calisto_h5(tmp_path / "run.h5", force_table=tmp_path / "narrow.csv")
+
+
+def test_sweeps_apart_show_drift(tmp_path):
+    from rodcont.dna.sweeps import extract_by_sweep, sweep_difference_rows
+
+    kw = dict(length_nm=L, kT=4.173, A_nm=51)
+    pulls = {}
+    for drift in (0.0, 1000.0):
+        cs = lab.make_dataset(ROWS, seed=24, noise_nm=15, drift_nm=drift)
+        d = read_response_files([lab.write_csv(cs, tmp_path / f"s{drift}.csv",
+                                               extra_sweep=True)])
+        rows = sweep_difference_rows(extract_by_sweep(d, **kw))
+        pulls[drift] = np.array([r["pull"] for r in rows if r["quantity"] == "theta_rad"])
+    # no drift: the sweeps agree (hysteresis sits at the corner, outside the windows);
+    # a 1 um drift over the acquisition (0.5 um between the sweeps at each turn)
+    # makes theta differ between the sweeps (measured pulls 4.0 and 6.5)
+    assert np.all(np.abs(pulls[0.0]) < 3)
+    assert np.all(np.abs(pulls[1000.0]) > 3)
+    with pytest.raises(DataError, match="no sweep labels"):
+        extract_by_sweep(read_response_csv(lab.write_csv(cs, tmp_path / "n.csv")), **kw)
+
+
+def test_fit_persistence_refuses_micrometres(curves, tmp_path):
+    p = lab.write_csv(curves, tmp_path / "um.csv", extension_scale=1e-3)   # um as nm
+    code = main(["extract", str(p), "--basepairs", "48502", "--fit-persistence",
+                 "--kT", "4.173", "--out", str(tmp_path / "o"), "--no-plot", "-q"])
+    assert code == 2          # issue 16: used to fit A = 0.0035 nm silently

@@ -116,6 +116,9 @@ def add_extract_parser(subparsers) -> argparse.ArgumentParser:
                    help="uncertainty of an extension offset common to all curves (bead-height "
                         "reference; add half of a drift over up/down sweeps), propagated as a "
                         "correlated systematic (default 0)")
+    p.add_argument("--by-sweep", action="store_true",
+                   help="also extract the up and down sweeps apart (sweep column) and write "
+                        "their difference to sweeps.csv")
     p.add_argument("--no-plot", action="store_true", help="do not write the figure")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     v = p.add_mutually_exclusive_group()
@@ -208,10 +211,22 @@ def run_extract(args: argparse.Namespace) -> int:
             cols += ["theta_rad_err_mc", "rho_nm_err_mc", "K3_over_K0_err_mc"]
         csv_path = write_rows_csv(rows, out / "extraction.csv", cols)
         write_covariance_csv(res, out / "covariance.csv")
+        if args.by_sweep:
+            from .sweeps import SWEEP_COLUMNS, extract_by_sweep, sweep_difference_rows
+
+            parts = extract_by_sweep(
+                data, length_nm=L, kT=kT,
+                A_nm=None if args.fit_persistence else args.persistence_length,
+                A_err=args.persistence_length_err, fit_persistence=args.fit_persistence,
+                wlc_model=args.wlc, pitch_nm=H, phi3=phi,
+                options=DetectionOptions(min_points=args.min_window_points), centre=centre,
+                top_half_width=args.top_half_width)
+            write_rows_csv(sweep_difference_rows(parts), out / "sweeps.csv", SWEEP_COLUMNS)
         if not args.no_plot:
             from .plotting import plot_extraction
 
-            plot_extraction(res, out / "extraction.png")
+            plot_extraction(res, out / "extraction.png",
+                            sweeps=getattr(data, "sweeps", None) or None)
     except (DNAError, OSError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
