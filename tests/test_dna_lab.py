@@ -105,8 +105,9 @@ def _spread(n, scale, seed):
 
 
 @pytest.mark.parametrize("fit_A, n_sets", [
-    (False, 12), (True, 6),
-    pytest.param(False, 40, marks=pytest.mark.slow), pytest.param(True, 20, marks=pytest.mark.slow),
+    (False, 30), (True, 15),
+    pytest.param(False, 100, marks=pytest.mark.slow),
+    pytest.param(True, 50, marks=pytest.mark.slow),
 ])
 def test_pulls_and_coverage_with_drift_and_offsets(fit_A, n_sets):
     """Pulls within +-3 and 2-sigma coverage over seeds, drift and offsets included.
@@ -114,10 +115,13 @@ def test_pulls_and_coverage_with_drift_and_offsets(fit_A, n_sets):
     Rounded top and corner, up/down sweeps with 2-turn hysteresis, 15 nm noise, encoder
     offset 0.13 turn, an extension offset ~ N(0, 40 nm) and a linear drift ~ N(0, 20 nm)
     per data set; stated extension-offset uncertainty hypot(40, 20/2) nm (a drift over
-    symmetric sweeps acts as half its size).  Measured: A given (30 sets x 2 forces)
-    pull sd theta 1.0, K3/K0 0.8-0.9, 2-sigma coverage 0.97-1.0, max |pull| 2.6; A fitted
-    (15 sets x 4 forces) pull sd 0.9, coverage 0.93-1.0; the predicted correlation of
-    theta between forces 0.98 (measured 0.97 over the sets).
+    symmetric sweeps acts as half its size).  Measured (theta, rho, K3/K0): A given,
+    30 sets x 2 forces: pull sd 1.02, 1.02, 0.95, 2-sigma coverage 0.93, 0.93, 0.98, max
+    |pull| 2.75; 100 sets (slow): sd 1.01, 1.01, 0.94, coverage 0.955, 0.955, 0.965, max
+    2.87.  A fitted, 15 sets x 4 forces: sd 0.91-0.94, coverage 0.98-1.0, max 2.07; 50
+    sets (slow): sd 0.93-0.97, coverage 0.965-0.98, max 2.34.  Correlation of theta between
+    the first and last force: predicted 0.980 / 0.999, measured over the sets 0.989 / 0.999
+    (100 sets: 0.978 / 0.972).
     """
     rows = lab.LAMBDA_ROWS if fit_A else (lab.LAMBDA_ROWS[1], lab.LAMBDA_ROWS[3])
     offs, drifts = _spread(n_sets, 40.0, 7), _spread(n_sets, 20.0, 8)
@@ -161,7 +165,7 @@ def test_offset_without_its_systematic_is_a_bias():
 
 
 def test_combined_k3k0_uses_the_shared_covariance():
-    # three forces with the same true K3/K0: the GLS mean is consistent with it, and with
+    # three forces with the same true K3/K0: the combined mean is consistent with it, and with
     # A fitted and an offset uncertainty (forces positively correlated) its error exceeds
     # the naive independent-forces error
     rows = ((0.44, 0.467, 1.8), (1.1, 0.488, 1.8), (2.95, 0.507, 1.8))
@@ -176,3 +180,23 @@ def test_combined_k3k0_uses_the_shared_covariance():
     naive = 1 / np.sqrt(np.sum(1 / e**2))
     assert comb.err > 1.2 * naive
     assert comb.chi2 < 13.8           # chi2(2 dof) 99.9 % quantile
+    # the mean stays within the values (the GLS mean did not: 1.50 on Table 1's
+    # 1.58-2.01 with A fitted, Peelle's pertinent puzzle)
+    k = np.array([x.K3_over_K0 for x in res.forces])
+    assert k.min() <= comb.value <= k.max()
+
+
+def test_combined_k3k0_within_the_values_on_table1():
+    from rodcont.dna.paper import TABLE1
+    from rodcont.dna.synthetic import CurveSpec, generate_curves
+
+    specs = [CurveSpec(f, th, k) for f, th, k in zip(TABLE1.force, TABLE1.theta,
+                                                     TABLE1.k3k0, strict=True)]
+    cs = generate_curves(specs, A_nm=51, kT=4.173, length_nm=TABLE1.length_nm,
+                         noise_nm=20, seed=3)
+    res = extract({c.force_pN: (c.turns, c.extension_nm) for c in cs},
+                  length_nm=TABLE1.length_nm, kT=4.173, fit_persistence=True)
+    k = np.array([x.K3_over_K0 for x in res.forces])
+    comb = res.combined_K3_over_K0
+    assert k.min() <= comb.value <= k.max()
+    assert comb.p_value < 1e-3 and comb.err_scaled > comb.err   # the rows differ

@@ -26,6 +26,7 @@ import numpy as np
 __all__ = ["JointCovariance", "propagate", "CombinedValue", "combine"]
 
 
+
 @dataclass(frozen=True)
 class JointCovariance:
     """Covariances from :func:`propagate`.
@@ -107,10 +108,11 @@ def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *
 
 @dataclass(frozen=True)
 class CombinedValue:
-    """Generalised-least-squares mean over forces with their full covariance.
+    """Weighted mean over forces, its error from the full covariance, and a chi2.
 
     ``chi2`` over ``dof`` tests whether the forces agree (K3/K0 may depend on the
-    force: then ``chi2 / dof`` well above 1 says so and the mean is an average).
+    force: then ``chi2 / dof`` well above 1 says so and the mean is an average);
+    ``err_scaled`` is ``err`` times ``sqrt(chi2 / dof)`` when that exceeds 1 (Birge).
     """
 
     value: float
@@ -125,19 +127,29 @@ class CombinedValue:
 
         return float(_chi2.sf(self.chi2, self.dof)) if self.dof > 0 else float("nan")
 
+    @property
+    def err_scaled(self) -> float:
+        return self.err * math.sqrt(max(1.0, self.chi2 / self.dof)) if self.dof > 0 else self.err
+
 
 def combine(values, cov) -> CombinedValue:
-    """GLS mean ``(1' V^-1 y) / (1' V^-1 1)``, its error ``(1' V^-1 1)^-1/2``, chi2."""
+    """Mean weighted by the inverse variances; error ``sqrt(w' V w)`` with the full V.
+
+    Not the generalised-least-squares mean: with strongly correlated, scale-like errors
+    (a shared A) the GLS mean can fall outside the range of the values (Peelle's
+    pertinent puzzle: on the paper's Table 1 it gave 1.50 for values 1.58-2.01).  The
+    inverse-variance weights are positive, so the mean stays within the values, and
+    the full covariance still gives its error; ``chi2 = r' V^-1 r`` of the residuals.
+    """
     y = np.asarray(values, float)
     V = np.asarray(cov, float)
     if y.size == 0:
         nan = float("nan")
         return CombinedValue(nan, nan, nan, 0, 0)
-    one = np.ones_like(y)
-    Vi = np.linalg.pinv(V, hermitian=True)
-    w = Vi @ one
-    den = float(one @ w)
-    mean = float(w @ y) / den
+    w = 1.0 / np.diag(V)
+    w = w / np.sum(w)
+    mean = float(w @ y)
     r = y - mean
-    return CombinedValue(value=mean, err=math.sqrt(1.0 / den), chi2=float(r @ Vi @ r),
-                         dof=int(y.size - 1), n_forces=int(y.size))
+    Vi = np.linalg.pinv(V, hermitian=True)
+    return CombinedValue(value=mean, err=math.sqrt(max(float(w @ V @ w), 0.0)),
+                         chi2=float(r @ Vi @ r), dof=int(y.size - 1), n_forces=int(y.size))

@@ -188,10 +188,10 @@ class ExtractionResult:
     ``analyses`` holds the curve fits of the forces that got that far (None for a force
     that failed before).  ``cov_results`` is the full ``3m x 3m`` covariance of
     ``(theta, rho, K3/K0)`` over the forces (correlated through a fitted A and the
-    extension offset; NaN for failed forces); ``combined_K3_over_K0`` the GLS mean over
-    the forces that did not fail, with that covariance.  ``A_err`` includes the offset
-    term.  :meth:`rows` gives the table written to ``extraction.csv``,
-    :meth:`table` the same as a numpy structured array.
+    extension offset; NaN for failed forces); ``combined_K3_over_K0`` the
+    inverse-variance weighted mean over the forces that did not fail, its error with
+    that covariance.  ``A_err`` includes the offset term.  :meth:`rows` gives the table
+    written to ``extraction.csv``, :meth:`table` the same as a numpy structured array.
     """
 
     forces: list[ForceResult]

@@ -225,27 +225,33 @@ def _edge_statistic(x, y, s: float, side: str) -> float:
     Each group of ``q`` edge points is compared with the line fitted to the other
     points (prediction residual, with the prediction variance).  For the start the
     statistic is signed so that a group *below* the line (a rounded buckling corner)
-    counts positive; for the end it is the absolute value.
+    counts positive; for the end it is the absolute value.  All q at once from prefix
+    and suffix sums (shifted by the window mean against cancellation).
     """
     m = x.size
     if side == "end":
         x, y = x[::-1], y[::-1]
-    best = -np.inf
-    for q in range(1, max(1, m // 3) + 1):
-        xr, yr = x[q:], y[q:]
-        if xr.size < 3:
-            break
-        xm = xr.mean()
-        u = xr - xm
-        suu = float(np.sum(u * u))
-        b = float(np.sum(u * yr) / suu)
-        pred = yr.mean() + b * (x[:q] - xm)
-        e = float(np.mean(y[:q] - pred))
-        var = s**2 * (1.0 / q + 1.0 / xr.size + (x[:q].mean() - xm) ** 2 / suu)
-        t = e / np.sqrt(var)
-        stat = -t if side == "start" else abs(t)
-        best = max(best, stat)
-    return best
+    qmax = min(max(1, m // 3), m - 3)
+    if qmax < 1:
+        return -np.inf
+    x = x - x.mean()
+    y = y - y.mean()
+    q = np.arange(1, qmax + 1)
+    cx, cy = np.cumsum(x), np.cumsum(y)
+    cxx, cxy = np.cumsum(x * x), np.cumsum(x * y)
+    Tx, Ty, Txx, Txy = cx[-1], cy[-1], cxx[-1], cxy[-1]
+    nr = (m - q).astype(float)
+    sx, sy = Tx - cx[q - 1], Ty - cy[q - 1]
+    sxx, sxy = Txx - cxx[q - 1], Txy - cxy[q - 1]
+    xm, ym = sx / nr, sy / nr
+    suu = sxx - nr * xm * xm
+    b = (sxy - nr * xm * ym) / suu
+    xq, yq = cx[q - 1] / q, cy[q - 1] / q
+    e = yq - (ym + b * (xq - xm))
+    var = s**2 * (1.0 / q + 1.0 / nr + (xq - xm) ** 2 / suu)
+    t = e / np.sqrt(var)
+    stat = -t if side == "start" else np.abs(t)
+    return float(np.max(stat))
 
 
 def detect_linear_regime(turns, z, options: DetectionOptions | None = None,

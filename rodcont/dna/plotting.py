@@ -21,8 +21,8 @@ def plot_extraction(result: ExtractionResult, path: str | Path, sweeps=None) -> 
     as different markers when ``sweeps`` (``{force: labels}``) is given.  Top middle:
     residuals of every window (nm).  Top right: theta against force.  Bottom: rho and
     K3/K0 against force with 1-sigma bars, the combined K3/K0 and its band (errors of
-    different forces are correlated through A and the extension offset: the band is the
-    GLS error with that covariance); the correlation matrix of K3/K0 over the forces.
+    different forces are correlated through A and the extension offset: the band's
+    error uses that covariance); the correlation matrix of K3/K0 over the forces.
     """
     import matplotlib
 

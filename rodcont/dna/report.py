@@ -43,8 +43,12 @@ def summary_table(result: ExtractionResult) -> str:
     if comb is not None and comb.n_forces > 0:
         agree = (f", chi2 = {comb.chi2:.3g} / {comb.dof} dof (p = {comb.p_value:.2g})"
                  if comb.dof > 0 else "")
-        lines.append(f"combined K3/K0 over {comb.n_forces} forces (GLS, correlated errors): "
-                     f"{format_value(comb.value, comb.err)}{agree}")
+        if comb.dof > 0 and comb.p_value < 1e-3:
+            agree += (f": the forces disagree, the mean is an average (error scaled by "
+                      f"sqrt(chi2/dof): {format_value(comb.value, comb.err_scaled)})")
+        lines.append(f"combined K3/K0 over {comb.n_forces} forces (inverse-variance weights, "
+                     f"error with the correlations): {format_value(comb.value, comb.err)}"
+                     f"{agree}")
     A = format_value(result.A_nm, result.A_err)
     lines.append(f"A = {A} nm ({'fitted' if result.A_fitted else 'given'}), "
                  f"kT = {result.kT:.4g} pN nm, L = {result.length_nm:.6g} nm")
