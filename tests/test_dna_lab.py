@@ -164,6 +164,29 @@ def test_offset_without_its_systematic_is_a_bias():
     assert shift < 1.5 * c.theta_rad_err and c.theta_rad == b.theta_rad
 
 
+def test_extension_offset_fitted_with_A():
+    """A +150 nm offset, not declared, fitted with A over 4 forces.  Measured over 15 sets:
+    offset pulls sd 0.9, theta/K3K0/z0 pulls sd 0.83/0.97/0.91, max 2.5; offset error
+    1.6 nm (the generator's plateau is exactly Marko-Siggia: on real data the WLC model
+    error biases a fitted offset)."""
+    curves = lab.make_dataset(lab.LAMBDA_ROWS, seed=31, noise_nm=15, offset_nm=150.0)
+    res = _run(curves, fit_persistence=True, A_nm=None, fit_extension_offset=True)
+    d, e = res.extension_offset_fit_nm
+    assert abs(d - 150.0) < 3 * e and e < 5.0
+    for c, x in zip(curves, res.forces, strict=True):
+        assert x.status == "ok"
+        assert abs(x.theta_rad - c.theta) < 3 * x.theta_rad_err
+        assert abs(x.K3_over_K0 - c.k3k0) < 3 * x.K3_over_K0_err
+        assert abs(x.z0 - c.z0) < 3 * x.z0_err             # z(0) reported without the offset
+    # not fitted and not declared: the same data give theta several sigma off (via A)
+    bad = _run(curves, fit_persistence=True, A_nm=None)
+    assert max(abs(x.theta_rad - c.theta) / x.theta_rad_err
+               for c, x in zip(curves, bad.forces, strict=True)) > 3.5   # measured 3.8
+    from rodcont.dna.errors import DNAError
+    with pytest.raises(DNAError, match="needs fit_persistence"):
+        _run(curves, fit_extension_offset=True)
+
+
 def test_combined_k3k0_uses_the_shared_covariance():
     # three forces with the same true K3/K0: the combined mean is consistent with it, and with
     # A fitted and an offset uncertainty (forces positively correlated) its error exceeds

@@ -116,6 +116,9 @@ def add_extract_parser(subparsers) -> argparse.ArgumentParser:
                    help="uncertainty of an extension offset common to all curves (bead-height "
                         "reference; add half of a drift over up/down sweeps), propagated as a "
                         "correlated systematic (default 0)")
+    p.add_argument("--fit-extension-offset", action="store_true",
+                   help="with --fit-persistence: fit a common extension offset together with A "
+                        "(>= 3 forces; assumes the WLC model is exact) and subtract it")
     p.add_argument("--by-sweep", action="store_true",
                    help="also extract the up and down sweeps apart (sweep column) and write "
                         "their difference to sweeps.csv")
@@ -199,7 +202,8 @@ def run_extract(args: argparse.Namespace) -> int:
             wlc_model=args.wlc, pitch_nm=H, phi3=phi, windows=windows,
             options=DetectionOptions(min_points=args.min_window_points), centre=centre,
             top_half_width=args.top_half_width,
-            extension_offset_err_nm=args.extension_offset_err)
+            extension_offset_err_nm=args.extension_offset_err,
+            fit_extension_offset=args.fit_extension_offset)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         rows = res.rows()

@@ -43,7 +43,8 @@ class JointCovariance:
 
 
 def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *,
-              dA_dz0: np.ndarray, A_var_extra: float, offset_var_z: float, kT: float
+              dA_dz0: np.ndarray, A_var_extra: float, offset_var_z: float, kT: float,
+              doff_dz0: np.ndarray | None = None, off_var_extra: float = 0.0
               ) -> JointCovariance:
     """Linear propagation of the sources (module docstring) to every force.
 
@@ -65,21 +66,30 @@ def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *
         Variance of the common extension offset in units of z (``(sigma_delta / L)^2``).
     kT : float
         Thermal energy (K0 = A kT).
+    doff_dz0, off_var_extra
+        With a *fitted* extension offset (subtracted from every z0 and z_beta): its
+        sensitivity to each z0 and its variance not due to the z0 errors.
     """
     src = sorted(cov3)
-    ns = 3 * len(src) + 2                    # e_i blocks, A extra, offset
+    ns = 3 * len(src) + 3              # e_i blocks, A extra, fitted-offset extra, offset
     S = np.zeros((ns, ns))
     for k, i in enumerate(src):
         S[3 * k:3 * k + 3, 3 * k:3 * k + 3] = cov3[i]
-    S[-2, -2] = A_var_extra
+    S[-3, -3] = A_var_extra
+    S[-2, -2] = off_var_extra
     S[-1, -1] = offset_var_z
+    doff = np.zeros(m) if doff_dz0 is None else np.asarray(doff_dz0, float)
     # parameter map: q = (z0_i, alpha_i, z_beta_i for every i in src, A)
     N = np.zeros((3 * len(src) + 1, ns))
     for k, i in enumerate(src):
         N[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.eye(3)
         N[3 * k, -1] = N[3 * k + 2, -1] = 1.0
+        N[3 * k, -2] = N[3 * k + 2, -2] = -1.0
+        for kk, j in enumerate(src):      # the fitted offset is subtracted from z0, z_beta
+            N[3 * k, 3 * kk] -= doff[j]
+            N[3 * k + 2, 3 * kk] -= doff[j]
         N[-1, 3 * k] = dA_dz0[i]
-    N[-1, -2] = 1.0
+    N[-1, -3] = 1.0
     N[-1, -1] = float(sum(dA_dz0[i] for i in src))
     P = N @ S @ N.T
     A_var = float(P[-1, -1])

@@ -208,6 +208,7 @@ class ExtractionResult:
     cov_results: np.ndarray = field(repr=False, default=None)
     combined_K3_over_K0: CombinedValue | None = None
     extension_offset_err_nm: float = 0.0
+    extension_offset_fit_nm: tuple[float, float] | None = None
 
     @property
     def any_failed(self) -> bool:
@@ -463,6 +464,7 @@ def extract(
     pitch_nm: float | None = None, phi3=None, windows: Mapping | None = None,
     options: DetectionOptions | None = None, centre="fit", top_half_width: float | None = None,
     plausibility: PlausibilityOptions | None = None, extension_offset_err_nm: float = 0.0,
+    fit_extension_offset: bool = False,
 ) -> ExtractionResult:
     """Run the whole extraction on a dataset; every force gets a row with a status.
 
@@ -507,6 +509,11 @@ def extract(
         Standard uncertainty (nm) of an extension offset common to all curves (bead
         height reference; include half of a linear drift over up/down sweeps), propagated
         as a fully correlated systematic (see :mod:`rodcont.dna.covariance`).
+    fit_extension_offset : bool
+        Fit a common extension offset together with A (needs ``fit_persistence`` and at
+        least 3 forces with a usable z(0)) and subtract it from every z(0) and z_beta;
+        a declared ``extension_offset_err_nm`` is then not propagated (the fit absorbs
+        a constant offset).
 
     Returns
     -------
@@ -527,6 +534,9 @@ def extract(
     if not (np.isfinite(extension_offset_err_nm) and extension_offset_err_nm >= 0):
         raise DNAError(f"extension offset uncertainty must be >= 0 nm, got "
                        f"{extension_offset_err_nm!r}")
+    if fit_extension_offset and not fit_persistence:
+        raise DNAError("fitting the extension offset needs fit_persistence (A and the offset "
+                       "are fitted together to z(0) over the forces)")
     if not fit_persistence and not (np.isfinite(A_nm) and A_nm > 0):
         raise DNAError(f"persistence length must be positive, got {A_nm!r}")
     curves = _as_curves(data)
@@ -554,17 +564,28 @@ def extract(
     z0_ok = [i for i, a in enumerate(analyses)
              if a is not None and popt.z0_min_failed <= a.z0 <= 1.0]
     dA = np.zeros(len(curves))
+    doff = np.zeros(len(curves))
     A_var_extra = float(A_err) ** 2
+    offset_z, off_var_extra, offset_fit = 0.0, 0.0, None
     if fit_persistence:
         if not z0_ok:
             raise ExtractionError("no force has a usable z(0): cannot fit the persistence length")
         pf = fit_persistence_length([forces[i] for i in z0_ok], [analyses[i].z0 for i in z0_ok],
                                     kT, z0_err=[analyses[i].z0_err for i in z0_ok],
-                                    model=wlc_model)
+                                    model=wlc_model, fit_offset=fit_extension_offset)
         A = pf.A_nm
         dA[z0_ok] = pf.dA_dz0
         explained = float(sum(dA[i] ** 2 * analyses[i].z0_err ** 2 for i in z0_ok))
         A_var_extra = max(pf.A_err**2 - explained, 0.0)
+        if fit_extension_offset:
+            offset_z = pf.offset_z
+            doff[z0_ok] = pf.doffset_dz0
+            explained = float(sum(doff[i] ** 2 * analyses[i].z0_err ** 2 for i in z0_ok))
+            off_var_extra = max(pf.offset_err_z**2 - explained, 0.0)
+            offset_fit = (offset_z * length_nm, pf.offset_err_z * length_nm)
+            if extension_offset_err_nm > 0:
+                log.info("extension offset fitted: the declared offset uncertainty is not "
+                         "propagated")
         if not 10.0 <= A <= 300.0:
             for i in z0_ok:
                 warnings[i].append(f"fitted persistence length A = {A:.3g} nm is implausible "
@@ -578,8 +599,9 @@ def extract(
         if i in failures:
             continue
         try:
-            derived[i] = derive_parameters(a.z0, a.alpha, a.z_beta, K0, a.force_pN, H, phi)
-            jac[i] = _jacobian([a.z0, a.alpha, a.z_beta, K0], a.force_pN, H, phi)
+            z0c, zbc = a.z0 - offset_z, a.z_beta - offset_z
+            derived[i] = derive_parameters(z0c, a.alpha, zbc, K0, a.force_pN, H, phi)
+            jac[i] = _jacobian([z0c, a.alpha, zbc, K0], a.force_pN, H, phi)
         except DNAError as exc:
             failures[i] = _reason(forces[i], str(exc))
             derived.pop(i, None)
@@ -592,8 +614,10 @@ def extract(
         c[1:, 1:] = a.cov_alpha_beta
         c[0, 2] = c[2, 0] = a.cov_z0_beta
         cov3[i] = c
+    declared = 0.0 if fit_extension_offset else float(extension_offset_err_nm) / length_nm
     joint = propagate(cov3, jac, len(curves), dA_dz0=dA, A_var_extra=A_var_extra,
-                      offset_var_z=(float(extension_offset_err_nm) / length_nm) ** 2, kT=kT)
+                      offset_var_z=declared**2, kT=kT, doff_dz0=doff,
+                      off_var_extra=off_var_extra)
     results = []
     for i, a in enumerate(analyses):
         f = forces[i]
@@ -605,7 +629,8 @@ def extract(
         C, J = joint.params[i], jac[i]
         err = np.sqrt(np.clip(np.diag(J @ C @ J.T), 0, None))
         warnings[i] += check_result(theta, rho, k3k0, float(err[2]), popt)
-        results.append(_force_row(a, theta, rho, k3k0, err, C, J, length_nm, warnings[i]))
+        results.append(_force_row(a, theta, rho, k3k0, err, C, J, length_nm, warnings[i],
+                                  offset_z))
         log.info("f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
                  a.force_pN, theta, err[0], rho, err[1], k3k0, err[2])
         for w in warnings[i]:
@@ -622,10 +647,12 @@ def extract(
                             length_nm=float(length_nm),
                             pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi,
                             cov_results=joint.results, combined_K3_over_K0=comb,
-                            extension_offset_err_nm=float(extension_offset_err_nm))
+                            extension_offset_err_nm=float(extension_offset_err_nm),
+                            extension_offset_fit_nm=offset_fit)
 
 
-def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings):
+def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings,
+               offset_z=0.0):
     fit = a.fit
     denom = math.sqrt(fit.cov[0, 0] * fit.cov[1, 1])
     corr = fit.cov[0, 1] / denom if denom > 0 else 0.0
@@ -637,8 +664,9 @@ def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warning
     cz[0, 1] = cz[1, 0] = C[0, 1]
     n_b_err = math.sqrt(max(float(g @ cz @ g), 0.0))
     return ForceResult(
-        force_pN=a.force_pN, z0=a.z0, z0_err=a.z0_err, slope=a.alpha, slope_err=a.alpha_err,
-        intercept=a.z_beta, intercept_err=a.z_beta_err, slope_intercept_corr=float(corr),
+        force_pN=a.force_pN, z0=a.z0 - offset_z, z0_err=math.sqrt(C[0, 0]), slope=a.alpha,
+        slope_err=a.alpha_err, intercept=a.z_beta - offset_z,
+        intercept_err=math.sqrt(C[2, 2]), slope_intercept_corr=float(corr),
         theta_rad=theta, theta_rad_err=float(err[0]), rho_nm=rho, rho_nm_err=float(err[1]),
         K3_over_K0=k3k0, K3_over_K0_err=float(err[2]), window_turns_min=fit.x_min,
         window_turns_max=fit.x_max, window_npoints=fit.n_points, window_auto=fit.automatic,

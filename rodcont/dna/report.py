@@ -49,6 +49,12 @@ def summary_table(result: ExtractionResult) -> str:
         lines.append(f"combined K3/K0 over {comb.n_forces} forces (inverse-variance weights, "
                      f"error with the correlations): {format_value(comb.value, comb.err)}"
                      f"{agree}")
+    if result.extension_offset_fit_nm is not None:
+        d, e = result.extension_offset_fit_nm
+        lines.append(f"extension offset fitted with A: {format_value(d, e)} nm (subtracted)")
+    elif result.extension_offset_err_nm > 0:
+        lines.append(f"declared extension offset uncertainty: "
+                     f"{result.extension_offset_err_nm:g} nm (correlated systematic)")
     A = format_value(result.A_nm, result.A_err)
     lines.append(f"A = {A} nm ({'fitted' if result.A_fitted else 'given'}), "
                  f"kT = {result.kT:.4g} pN nm, L = {result.length_nm:.6g} nm")

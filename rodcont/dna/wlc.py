@@ -152,6 +152,9 @@ class PersistenceFit:
         WLC model used.
     residuals : ndarray
         ``z0 - z_model`` at the fitted A.
+    offset_z, offset_err_z, doffset_dz0, cov_A_offset
+        With ``fit_offset``: the fitted extension offset (units of z), its uncertainty,
+        its sensitivity to each z0, and its covariance with A.
     """
 
     A_nm: float
@@ -159,10 +162,45 @@ class PersistenceFit:
     dA_dz0: np.ndarray
     model: str
     residuals: np.ndarray
+    offset_z: float = 0.0
+    offset_err_z: float = 0.0
+    doffset_dz0: np.ndarray | None = None
+    cov_A_offset: float = 0.0
+
+
+def _fit_with_offset(f, z, w, weighted, kT, model, A_guess) -> PersistenceFit:
+    """A and a common offset delta: ``z0_i = z_model(f_i, A) + delta`` (weighted LS)."""
+    if f.size < 3:
+        raise DNAError(f"fitting an extension offset with A needs >= 3 forces, got {f.size}")
+    sw = np.sqrt(w)
+
+    def resid(p):
+        return sw * (z - z_wlc(f, np.exp(p[0]), kT, model) - p[1])
+
+    sol = least_squares(resid, x0=[np.log(A_guess), 0.0], xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    A, delta = float(np.exp(sol.x[0])), float(sol.x[1])
+    X = np.column_stack([dz_dA(f, A, kT, model), np.ones_like(z)])    # d model / d(A, delta)
+    info = X.T @ (w[:, None] * X)
+    cov = np.linalg.inv(info)
+    r = z - z_wlc(f, A, kT, model) - delta
+    dof = f.size - 2
+    if weighted:
+        if dof > 0:
+            cov = cov * max(1.0, float(np.sum(w * r**2)) / dof)
+    else:
+        cov = cov * (float(np.sum(r**2)) / dof if dof > 0 else 0.0)
+    sens = np.linalg.solve(info, X.T * w)        # d(A, delta) / d z0_i
+    log.info("persistence length + offset fit (%s): A = %.4g +- %.2g nm, offset %.3g +- %.2g "
+             "(units of z) from %d forces", model, A, np.sqrt(cov[0, 0]), delta,
+             np.sqrt(cov[1, 1]), f.size)
+    return PersistenceFit(A_nm=A, A_err=float(np.sqrt(cov[0, 0])), dA_dz0=sens[0], model=model,
+                          residuals=r, offset_z=delta, offset_err_z=float(np.sqrt(cov[1, 1])),
+                          doffset_dz0=sens[1], cov_A_offset=float(cov[0, 1]))
 
 
 def fit_persistence_length(
-    forces_pN, z0, kT: float, z0_err=None, model: str = "marko-siggia", A_guess: float = 50.0
+    forces_pN, z0, kT: float, z0_err=None, model: str = "marko-siggia", A_guess: float = 50.0,
+    fit_offset: bool = False,
 ) -> PersistenceFit:
     """Fit the persistence length A to the zero-turn extensions ``z0(f)``.
 
@@ -203,6 +241,8 @@ def fit_persistence_length(
         weighted = False
     w = 1.0 / e**2 if weighted else np.ones_like(z)
     sw = np.sqrt(w)
+    if fit_offset:
+        return _fit_with_offset(f, z, w, weighted, kT, model, A_guess)
 
     def resid(logA):
         return sw * (z - z_wlc(f, np.exp(logA[0]), kT, model))
