@@ -223,3 +223,29 @@ def test_combined_k3k0_within_the_values_on_table1():
     comb = res.combined_K3_over_K0
     assert k.min() <= comb.value <= k.max()
     assert comb.p_value < 1e-3 and comb.err_scaled > comb.err   # the rows differ
+
+
+def test_global_fit_with_one_k3k0():
+    """Four forces sharing K3/K0 = 1.8, A fitted, offsets ~ N(0, 20 nm) declared as 20 nm:
+    the global fit's pulls and chi2 (3 dof).  Measured over 30 sets: pull sd 0.94 (global
+    fit) and 0.93 (weighted mean), mean chi2 2.9."""
+    rows = ((0.25, 0.427, 1.8), (0.44, 0.467, 1.8), (1.1, 0.488, 1.8), (2.95, 0.507, 1.8))
+    n = 12
+    offs = _spread(n, 20.0, 3)
+    pulls, chi2 = [], []
+    for k in range(n):
+        curves = lab.make_dataset(rows, seed=k, noise_nm=15, encoder_offset=0.13,
+                                  offset_nm=offs[k])
+        res = _run(curves, fit_persistence=True, A_nm=None, extension_offset_err_nm=20.0)
+        sf, cb = res.shared_fit, res.combined_K3_over_K0
+        assert sf.dof == 3 and sf.theta_rad.size == 4
+        pulls.append([(sf.K3_over_K0 - 1.8) / sf.K3_over_K0_err, (cb.value - 1.8) / cb.err])
+        chi2.append(sf.chi2)
+        # per-force angles of the global fit agree with the per-force extraction
+        th = np.array([x.theta_rad for x in res.forces])
+        assert np.all(np.abs(sf.theta_rad - th) < 0.5 * np.array(
+            [x.theta_rad_err for x in res.forces]))
+    p = np.abs(np.array(pulls))
+    assert np.all(p < 3)
+    assert 0.5 < np.std(np.array(pulls)[:, 0]) < 1.5
+    assert 1.5 < np.mean(chi2) < 4.5

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["JointCovariance", "propagate", "CombinedValue", "combine"]
+__all__ = ["JointCovariance", "propagate", "CombinedValue", "combine", "SharedFit",
+           "shared_k3k0_fit"]
 
 
 
@@ -40,6 +41,8 @@ class JointCovariance:
     params: dict[int, np.ndarray]
     results: np.ndarray
     A_var: float
+    full: np.ndarray | None = None
+    index: dict[int, int] | None = None
 
 
 def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *,
@@ -113,7 +116,10 @@ def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *
     ridx = np.concatenate([[3 * i, 3 * i + 1, 3 * i + 2] for i in rows]) if rows else []
     if rows:
         R[np.ix_(ridx, ridx)] = Y
-    return JointCovariance(params=params, results=R, A_var=A_var)
+    Pk = P.copy()                      # the full parameter covariance with K0 = A kT
+    Pk[-1, :] *= kT
+    Pk[:, -1] *= kT
+    return JointCovariance(params=params, results=R, A_var=A_var, full=Pk, index=pos)
 
 
 @dataclass(frozen=True)
@@ -163,3 +169,74 @@ def combine(values, cov) -> CombinedValue:
     Vi = np.linalg.pinv(V, hermitian=True)
     return CombinedValue(value=mean, err=math.sqrt(max(float(w @ V @ w), 0.0)),
                          chi2=float(r @ Vi @ r), dof=int(y.size - 1), n_forces=int(y.size))
+
+
+@dataclass(frozen=True)
+class SharedFit:
+    """Global fit of one K3/K0 shared by the forces (see :func:`shared_k3k0_fit`)."""
+
+    K3_over_K0: float
+    K3_over_K0_err: float
+    theta_rad: np.ndarray
+    theta_rad_err: np.ndarray
+    chi2: float
+    dof: int
+    forces: np.ndarray
+
+
+def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float, float]],
+                    K0: float, forces_pN, pitch_nm: float, phi3, k_start: float) -> SharedFit:
+    """Fit ``(z0_i, theta_i)`` per force and one K3/K0 (and K0) to all forces at once.
+
+    The data are every force's ``(z0_i, alpha_i, z_beta_i)`` and K0 with their joint
+    covariance (:func:`propagate`); the model is the paper's eqs. (15)-(16):
+    ``alpha_i = -(4 pi z0_i / (H sin 2theta_i)) sqrt(K0 phi3(theta_i) / f_i)``,
+    ``z_beta_i = z0_i (1 + (1/cos 2theta_i - 1) / K)``.  Generalised nonlinear least
+    squares (whitened with the Cholesky factor); ``dof = m - 1``.  K0 is a parameter
+    with its measurement when its variance is positive, else fixed.
+    """
+    from scipy.optimize import least_squares
+
+    rows = sorted(values)
+    m = len(rows)
+    if m < 2:
+        raise ValueError("a shared fit needs at least two forces")
+    pos = joint.index
+    sel = [3 * pos[i] + k for i in rows for k in range(3)]
+    fitK0 = joint.full[-1, -1] > 0
+    if fitK0:
+        sel.append(joint.full.shape[0] - 1)
+    V = joint.full[np.ix_(sel, sel)]
+    d = np.array([v for i in rows for v in values[i]] + ([K0] if fitK0 else []))
+    scale = np.sqrt(np.diag(V))
+    # a fitted A is a linear function of the z0's: V can be singular; a relative jitter
+    # of 1e-10 keeps that constraint (to 1e-5 of each sigma) and makes V invertible
+    Lc = np.linalg.cholesky(V / np.outer(scale, scale) + 1e-10 * np.eye(len(sel)))
+    f = np.asarray([forces_pN[i] for i in rows], float)
+    from .extract import solve_theta
+
+    th0 = np.array([solve_theta(values[i][1], values[i][0], K0, forces_pN[i], pitch_nm, phi3)
+                    for i in rows])
+    p0 = np.concatenate([[values[i][0] for i in rows], th0, [k_start], [K0] if fitK0 else []])
+
+    def model(p):
+        z0, th, k = p[:m], p[m:2 * m], p[2 * m]
+        k0 = p[2 * m + 1] if fitK0 else K0
+        alpha = -4 * np.pi * z0 / (pitch_nm * np.sin(2 * th)) * np.sqrt(k0 * phi3(th) / f)
+        zb = z0 * (1 + (1 / np.cos(2 * th) - 1) / k)
+        out = np.column_stack([z0, alpha, zb]).ravel()
+        return np.concatenate([out, [k0]]) if fitK0 else out
+
+    def resid(p):
+        return np.linalg.solve(Lc, (d - model(p)) / scale)
+
+    sol = least_squares(resid, p0, x_scale=np.maximum(np.abs(p0), 1e-12), xtol=1e-14,
+                        ftol=1e-14, gtol=1e-14)
+    J = sol.jac
+    cov = np.linalg.pinv(J.T @ J)
+    chi2 = float(sol.fun @ sol.fun)
+    return SharedFit(K3_over_K0=float(sol.x[2 * m]),
+                     K3_over_K0_err=float(np.sqrt(cov[2 * m, 2 * m])),
+                     theta_rad=sol.x[m:2 * m].copy(),
+                     theta_rad_err=np.sqrt(np.diag(cov)[m:2 * m]), chi2=chi2, dof=m - 1,
+                     forces=f)

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .checks import PlausibilityOptions, check_curve, check_result
-from .covariance import CombinedValue, combine, propagate
+from .covariance import CombinedValue, SharedFit, combine, propagate, shared_k3k0_fit
 from .errors import DataError, DNAError, ExtractionError, NoLinearRegimeError
 from .linear_regime import (
     DetectionOptions,
@@ -190,8 +190,10 @@ class ExtractionResult:
     ``(theta, rho, K3/K0)`` over the forces (correlated through a fitted A and the
     extension offset; NaN for failed forces); ``combined_K3_over_K0`` the
     inverse-variance weighted mean over the forces that did not fail, its error with
-    that covariance.  ``A_err`` includes the offset term.  :meth:`rows` gives the table
-    written to ``extraction.csv``, :meth:`table` the same as a numpy structured array.
+    that covariance; ``shared_fit`` the global fit with one K3/K0 for all those forces
+    (:func:`rodcont.dna.covariance.shared_k3k0_fit`).  ``A_err`` includes the offset
+    term.  :meth:`rows` gives the table written to ``extraction.csv``, :meth:`table` the
+    same as a numpy structured array.
     """
 
     forces: list[ForceResult]
@@ -209,6 +211,7 @@ class ExtractionResult:
     combined_K3_over_K0: CombinedValue | None = None
     extension_offset_err_nm: float = 0.0
     extension_offset_fit_nm: tuple[float, float] | None = None
+    shared_fit: SharedFit | None = None
 
     @property
     def any_failed(self) -> bool:
@@ -638,6 +641,14 @@ def extract(
     ok = [i for i, r in enumerate(results) if r.ok]
     k_idx = [3 * i + 2 for i in ok]
     comb = combine([results[i].K3_over_K0 for i in ok], joint.results[np.ix_(k_idx, k_idx)])
+    shared = None
+    if len(ok) >= 2:
+        vals = {i: (analyses[i].z0 - offset_z, analyses[i].alpha, analyses[i].z_beta - offset_z)
+                for i in ok}
+        try:
+            shared = shared_k3k0_fit(joint, vals, K0, forces, H, phi, comb.value)
+        except (ValueError, np.linalg.LinAlgError, DNAError) as exc:
+            log.warning("shared K3/K0 fit failed: %s", exc)
     if ok:
         log.info("combined K3/K0 over %d forces: %.4g +- %.2g (chi2 %.3g / %d dof)",
                  comb.n_forces, comb.value, comb.err, comb.chi2, comb.dof)
@@ -648,7 +659,7 @@ def extract(
                             pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi,
                             cov_results=joint.results, combined_K3_over_K0=comb,
                             extension_offset_err_nm=float(extension_offset_err_nm),
-                            extension_offset_fit_nm=offset_fit)
+                            extension_offset_fit_nm=offset_fit, shared_fit=shared)
 
 
 def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings,

@@ -49,6 +49,11 @@ def summary_table(result: ExtractionResult) -> str:
         lines.append(f"combined K3/K0 over {comb.n_forces} forces (inverse-variance weights, "
                      f"error with the correlations): {format_value(comb.value, comb.err)}"
                      f"{agree}")
+    sf = result.shared_fit
+    if sf is not None:
+        lines.append(f"global fit with one K3/K0 for all forces: "
+                     f"{format_value(sf.K3_over_K0, sf.K3_over_K0_err)}, chi2 = {sf.chi2:.3g} "
+                     f"/ {sf.dof} dof")
     if result.extension_offset_fit_nm is not None:
         d, e = result.extension_offset_fit_nm
         lines.append(f"extension offset fitted with A: {format_value(d, e)} nm (subtracted)")
