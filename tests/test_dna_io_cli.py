@@ -213,3 +213,18 @@ def test_cli_subprocess_and_generator_script(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip() == (f"rodcont extract: error: {bad}:3: non-numeric value 'oops' "
                                 f"in column 'extension_nm'")
+
+
+def test_cli_verbosity(good_csv, tmp_path, capsys):
+    import logging
+
+    argv = ["extract", str(good_csv), "--basepairs", "48000", "--persistence-length", "51",
+            "--kT", "4.17", "--out", str(tmp_path / "o"), "--no-plot"]
+    assert main(argv) == 0
+    assert not logging.getLogger("rodcont.dna").isEnabledFor(logging.INFO)
+    assert main([*argv, "-v"]) == 0
+    assert logging.getLogger("rodcont.dna").isEnabledFor(logging.INFO)
+    assert main([*argv, "-q"]) == 0
+    assert not logging.getLogger("rodcont.dna").isEnabledFor(logging.WARNING)
+    assert capsys.readouterr().out.count("f (pN)") == 2     # the table, not with -q
+    logging.getLogger("rodcont.dna").setLevel(logging.NOTSET)
