@@ -18,10 +18,13 @@ linear map of the sources.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 __all__ = ["JointCovariance", "propagate", "CombinedValue", "combine", "SharedFit",
            "shared_k3k0_fit"]
@@ -185,7 +188,8 @@ class SharedFit:
 
 
 def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float, float]],
-                    K0: float, forces_pN, pitch_nm: float, phi3, k_start: float) -> SharedFit:
+                    K0: float, forces_pN, pitch_nm: float, phi3, k_start: float,
+                    max_nfev: int = 100) -> SharedFit:
     """Fit ``(z0_i, theta_i)`` per force and one K3/K0 (and K0) to all forces at once.
 
     The data are every force's ``(z0_i, alpha_i, z_beta_i)`` and K0 with their joint
@@ -194,6 +198,12 @@ def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float
     ``z_beta_i = z0_i (1 + (1/cos 2theta_i - 1) / K)``.  Generalised nonlinear least
     squares (whitened with the Cholesky factor); ``dof = m - 1``.  K0 is a parameter
     with its measurement when its variance is positive, else fixed.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two forces, or no convergence within ``max_nfev`` evaluations (e.g.
+        forces whose K3/K0 differ by many of their tiny errors).
     """
     from scipy.optimize import least_squares
 
@@ -227,11 +237,16 @@ def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float
         out = np.column_stack([z0, alpha, zb]).ravel()
         return np.concatenate([out, [k0]]) if fitK0 else out
 
-    def resid(p):
-        return np.linalg.solve(Lc, (d - model(p)) / scale)
+    from scipy.linalg import solve_triangular
 
-    sol = least_squares(resid, p0, x_scale=np.maximum(np.abs(p0), 1e-12), xtol=1e-14,
-                        ftol=1e-14, gtol=1e-14)
+    def resid(p):
+        return solve_triangular(Lc, (d - model(p)) / scale, lower=True)
+
+    sol = least_squares(resid, p0, x_scale=np.maximum(np.abs(p0), 1e-12), xtol=1e-12,
+                        ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+    if sol.status <= 0:
+        raise ValueError(f"no convergence in {max_nfev} evaluations ({sol.message})")
+    log.debug("shared K3/K0 fit: %d evaluations", sol.nfev)
     J = sol.jac
     cov = np.linalg.pinv(J.T @ J)
     chi2 = float(sol.fun @ sol.fun)

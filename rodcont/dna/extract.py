@@ -648,7 +648,7 @@ def extract(
         try:
             shared = shared_k3k0_fit(joint, vals, K0, forces, H, phi, comb.value)
         except (ValueError, np.linalg.LinAlgError, DNAError) as exc:
-            log.warning("shared K3/K0 fit failed: %s", exc)
+            log.warning("global fit with one K3/K0 failed (do the forces share one?): %s", exc)
     if ok:
         log.info("combined K3/K0 over %d forces: %.4g +- %.2g (chi2 %.3g / %d dof)",
                  comb.n_forces, comb.value, comb.err, comb.chi2, comb.dof)

@@ -51,9 +51,13 @@ def summary_table(result: ExtractionResult) -> str:
                      f"{agree}")
     sf = result.shared_fit
     if sf is not None:
+        from scipy.stats import chi2 as _chi2
+
+        bad = sf.dof > 0 and _chi2.sf(sf.chi2, sf.dof) < 1e-3
         lines.append(f"global fit with one K3/K0 for all forces: "
                      f"{format_value(sf.K3_over_K0, sf.K3_over_K0_err)}, chi2 = {sf.chi2:.3g} "
-                     f"/ {sf.dof} dof")
+                     f"/ {sf.dof} dof" + (": rejected, the forces do not share one K3/K0"
+                                          if bad else ""))
     if result.extension_offset_fit_nm is not None:
         d, e = result.extension_offset_fit_nm
         lines.append(f"extension offset fitted with A: {format_value(d, e)} nm (subtracted)")
