@@ -99,3 +99,21 @@ def test_encoder_offset_grid_extracts_with_honest_centre():
         assert abs(x.theta_rad - c.theta) < 3 * x.theta_rad_err
         assert abs(x.K3_over_K0 - c.k3k0) < 3 * x.K3_over_K0_err
         assert math.isfinite(x.K3_over_K0)
+
+
+def test_centre_options_through_extract():
+    curves = lab.make_dataset(((1.1, 0.488, 1.86),), seed=5, noise_nm=15, encoder_offset=2.0)
+    data = {c.force_pN: (c.turns, c.extension_nm) for c in curves}
+    kw = dict(length_nm=L_LAMBDA, kT=4.173, A_nm=51)
+    fit = extract(data, **kw).forces[0]
+    none = extract(data, centre="none", **kw).forces[0]
+    given = extract(data, centre=2.0, top_half_width=20.0, **kw).forces[0]
+    assert "vertex" in fit.z0_method and abs(fit.hat_centre_turns - 2.0) < 3 * \
+        fit.hat_centre_turns_err
+    assert "encoder zero trusted" in none.z0_method and none.hat_centre_turns == 0.0
+    assert "centre given" in given.z0_method and given.hat_centre_turns == 2.0
+    assert given.z0_npoints < fit.z0_npoints
+    # a 2-turn encoder offset moves the intercept (taken at n = 0) by slope x 2 turns:
+    # with the centre fitted or given, the buckling point is the same within errors
+    assert abs(fit.buckling_turns - given.buckling_turns) < 3 * fit.buckling_turns_err
+    assert abs(none.buckling_turns - fit.buckling_turns) > 1.0
