@@ -28,7 +28,8 @@ import numpy as np
 
 from .errors import NoLinearRegimeError
 
-__all__ = ["DetectionOptions", "LinearFit", "robust_noise", "fit_line", "detect_linear_regime"]
+__all__ = ["DetectionOptions", "LinearFit", "robust_noise", "fit_line", "detect_linear_regime",
+           "hinge_breakpoint"]
 
 log = logging.getLogger(__name__)
 
@@ -150,18 +151,50 @@ def fit_line(x, y, *, automatic: bool = False, noise_estimate: float = float("na
 
 
 def _hinge_fit(x, y, min_after: int):
-    """Best continuous plateau + line model over breakpoints at the data abscissae."""
-    best = None
+    """Best continuous plateau + line model over breakpoints at the data abscissae.
+
+    ``x`` sorted.  For the breakpoint ``x[k-1]`` the regressor ``h = max(0, x - x[k-1])``
+    is non-zero only on the suffix ``j >= k``, so the normal equations of every
+    breakpoint come from suffix sums (vectorised, O(n)).
+    """
     n = x.size
-    for k in range(1, n - min_after + 1):
-        xb = x[k - 1]
-        h = np.maximum(0.0, x - xb)
-        X = np.column_stack([np.ones(n), h])
-        coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-        rss = float(np.sum((y - X @ coef) ** 2))
-        if best is None or rss < best[0]:
-            best = (rss, xb, coef[0], coef[1])
-    return best
+    x0, y0 = float(x[0]), float(np.mean(y))     # shifts that limit cancellation in rss
+    x, y = x - x0, y - y0
+    ks = np.arange(1, n - min_after + 1)
+    xb = x[ks - 1]
+    cs = lambda v: np.concatenate([np.cumsum(v[::-1])[::-1], [0.0]])  # noqa: E731
+    S1, S2, Sxy = cs(x)[ks], cs(x * x)[ks], cs(x * y)[ks]
+    Sy_suf = cs(y)[ks]
+    m = (n - ks).astype(float)
+    sh = S1 - m * xb
+    shh = S2 - 2 * xb * S1 + m * xb * xb
+    shy = Sxy - xb * Sy_suf
+    sy, syy = float(np.sum(y)), float(np.sum(y * y))
+    det = n * shh - sh * sh
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = (n * shy - sh * sy) / det
+        c = (sy - b * sh) / n
+        rss = syy - c * sy - b * shy
+    rss = np.where(det > 1e-300 * max(1.0, n * float(np.max(shh))), rss, np.inf)
+    k = int(np.argmin(rss))
+    return float(rss[k]), float(xb[k]) + x0, float(c[k]) + y0, float(b[k])
+
+
+def hinge_breakpoint(turns, z, min_after: int = 6) -> float | None:
+    """Breakpoint (turns) of the best plateau + line fit on the ``n >= 0`` side.
+
+    A first guess of where buckling starts, used to size the top window of the
+    z(0) fit; None when there are too few points or the fitted line does not descend.
+    """
+    n = np.asarray(turns, dtype=float)
+    y = np.asarray(z, dtype=float)
+    pos = np.flatnonzero(n >= 0)
+    order = pos[np.argsort(n[pos], kind="stable")]
+    x, y = n[order], y[order]
+    if x.size < min_after + 3:
+        return None
+    _, xb, _, b = _hinge_fit(x, y, min_after)
+    return float(xb) if b < 0 and xb > 0 else None
 
 
 def _window_stats(x, y, m: int, starts: np.ndarray):
@@ -192,27 +225,33 @@ def _edge_statistic(x, y, s: float, side: str) -> float:
     Each group of ``q`` edge points is compared with the line fitted to the other
     points (prediction residual, with the prediction variance).  For the start the
     statistic is signed so that a group *below* the line (a rounded buckling corner)
-    counts positive; for the end it is the absolute value.
+    counts positive; for the end it is the absolute value.  All q at once from prefix
+    and suffix sums (shifted by the window mean against cancellation).
     """
     m = x.size
     if side == "end":
         x, y = x[::-1], y[::-1]
-    best = -np.inf
-    for q in range(1, max(1, m // 3) + 1):
-        xr, yr = x[q:], y[q:]
-        if xr.size < 3:
-            break
-        xm = xr.mean()
-        u = xr - xm
-        suu = float(np.sum(u * u))
-        b = float(np.sum(u * yr) / suu)
-        pred = yr.mean() + b * (x[:q] - xm)
-        e = float(np.mean(y[:q] - pred))
-        var = s**2 * (1.0 / q + 1.0 / xr.size + (x[:q].mean() - xm) ** 2 / suu)
-        t = e / np.sqrt(var)
-        stat = -t if side == "start" else abs(t)
-        best = max(best, stat)
-    return best
+    qmax = min(max(1, m // 3), m - 3)
+    if qmax < 1:
+        return -np.inf
+    x = x - x.mean()
+    y = y - y.mean()
+    q = np.arange(1, qmax + 1)
+    cx, cy = np.cumsum(x), np.cumsum(y)
+    cxx, cxy = np.cumsum(x * x), np.cumsum(x * y)
+    Tx, Ty, Txx, Txy = cx[-1], cy[-1], cxx[-1], cxy[-1]
+    nr = (m - q).astype(float)
+    sx, sy = Tx - cx[q - 1], Ty - cy[q - 1]
+    sxx, sxy = Txx - cxx[q - 1], Txy - cxy[q - 1]
+    xm, ym = sx / nr, sy / nr
+    suu = sxx - nr * xm * xm
+    b = (sxy - nr * xm * ym) / suu
+    xq, yq = cx[q - 1] / q, cy[q - 1] / q
+    e = yq - (ym + b * (xq - xm))
+    var = s**2 * (1.0 / q + 1.0 / nr + (xq - xm) ** 2 / suu)
+    t = e / np.sqrt(var)
+    stat = -t if side == "start" else np.abs(t)
+    return float(np.max(stat))
 
 
 def detect_linear_regime(turns, z, options: DetectionOptions | None = None,
