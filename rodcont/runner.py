@@ -38,6 +38,16 @@ def _base_dir(cfg: dict) -> Path | None:
     return Path(src).resolve().parent if src else None
 
 
+def _beside_config(cfg: dict, path: str) -> str:
+    """A relative path from the config: beside the config file if it exists there, else as
+    given (the working directory), as problem files are found."""
+    base = _base_dir(cfg)
+    p = Path(path).expanduser()
+    if not p.is_absolute() and base is not None and (base / p).exists():
+        return str(base / p)
+    return str(p)
+
+
 def build_problem(cfg: dict) -> BVP:
     """The problem a validated config names, with its parameters set and its code guarded
     (:func:`rodcont.problems.guard`)."""
@@ -192,7 +202,7 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     try:
         restart = cfg["continuation"]["restart"]
         if restart:
-            start = _restart_point(cont, restart)
+            start = _restart_point(cont, _beside_config(cfg, restart))
         else:
             start = cont.start(initial_guess(coll, prob, cont.mesh),
                                direction=np.sign(st.ds))

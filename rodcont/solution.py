@@ -47,13 +47,20 @@ class Solution:
     def _seg(self, state: str, segment: str | None) -> tuple[int, int]:
         if segment is None:
             hits = [i for i, s in enumerate(self.coll.bvp.segments) if state in s.states]
-            if len(hits) != 1:
-                raise KeyError(
-                    f"state {state!r} found in {len(hits)} segments; name the segment"
-                )
+            if not hits:
+                known = sorted({x for s in self.coll.bvp.segments for x in s.states})
+                raise KeyError(f"no state {state!r}; states: {known}")
+            if len(hits) > 1:
+                raise KeyError(f"state {state!r} is in segments "
+                               f"{[self._segnames[i] for i in hits]}; name the segment")
             si = hits[0]
         else:
+            if segment not in self._segnames:
+                raise KeyError(f"no segment {segment!r}; segments: {self._segnames}")
             si = self._segnames.index(segment)
+            if state not in self.coll.bvp.segments[si].states:
+                raise KeyError(f"segment {segment!r} has no state {state!r} (has "
+                               f"{self.coll.bvp.segments[si].states})")
         return si, self.coll.bvp.segments[si].states.index(state)
 
     def length(self, segment: str | None = None) -> float:

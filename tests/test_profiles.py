@@ -118,3 +118,33 @@ def test_switch_side_from_yaml(tmp_path):
     assert ys["positive"] * ys["negative"] < 0
     assert main(["run", str(root / "configs" / "elastica.yaml"), "--out", str(tmp_path / "x"),
                  "--set", "continuation.switch.side=up"]) == 2
+
+
+def test_solution_names_unknown_states_and_segments(continuer):
+    cont, start = continuer(bratu.build(segments=2), 5, 3, ["lambda"], ds=0.1, max_steps=1)
+    sol = cont.solution(start)
+    with pytest.raises(KeyError, match="no state 'thta'; states"):
+        sol.start("thta")
+    with pytest.raises(KeyError, match="name the segment"):
+        sol.start("u")
+    with pytest.raises(KeyError, match="no segment 'zz'"):
+        sol.start("u", "zz")
+
+
+def test_restart_path_beside_the_config(tmp_path):
+    import shutil
+
+    from rodcont.cli import main
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    first = tmp_path / "first"
+    assert main(["run", str(root / "configs" / "bratu.yaml"), "--out", str(first),
+                 "--set", "output.plot=false"]) == 0
+    cfg_dir = tmp_path / "scene"
+    cfg_dir.mkdir()
+    shutil.copytree(first / "solutions", cfg_dir / "sol")
+    text = (root / "configs" / "bratu.yaml").read_text()
+    (cfg_dir / "c.yaml").write_text(text)
+    assert main(["run", str(cfg_dir / "c.yaml"), "--out", str(tmp_path / "again"),
+                 "--set", "output.plot=false", "--set", "continuation.restart=sol/LP1.npz",
+                 "--set", "continuation.max_steps=3"]) == 0
