@@ -77,6 +77,7 @@ SCHEMA: dict[str, Any] = {
             "bounds": {"*": ((list,), None)},
         },
         "restart": ((str, type(None)), None),
+        "two_parameter": ((list,), []),  # [{at: LP1, parameter: tension, ds, ...}]
     },
     "discretization": {
         "ntst": ((int, dict), 10),  # every segment, or segment -> NTST
@@ -163,8 +164,32 @@ def _name_list(section: dict, key: str, full: str) -> None:
             raise ConfigError(f"{full}[{i}]: expected a name, got {v!r}")
 
 
+TWO_PARAMETER_KEYS = {"at", "parameter", "ds", "ds_max", "max_steps", "bounds", "direction"}
+
+
+def _check_two_parameter(c: dict) -> None:
+    for i, e in enumerate(c["two_parameter"]):
+        key = f"continuation.two_parameter[{i}]"
+        if not isinstance(e, dict) or "at" not in e or "parameter" not in e:
+            raise ConfigError(f"{key} must be {{at: LABEL, parameter: NAME[, ds, ds_max, "
+                              f"max_steps, bounds, direction]}}, got {e!r}")
+        unknown = set(e) - TWO_PARAMETER_KEYS
+        if unknown:
+            raise ConfigError(f"{key}: unknown key(s) {sorted(unknown)}; known: "
+                              f"{sorted(TWO_PARAMETER_KEYS)}")
+        for k in ("ds", "ds_max"):
+            if k in e:
+                _check_type(f"{key}.{k}", e[k], NUM)
+        if "max_steps" in e:
+            _check_type(f"{key}.max_steps", e["max_steps"], (int,))
+        for name, v in (e.get("bounds") or {}).items():
+            if not (isinstance(v, list) and len(v) == 2):
+                raise ConfigError(f"{key}.bounds.{name} must be [low, high], got {v!r}")
+
+
 def _check_values(cfg: dict) -> None:
     d, c, s = cfg["discretization"], cfg["continuation"], cfg["solver"]
+    _check_two_parameter(c)
     _name_list(c, "free", "continuation.free")
     _name_list(c["switch"], "at", "continuation.switch.at")
     for seg, n in (d["ntst"].items() if isinstance(d["ntst"], dict) else [(None, d["ntst"])]):

@@ -317,6 +317,8 @@ class Continuer:
         return pt
 
     def _label(self, br: Branch, pt: Point, kind: str) -> None:
+        # a problem may name its special points (on a curve of folds, a fold is a cusp)
+        kind = self.coll.bvp.metadata.get("point_types", {}).get(kind, kind)
         pt.type = kind
         pt.label = self.writer.new_label(kind)
         pt.monitors.update(self.monitors(pt.u, pt.mesh, labels_only=True))

@@ -210,6 +210,7 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         try:
             branches = run_.follow(cont, start, label_start=True)
             _switch(cfg, run_, branches)
+            _two_parameter(cfg, run_)
         except (ConfigError, UserCodeError):
             raise
         except Exception as e:
@@ -265,6 +266,46 @@ def _switch(cfg: dict, run_: Run, branches) -> None:
             raise ConfigError(f"continuation.switch.at: {label} is a {bp.type}, "
                               "not a branch point")
         run_.switch(owner[id(br)], bp, settings=switch)
+
+
+def _two_parameter(cfg: dict, run_: Run) -> None:
+    """Each ``continuation.two_parameter`` entry: the located fold or branch point ``at``
+    continued in a second ``parameter`` (:mod:`rodcont.twopar`), a branch of the run."""
+    from . import twopar
+
+    special = {p.label: (p, b) for b, _ in run_.continuers for p in b.special}
+    owner = {id(b): c for b, c in run_.continuers}
+    for i, e in enumerate(cfg["continuation"]["two_parameter"]):
+        key = f"continuation.two_parameter[{i}]"
+        if e["at"] not in special:
+            raise ConfigError(f"{key}.at: no point labelled {e['at']!r} (found "
+                              f"{sorted(special)})")
+        pt, br = special[e["at"]]
+        if pt.type not in ("LP", "BP"):
+            raise ConfigError(f"{key}.at: {e['at']} is a {pt.type}; a fold (LP) or a branch "
+                              "point (BP) can be continued")
+        cont = owner[id(br)]
+        first = cont.set.parameter
+        if e["parameter"] not in cont.coll.param_names or e["parameter"] in cont.coll.free:
+            raise ConfigError(f"{key}.parameter: {e['parameter']!r} must be a fixed parameter "
+                              f"of the problem (fixed: "
+                              f"{[n for n in cont.coll.param_names if n not in cont.coll.free]})")
+        ext = twopar.singular_point_bvp(cont.coll.bvp, first, cont.coll.free[1:])
+        twopar.start_guess(cont, pt, ext)
+        st = Settings(e["parameter"], ds=float(e.get("ds", cont.set.ds)) * float(
+            e.get("direction", 1)), ds_min=cont.set.ds_min,
+            ds_max=float(e.get("ds_max", cont.set.ds_max)),
+            max_steps=int(e.get("max_steps", cont.set.max_steps)),
+            bounds={k: (float(v[0]), float(v[1])) for k, v in (e.get("bounds") or {}).items()},
+            theta=cont.set.theta, adapt_every=cont.set.adapt_every,
+            error_tolerance=cont.set.error_tolerance,
+            locate_tolerance=cont.set.locate_tolerance, chord=cont.set.chord)
+        c2 = run_.continuer(ext, st)
+        start = c2.start(initial_guess(c2.coll, ext, cont.mesh if len(cont.mesh) == len(
+            c2.mesh) else c2.mesh), direction=np.sign(st.ds))
+        branches = run_.follow(c2, start, parent=e["at"], label_start=False)
+        run_.writer.set_branch_info(branches[0], continues=e["at"],
+                                    parameters=[e["parameter"], first])
 
 
 def _restart_point(cont: Continuer, path: str):
