@@ -69,6 +69,7 @@ def test_buckling_curve_of_the_twisted_rod(tmp_path):
     f = np.array([float(r["tension"]) for r in rows])
     n = np.array([float(r["turns"]) for r in rows])
     ref = np.array([critical_turns(fi, 1.0, 1.5, 1.0) for fi in f])
-    # the linear-stability condition at every point (measured 2.7e-10 up to f = 300, 20 x 4; 4.1e-8 at f = 1000, as the one-parameter runs there)
+    # the linear-stability condition at every point (measured 2.7e-10 up to f = 300 at
+    # 20 x 4; 4.1e-8 at f = 1000, as the one-parameter runs there)
     assert np.abs(n - ref).max() < 3e-9
     assert f.max() == pytest.approx(300.0, abs=1e-9)
