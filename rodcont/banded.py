@@ -106,7 +106,7 @@ class BandedChain:
     def _sigma(self, b, g):
         return self._start[b] + g
 
-    def _rows(self, lo, grows) -> tuple[list, list, list]:
+    def _rows(self, lo, grows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Augmented rows, block by block: [σ_0 = 0 (first block)], the links
         σ_{b+1} − σ_b − g_b·x_b, the block's local rows, the links p_{b+1} − p_b (links in all
         but the last block), the global rows' final equations (last block). Returns the
@@ -124,7 +124,9 @@ class BandedChain:
 
         ri = 0
         for g in range(ng):
-            cr.append(ri), cc.append(self._sigma(0, g)), cv.append(1.0)
+            cr.append(ri)
+            cc.append(self._sigma(0, g))
+            cv.append(1.0)
             ri += 1
         for b in range(nb):
             last = b == nb - 1
@@ -143,7 +145,9 @@ class BandedChain:
                 ri += 1
         self.row_of[grows] = ri + np.arange(ng)
         for g in range(ng):
-            cr.append(ri), cc.append(self._sigma(nb - 1, g)), cv.append(1.0)
+            cr.append(ri)
+            cc.append(self._sigma(nb - 1, g))
+            cv.append(1.0)
             ri += 1
         if ri != self.N:
             raise ValueError(f"augmented system not square: {ri} rows, {self.N} columns")

@@ -156,8 +156,9 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
         else:
             U, _ = np.linalg.qr(fac.solve(V, transpose=True))
         ride = last and Uw is not None and U is not Uw  # Uw rides along in the same solve
-        X = fac.solve(np.hstack([U, Uw]) if ride else U)
+        X = fac.solve(np.hstack([U, Uw]) if ride and Uw is not None else U)
         if last and Uw is not None:
+            assert warm is not None  # Uw is warm's
             warm_H = warm[0].T @ X[:, k:] if ride else warm[0].T @ X
         V, H = np.linalg.qr(X[:, :k])  # H = Vᵀ M⁻¹ U
     # pair the two bases (singular vectors of H): Vᵀ M⁻¹ U is then diagonal at this point, so
@@ -167,7 +168,7 @@ def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None 
     return Bases(V @ P, U @ Qt.T, sigma, None if warm is None else warm[0], Uw, warm_H)
 
 
-def _reduced_eigs(p: Point, bases: tuple, ref: np.ndarray | None = None):
+def _reduced_eigs(p: Point, bases: Bases, ref: np.ndarray | None = None):
     """Eigenvalues of the reduced matrix ``G = (Vᵀ M⁻¹ U)⁻¹`` (k × k) at p in the fixed bases
     of the step's start — a smooth Lyapunov–Schmidt-like reduction of M whose eigenvalues pass
     through zero, one per branch point, where M is singular — and its eigenvectors; ordered
@@ -224,6 +225,7 @@ def _subspace_crossings(cont: Continuer, A: Point, B: Point, offset: float = 0.0
     step is halved at a converged midpoint carrying its own bases, up to :data:`MAX_SPLITS`
     times; the halves are tested on their own."""
     bases = A.nullspace
+    assert bases is not None  # the caller's condition, and the halves' (converged with bases)
     wa, Ya = _reduced_eigs(A, bases)
     wb, _ = _reduced_eigs(B, bases, Ya)
     ds = float((cont.W * A.tangent) @ (B.u - A.u))  # B's arclength on A's hyperplanes
@@ -235,12 +237,14 @@ def _subspace_crossings(cont: Continuer, A: Point, B: Point, offset: float = 0.0
                       B.step)
             return (_subspace_crossings(cont, A, P, offset, depth + 1)
                     + _subspace_crossings(cont, P, B, offset + 0.5 * ds, depth + 1))
-    out = []
+    out: list[tuple[TestFn, Span]] = []
     for i in range(len(wa)):
         real = abs(wa[i].imag) <= 1e-6 * abs(wa[i]) and abs(wb[i].imag) <= 1e-6 * abs(wb[i])
         if real and wa[i].real * wb[i].real < 0:
-            out.append((lambda p, i=i: float(_reduced_eigs(p, bases, Ya)[0][i].real),
-                        (A, B, ds, offset)))
+            def fn(p: Point, i: int = i) -> float:
+                return float(_reduced_eigs(p, bases, Ya)[0][i].real)
+
+            out.append((fn, (A, B, ds, offset)))
     return out
 
 

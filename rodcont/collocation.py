@@ -32,6 +32,7 @@ from functools import cached_property
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .bvp import BVP, EndValues, ProblemError
 
@@ -243,7 +244,8 @@ class Collocation:
         # small caches keyed on array contents (see _mesh_data, _error_terms)
         self._mesh_cache: dict[tuple, _MeshData] = {}
         self._node_positions: dict[tuple[int, int], np.ndarray] = {}
-        self._error_cache: tuple[tuple, tuple[float, np.ndarray]] | None = None
+        self._error_cache: tuple[tuple[bytes, bytes],
+                                 tuple[float, tuple[np.ndarray, ...]]] | None = None
         t0 = time.perf_counter()
         self._build()
         if self.n_equations != self.size - 1:
@@ -472,7 +474,7 @@ class Collocation:
         L = self.basis.gauss_values((sigma - sg[j]) / (sg[j + 1] - sg[j]))  # (len, m)
         return np.einsum("ak,akn->an", L, self.algebraic_values(u, si)[j])
 
-    def pack(self, parts: list[tuple[np.ndarray, np.ndarray]], free: np.ndarray) -> np.ndarray:
+    def pack(self, parts: list[tuple[np.ndarray, np.ndarray]], free: ArrayLike) -> np.ndarray:
         """The unknown vector from ``(mesh values (NTST+1, n), stage values (NTST, m, n + nz))``
         per segment and the free parameters."""
         chunks = []
@@ -480,7 +482,7 @@ class Collocation:
             chunks += [np.asarray(xm).ravel(), np.asarray(Xs).ravel()]
         return np.concatenate(chunks + [np.asarray(free, float)])
 
-    def from_function(self, mesh: np.ndarray, fn_per_segment, free: np.ndarray) -> np.ndarray:
+    def from_function(self, mesh: np.ndarray, fn_per_segment, free: ArrayLike) -> np.ndarray:
         """Sample ``fn_per_segment[si](sigma) -> (len, n)`` at the mesh and stage nodes."""
         parts = []
         for si, lay in enumerate(self.layout):
@@ -531,7 +533,7 @@ class Collocation:
                                                   lay.mesh_slice.start + lay.ntst * lay.n + k)
         return self._node_positions[key]
 
-    def norm_weights(self, mesh: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    def norm_weights(self, mesh: np.ndarray, theta: float | np.ndarray) -> np.ndarray:
         """Diagonal of the AUTO-like inner product: ∫ x·y dσ by Gauss quadrature + θ_p p q."""
         w = self._mesh_data(mesh).weights.copy()
         w[self.n_states_total :] = theta
@@ -755,8 +757,11 @@ def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
         spec = sources.get(seg.name, seg.name if seg.name in old_names else None)
         if spec is None:
             continue
-        name, a, b = (spec, 0.0, 1.0) if isinstance(spec, str) else (spec[0], *map(float,
-                                                                                  spec[1:]))
+        if isinstance(spec, str):
+            name, a, b = spec, 0.0, 1.0
+        else:
+            name = spec[0]
+            a, b = map(float, spec[1:])
         oi = old_names.index(name)
         oseg = old_coll.bvp.segments[oi]
 
@@ -802,10 +807,12 @@ class _BufferedFunction:
         self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
         self._buf, self.evaluate = fn.buffer()
+        # CasADi's stubs require a `size` its Python binding takes from the memoryview, and
+        # numpy's stubs declare ndarray a buffer only for Python >= 3.12
         for i, a in enumerate(self.inputs):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, a in enumerate(self.outputs):
-            self._buf.set_res(i, memoryview(a))
+            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for dst, a in zip(self.inputs, args, strict=True):

@@ -98,7 +98,8 @@ def _compile(fn: ca.Function) -> ca.Function:
         gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         gen.add(fn)
         code = Path(gen.generate(tmp + os.sep)).read_bytes()
-    ident = " ".join([*cc, *FLAGS, sys.platform, platform.machine(), ca.__version__])
+    version = ca.__version__  # type: ignore[attr-defined]  # missing from CasADi's stubs
+    ident = " ".join([*cc, *FLAGS, sys.platform, platform.machine(), version])
     key = hashlib.sha256(code + ident.encode()).hexdigest()[:24]
     folder = _writable_cache()
     lib = folder / f"{fn.name()}_{key}.so"
@@ -163,7 +164,7 @@ def residual_jacobian(coll) -> ca.Function:
                             np.where(lr < nq + n, n_col_rows + row_cont + j * n + lr - nq,
                                      -1 - (lr - nq - n)))  # integral rows: placed below
             cols = _local_columns(coll, lay, j, lc)
-            for k in np.flatnonzero(cols >= 0):
+            for k in map(int, np.flatnonzero(cols >= 0)):
                 sources[(int(rows[k]), int(cols[k]))].append(n_src + j * Jl.nnz() + k)
         parts.append(JL.nz[:])
         n_src += N * Jl.nnz()

@@ -28,7 +28,7 @@ import numpy as np
 import scipy.sparse as sps
 from scipy.linalg import lapack
 
-from .banded import BandedChain
+from .banded import BandedChain, BandedLU
 from .linalg import DenseLU, SingularMatrix, SparseLU, _perm_parity, lu_slogdet
 
 SCHUR_DENSE_LIMIT = 300
@@ -84,8 +84,8 @@ class CondensedBordered:
         group_of = np.array([sizes.index(b[2]) for b in blocks])
         local_of = np.zeros(len(blocks), int)  # block's index within its group
         for g in range(len(sizes)):
-            members = np.flatnonzero(group_of == g)
-            local_of[members] = np.arange(len(members))
+            in_group = np.flatnonzero(group_of == g)
+            local_of[in_group] = np.arange(len(in_group))
         row_block = np.full(nc, -1)  # row index (incl. the border row nr) -> block
         col_block = np.full(nc, -1)
         row_pos = np.zeros(nc, int)
@@ -215,6 +215,7 @@ class CondensedBordered:
             BG = buf[i1:i2].reshape(nb, L + 1, q).swapaxes(1, 2)
             E = buf[i2:i3].reshape(nb, Rm, q)
             # K = A⁻¹B and z = A⁻¹g_C in one solve
+            blocks: BatchedBlocks | LapackBlocks
             if q <= BATCHED_BLOCK_LIMIT:
                 blocks = BatchedBlocks(A)
                 KZ = blocks.solve(BG)
@@ -229,6 +230,7 @@ class CondensedBordered:
         G = buf[self._G_start :]
         EK = EKs[0] if len(EKs) == 1 else np.concatenate(EKs)
         S = G - np.bincount(self.S_dst, weights=EK, minlength=len(G))
+        fS: BandedLU | DenseLU | SparseLU
         if self._S_band is not None:
             fS = self._S_band.factor(S)
         elif r <= SCHUR_DENSE_LIMIT:

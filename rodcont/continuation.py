@@ -475,6 +475,7 @@ class Continuer:
         u, t = C.u, C.tangent
         # the reduced matrices of the subspace test need a converged point on the new mesh;
         # its bases start from B's right basis carried over (one round instead of two)
+        assert B.nullspace is not None  # a step's point, with bases under the subspace test
         V = np.column_stack(self.coll.remesh(list(B.nullspace[0].T), old, new))
         res = self.corr.correct(u, u, self.W * t, 0.0)
         self.stats.newton_iterations += res.iterations
@@ -506,6 +507,7 @@ class Continuer:
             self._make_exact(A)
             self._make_exact(B)
             found = self._crossings(A, B, ds, skip_bp, 0.0)
+            assert found is not None  # A and B exact now
             if hidden:
                 found += self._look_back(A, before)
         return self._record(br, found, A, abs(ds))
@@ -525,6 +527,7 @@ class Continuer:
         self._make_exact(P)
         back = float((self.W * P.tangent) @ (A.u - P.u))
         hidden = self._crossings(P, A, back, skip, -back, FACTOR_TESTS)
+        assert hidden is not None  # P and A exact
         P.fac = None
         if hidden:
             log.debug("%s hidden by step %d's approximate test: located before it",

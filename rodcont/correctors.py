@@ -103,6 +103,7 @@ class NewtonCorrector:
                     return CorrectorResult(u, False, it, f"singular Newton matrix ({e})")
                 du = -(fac.solve(G) if fac.presolved is None else fac.presolved)
             else:
+                assert fac is not None  # a chord step follows the first iteration's factor
                 du = -fac.solve(G)
             u += du
             gnorm_old = gnorm
@@ -116,6 +117,7 @@ class NewtonCorrector:
                 if not fresh and step * step > polish * self.tol * scale * last_step:
                     # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
                     residual()
+                    assert fac is not None  # not fresh: a chord step, after a factorisation
                     last = fac.solve(G)
                     if np.all(np.isfinite(last)):
                         u -= last
@@ -146,7 +148,7 @@ class IpoptCorrector:
         pf = prm[2 * N + 1 : 2 * N + 1 + len(coll.param_names)]
         mesh = prm[2 * N + 1 + len(coll.param_names) :]
         g = ca.vertcat(coll.residual(u, pf, mesh), ca.dot(wt, u - u0) - ds)
-        opts = {
+        opts: dict[str, Any] = {
             "expand": True,  # SX callbacks: 1.4-2x faster corrections than the MX graph
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": self.tol, "ipopt.constr_viol_tol": self.tol,
@@ -154,7 +156,9 @@ class IpoptCorrector:
             "ipopt.linear_solver": "mumps",
         }
         opts.update(self.extra)
-        self.solver = ca.nlpsol("corrector", "ipopt", {"x": u, "p": prm, "f": 0, "g": g}, opts)
+        nlp = {"x": u, "p": prm, "f": 0, "g": g}
+        # CasADi's stubs type the NLP dict's values as SX-like only, not MX
+        self.solver = ca.nlpsol("corrector", "ipopt", nlp, opts)  # type: ignore[arg-type]
 
     def correct(self, u_pred, u_prev, wt, ds, chord: bool = False,
                 polish: float = POLISH) -> CorrectorResult:

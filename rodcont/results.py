@@ -18,9 +18,12 @@ import os
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .bifurcation import Bases
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +45,7 @@ class Point:
     label: str = ""
     type: str = ""
     s: float = 0.0  # arclength from the branch start
-    nullspace: tuple | None = None  # bifurcation.Bases: near-null bases (subspace BP test)
+    nullspace: Bases | None = None  # near-null bases (subspace BP test)
     fac: Any = None  # factorisation, kept only while the point is tested
     multiplicity: int = 1
     exact: bool = True  # tangent and tests from a factorisation at the point (not a chord's)
@@ -133,7 +136,7 @@ class ResultWriter:
         return len(self.branches) + 1
 
     def open_branch(self, br: Branch, columns: list[str]) -> None:
-        info = {"id": br.id, "file": f"branch_{br.id}.csv", "parent": br.parent,
+        info: dict[str, Any] = {"id": br.id, "file": f"branch_{br.id}.csv", "parent": br.parent,
                 "parameter": br.parameter, "free": br.free, "points": 0, "stop_reason": ""}
         self.branches.append(info)
         if self.out is None:
@@ -232,5 +235,6 @@ def versions() -> dict[str, str]:
     import scipy
 
     from . import __version__
-    return {"rodcont": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
+    casadi_version = casadi.__version__  # type: ignore[attr-defined]  # missing from CasADi's stubs
+    return {"rodcont": __version__, "casadi": casadi_version, "numpy": np.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}

@@ -87,6 +87,7 @@ def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
     free parameters from ``rb.params``, else the old point's, else the problem's)."""
     coll = cont.coll
     fns = []
+    hook = rb.guess  # a local, so that the type checker narrows it inside the lambda
     for seg in coll.bvp.segments:
         if rb.seeded:
             if seg.guess is None:
@@ -94,8 +95,8 @@ def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
                                    "problem has no guess")
             fns.append(lambda sig, g=seg.guess: g(np.asarray(sig), coll.bvp.parameters))
             continue
-        if rb.guess is not None:
-            fns.append(lambda sig, seg=seg: rb.guess(seg.name, np.asarray(sig), profile))
+        if hook is not None:
+            fns.append(lambda sig, seg=seg: hook(seg.name, np.asarray(sig), profile))
             continue
         old, a, b = rb.pieces.get(seg.name, (seg.name, 0.0, 1.0))
         if old not in profile.segment_names:
