@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -111,8 +112,8 @@ def singular_point_bvp(bvp: BVP, parameter: str, free: Sequence[str]) -> BVP:
     endv = ca.vertcat(*ends)
     qs = ca.vertcat(*[psym[i] for i in qidx]) if qidx else ca.SX(0, 1)
     for c in bvp.conditions:
-        g = c.fn(EndValues(a_sym), EndValues(b_sym), pd)
-        g = ca.vertcat(*(g if isinstance(g, list | tuple) else [g]))
+        rows = c.fn(EndValues(a_sym), EndValues(b_sym), pd)
+        g = ca.vertcat(*(rows if isinstance(rows, list | tuple) else [rows]))
         lin = ca.Function(f"lin_{c.name}", [endv, psym],
                           [g, ca.jacobian(g, endv), ca.jacobian(g, qs)])
 
@@ -152,7 +153,7 @@ def _norm_integrand(bvp: BVP, dq: list[str]):
 def _add_linear_integral(ext, bvp, itg, pd, psym, names, qidx, dq, qvec, pvec) -> None:
     """The linearisation of ``Σ ∫ h(s, x, p) ds = 0`` in (x, q) (ds = ℓ dσ: a length that
     depends on q contributes h ℓ_q/ℓ)."""
-    lins = {}
+    lins: dict[tuple[str, ...], tuple[Any, ca.Function]] = {}
     for seg in bvp.segments:
         if itg.segments is not None and seg.name not in itg.segments:
             continue
@@ -205,7 +206,9 @@ def _wrap_monitors(ext: BVP, bvp: BVP, parameter: str, free: list[str]) -> None:
         return Solution(oc, u, oc.param_vector(sol.params), sol.mesh, dict(sol.params))
 
     for m in bvp.monitors:
-        ext.add_monitor(m.name, lambda sol, fn=m.fn: fn(original(sol)), m.at_labels_only)
+        def on_original(sol, fn=m.fn) -> float:
+            return fn(original(sol))
+        ext.add_monitor(m.name, on_original, m.at_labels_only)
 
 
 def kernel_vector(cont, pt: Point) -> np.ndarray:
