@@ -175,7 +175,7 @@ class BandedChain:
     def sign(self) -> float:
         """sign det(augmented) · sign det(original), the same for every matrix of the pattern:
         found once, on random values (by a sparse LU; the solvers chosen for a run fix it when
-        they are set up, see :func:`~rodcont.linalg.bordered_solver`)."""
+        they are set up, see :func:`~rodcont.solvers.bordered_solver`)."""
         if self._sign is None:
             rows, cols = self._pattern
             vals = np.random.default_rng(0).standard_normal(len(rows))

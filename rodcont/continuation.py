@@ -19,10 +19,11 @@ from .collocation import Collocation, Evaluator
 from .correctors import POLISH, CorrectorResult
 from .diagnostics import start_hint
 from .events import Event
-from .linalg import SingularMatrix, blas_single_threaded, bordered_solver
+from .linalg import SingularMatrix, blas_single_threaded
 from .profiles import profile_of
 from .results import Branch, Point, ResultWriter, Stop
 from .solution import Solution
+from .solvers import bordered_solver
 
 log = logging.getLogger(__name__)
 

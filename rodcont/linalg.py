@@ -1,9 +1,10 @@
 """Factorisations of the bordered Newton matrix that also give sign and log|det|.
 
 One factorisation serves the Newton step, the tangent and the branch-point test function.
-:func:`bordered_solver` picks it: a banded LU of the whole matrix (:mod:`rodcont.banded`) for
-small interval blocks, the condensation (:mod:`rodcont.condensation`) for large ones; the dense
-LAPACK LU and SuperLU here are the fallbacks for layouts neither handles.
+:func:`~rodcont.solvers.bordered_solver` picks it: a banded LU of the whole matrix
+(:mod:`rodcont.banded`) for small interval blocks, the condensation
+(:mod:`rodcont.condensation`) for large ones; the dense LAPACK LU and SuperLU here are the
+fallbacks for layouts neither handles.
 """
 
 from __future__ import annotations
@@ -19,10 +20,6 @@ from scipy.linalg import lapack
 from threadpoolctl import ThreadpoolController
 
 DENSE_LIMIT = 150
-# a banded LU of the whole matrix up to this cost (N kl (kl + ku)); condensation above, where
-# the interval blocks are large (measured equal at 6e5 on the elastica 20 × 4, 2× slower at
-# 4e6 on the rod 10 × 4)
-BANDED_FLOPS_LIMIT = 1e6
 
 
 _controller: ThreadpoolController | None = None
@@ -58,9 +55,9 @@ def blas_single_threaded(fn: _F) -> _F:
 
 
 class BorderedSolver(Protocol):
-    """What :func:`bordered_solver` returns: factorises ``[J; border^T]`` from J's nonzeros
-    (CasADi CSC order); the result solves (``.solve``, ``.presolved`` for ``rhs``) and gives
-    ``.slogdet()``."""
+    """What :func:`~rodcont.solvers.bordered_solver` returns: factorises ``[J; border^T]``
+    from J's nonzeros (CasADi CSC order); the result solves (``.solve``, ``.presolved`` for
+    ``rhs``) and gives ``.slogdet()``."""
 
     def factor(self, jac_nz: np.ndarray, border: np.ndarray,
                rhs: np.ndarray | None = None) -> Any: ...
@@ -162,25 +159,3 @@ class BorderedMatrix:
         self._data[self._pos_border] = border
         A = sps.csc_matrix((self._data.copy(), self._rows, self._colind), shape=(self.n, self.n))
         return SparseLU(A)
-
-
-def bordered_solver(coll) -> BorderedSolver:
-    """The bordered-matrix factoriser for a discretisation: a banded LU of the whole matrix
-    when the interval blocks are small (Bratu, the elastica), else condensation of the
-    collocation unknowns (AUTO-style) with a banded LU of the Schur complement; dense or
-    sparse LU where neither applies."""
-    from .banded import BandedBordered
-    from .condensation import CondensedBordered, collocation_blocks
-
-    chain = coll.chain_blocks()
-    try:
-        banded = BandedBordered(coll.jac_sparsity, chain)
-        if banded.flops <= BANDED_FLOPS_LIMIT:
-            banded.chain.sign  # noqa: B018 -- a constant of the pattern: fixed at set-up
-            return banded
-    except ValueError:  # band too wide
-        pass
-    try:
-        return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll), chain)
-    except ValueError:  # not a collocation layout (no interval blocks): plain LU
-        return BorderedMatrix(coll.jac_sparsity)

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from .bifurcation import Bases
+    from .nullspace import Bases
 
 log = logging.getLogger(__name__)
 

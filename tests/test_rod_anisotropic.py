@@ -14,11 +14,11 @@ from threadpoolctl import threadpool_limits
 from rodcont.collocation import Collocation, Evaluator
 from rodcont.continuation import Continuer, Settings
 from rodcont.correctors import make_corrector
-from rodcont.linalg import bordered_solver
 from rodcont.rod import scenes
 from rodcont.rod.monitors import view
 from rodcont.rod.stability import critical_turns
 from rodcont.runner import initial_guess
+from rodcont.solvers import bordered_solver
 
 F, K3 = 10.0, 1.5  # AUTO-07p's twisted-rod figures (auto07p.md)
 NC = critical_turns(F, 1.0, K3, 1.0)

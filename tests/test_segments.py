@@ -11,9 +11,10 @@ from rodcont.condensation import BatchedBlocks, CondensedBordered, LapackBlocks
 from rodcont.config import ConfigError, validate
 from rodcont.continuation import Continuer, Settings
 from rodcont.correctors import make_corrector
-from rodcont.linalg import BorderedMatrix, bordered_solver
+from rodcont.linalg import BorderedMatrix
 from rodcont.problems import bratu
 from rodcont.runner import initial_guess
+from rodcont.solvers import bordered_solver
 
 LSTAR = bratu.fold_lambda()
 
