@@ -11,9 +11,10 @@ from rodcont.banded import BandedBordered
 from rodcont.bvp import BVP
 from rodcont.collocation import Collocation, Evaluator
 from rodcont.condensation import BatchedBlocks, CondensedBordered, LapackBlocks, collocation_blocks
-from rodcont.linalg import _perm_parity, bordered_solver
+from rodcont.linalg import _perm_parity
 from rodcont.problems import bratu, elastica
 from rodcont.rod import scenes
+from rodcont.solvers import bordered_solver
 
 
 def _inversions_parity(p) -> int:
