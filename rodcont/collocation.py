@@ -201,8 +201,8 @@ class Collocation:
         Names of the unknown parameters, the continuation parameter first.
     compiled
         Evaluate the residual and Jacobian by generated C (:mod:`rodcont.compiled`: needs a C
-        compiler, ~1 s once per model, discretisation and machine, ~10× faster than CasADi's
-        virtual machine); falls back to the virtual machine with a warning.
+        compiler, once per model, discretisation and machine; faster than CasADi's virtual
+        machine, see the README); falls back to the virtual machine with a warning.
         ``self.compiled`` says which is used.
     """
 
@@ -363,7 +363,7 @@ class Collocation:
         self.n_equations = res.numel()
         # the integral rows are dense (every stage value): their own Jacobian (reverse mode, one
         # sweep per row) keeps them out of the column colouring of the banded rest, which they
-        # would make one forward sweep per unknown (the half rod's build: 0.85 s instead of 0.15)
+        # would make one forward sweep per unknown (a build several times slower)
         J = ca.vertcat(ca.jacobian(local, u), ca.jacobian(integ, u))
         self.residual_jacobian = ca.Function("FJ", [u, p_all, mesh], [res, J]).expand()
         sp = self.residual_jacobian.sparsity_out(1)
@@ -564,7 +564,7 @@ class Collocation:
             cum = np.empty(nt + 1)
             cum[0] = 0.0
             np.cumsum(phi * h, out=cum[1:])
-            ns = np.interp(cum[-1] * self._unit_grids[si], cum, sg)  # linspace: ~10 µs
+            ns = np.interp(cum[-1] * self._unit_grids[si], cum, sg)  # cached unit grid
             ns[0], ns[-1] = 0.0, 1.0
             new[block] = ns
         return new

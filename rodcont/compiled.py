@@ -1,16 +1,15 @@
 """Optional compiled evaluation: CasADi functions generated as C and built by the system's C
 compiler, cached on disk.
 
-CasADi's SX virtual machine runs the residual and Jacobian of the rod at NTST = 20, NCOL = 4
-(65k instructions) in ~190 µs, about half a Newton iteration. Generated C of the whole
-expanded function compiles slowly (7 s at ``-O1``: 1.5 MB of straight-line code), so
+CasADi's SX virtual machine interprets the residual and Jacobian instruction by instruction,
+and generated C of the whole expanded function is straight-line code that compiles slowly. So
 :func:`residual_jacobian` builds an equivalent function from *one* mesh interval's residual and
 local Jacobian, mapped over the intervals (a C loop), and assembles the global nonzeros by a
-fixed gather: 160 kB of C, compiled in ~0.4 s, evaluated in ~20 µs, equal to the SX function to
-rounding (checked when built). Shared libraries are cached under ``$RODCONT_CACHE`` (default
-``$XDG_CACHE_HOME/rodcont`` or ``~/.cache/rodcont``; a private temporary directory if that is
-not writable) by a hash of their source, the compiler and the platform, so a model is compiled
-once per machine; delete the directory to clear it.
+fixed gather: small C that compiles quickly, equal to the SX function to rounding (checked when
+built; the measured costs are in the README's "Compiled evaluation"). Shared libraries are
+cached under ``$RODCONT_CACHE`` (default ``$XDG_CACHE_HOME/rodcont`` or ``~/.cache/rodcont``;
+a private temporary directory if that is not writable) by a hash of their source, the compiler
+and the platform, so a model is compiled once per machine; delete the directory to clear it.
 
 Without a C compiler (``$CC``, else ``cc`` or ``gcc``) or when anything fails, the SX function
 is used and a warning says why: compilation only changes speed.

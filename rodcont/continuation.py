@@ -438,7 +438,7 @@ class Continuer:
             ds *= 1.0 + 0.5 * (self.set.step_growth - 1.0)
         elif iterations >= 5:
             ds *= 0.5
-        return min(max(float(ds), self.set.ds_min), self.set.ds_max)  # np.clip: 10 µs
+        return min(max(float(ds), self.set.ds_min), self.set.ds_max)  # not np.clip: scalars
 
     def _check_error(self, pt: Point) -> None:
         if pt.error > self.set.error_tolerance and not self._warned_error:

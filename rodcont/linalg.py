@@ -28,10 +28,10 @@ _controller: ThreadpoolController | None = None
 def single_threaded_blas():
     """Context in which BLAS/LAPACK use one thread. Every matrix factorised here is small
     (blocks of tens of rows, a Schur complement of a few hundred): OpenBLAS threads add only
-    synchronisation, and on a busy 2-core machine a 40 × 40 solve took 8× longer with them.
+    synchronisation (measured in the README's "Linear algebra").
 
-    The libraries are found once (a scan of the loaded libraries costs ~1 ms, as much as four
-    continuation steps of a small problem); numpy's and scipy's BLAS are loaded by then."""
+    The libraries are found once (scanning the loaded libraries at every call would cost as
+    much as the steps of a small problem); numpy's and scipy's BLAS are loaded by then."""
     global _controller
     if _controller is None:
         _controller = ThreadpoolController()
@@ -43,8 +43,7 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 def blas_single_threaded(fn: _F) -> _F:
     """Decorator: ``fn`` runs in :func:`single_threaded_blas` (the public entry points of a
-    continuation: on a loaded 2-core machine the threaded BLAS made the subspace bases of the
-    starting point 600 ms instead of 1 ms)."""
+    continuation, so that no factorisation of theirs runs threaded)."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
