@@ -1,4 +1,4 @@
-"""Command line: ``rodcont run``, ``rodcont plot``, ``rodcont extract``."""
+"""Command line: ``rodcont run``, ``rodcont sweep``, ``rodcont plot``, ``rodcont extract``."""
 
 from __future__ import annotations
 
@@ -14,12 +14,27 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rodcont", description=__doc__)
     ap.add_argument("--version", action="version", version=f"rodcont {__version__}")
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    ap.add_argument("-q", "--quiet", action="store_true",
+                    help="no progress and no log lines but warnings and errors")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a continuation from a YAML config")
     r.add_argument("config")
     r.add_argument("--out", help="output folder (default: output.dir or out/<config name>)")
     r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a config value (typed as YAML); repeatable")
+    w = sub.add_parser("sweep", help="one run per combination of grid values")
+    w.add_argument("config")
+    w.add_argument("--grid", action="append", default=[], metavar="KEY.PATH=V1,V2,...",
+                   help="values of a config key (typed as YAML, as --set); repeatable: "
+                        "every combination is run")
+    w.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a config value for every run; repeatable")
+    w.add_argument("--out", required=True, help="sweep folder (one run folder per combination)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="local worker processes (default: the core count)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="run on this Dask distributed cluster (pip install rodcont[dask])")
     p = sub.add_parser("plot", help="draw the bifurcation diagram of a run folder")
     p.add_argument("run_dir")
     p.add_argument("--x", help="x axis: parameter or monitor (default: continuation parameter)")
@@ -36,18 +51,21 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    live = _logging(args)
     try:
         if args.command == "run":
             from . import config, runner
+            from .progress import RunProgress
 
             cfg = config.load(args.config, args.set)
-            summary = runner.run(cfg, args.out)
-            print(f"results in {summary['out']}: "
-                  + ", ".join(f"{p['label']}" for p in summary["special_points"]))
+            progress = None if args.quiet else RunProgress(live, cfg["output"]["plot_y"])
+            summary = runner.run(cfg, args.out, progress)
+            if not args.quiet:
+                print(f"results in {summary['out']}: "
+                      + ", ".join(f"{p['label']}" for p in summary["special_points"]))
             return 0
+        if args.command == "sweep":
+            return _sweep(args, live)
         if args.command == "plot":
             from .plotting import plot_all, plot_run
 
@@ -60,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
             from .dna.cli import run_extract
 
             return run_extract(args)
+    except KeyboardInterrupt:
+        print("rodcont: interrupted (results so far kept)", file=sys.stderr)
+        return 130
     except (ConfigError, FileNotFoundError, KeyError) as e:
         msg = e.args[0] if e.args else str(e)
         print(f"rodcont: error: {msg}", file=sys.stderr)
@@ -71,6 +92,36 @@ def main(argv: list[str] | None = None) -> int:
               "traceback)", file=sys.stderr)
         return 1
     return 0
+
+
+def _logging(args):
+    """Log lines to stderr; on a terminal (and without -q) through the progress line."""
+    from .progress import LiveLine, LiveLogHandler
+
+    live = LiveLine() if sys.stderr.isatty() and not args.quiet else None
+    handler = LiveLogHandler(live) if live else logging.StreamHandler()
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, handlers=[handler])
+    logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    return live
+
+
+def _sweep(args, live) -> int:
+    from .progress import SweepProgress
+    from .sweep import plan, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    jobs = plan(args.config, args.grid, args.set, args.out)
+    progress = None if args.quiet else SweepProgress(live)
+    meta = {"config": str(args.config), "grid": args.grid, "set": args.set}
+    jobs = run_sweep(jobs, args.out, args.workers, args.scheduler, progress, meta)
+    failed = [j for j in jobs if j.result["status"] != "ok"]
+    if not args.quiet:
+        print(f"sweep of {len(jobs)} runs in {args.out}: {len(jobs) - len(failed)} ok"
+              + (f", {len(failed)} not ok (see sweep.json)" if failed else ""))
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

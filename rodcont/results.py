@@ -16,6 +16,7 @@ import json
 import logging
 import os
 import platform
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,11 +63,17 @@ class Branch:
 
 
 class ResultWriter:
-    """Writes CSV rows, labelled solutions and the summary as the run goes."""
+    """Writes CSV rows, labelled solutions and the summary as the run goes.
 
-    def __init__(self, out: str | os.PathLike | None, metadata: dict[str, Any]):
+    ``listener``, if given, is called as ``listener(event, branch, point)`` with event
+    ``"open"``, ``"point"`` (as each row is written), ``"special"`` or ``"close"`` (point
+    None for open/close): progress displays (:class:`rodcont.progress.RunProgress`)."""
+
+    def __init__(self, out: str | os.PathLike | None, metadata: dict[str, Any],
+                 listener: Callable[[str, Branch, Point | None], None] | None = None):
         self.out = Path(out) if out is not None else None
         self.meta = metadata
+        self.listener = listener
         self.branches: list[dict[str, Any]] = []
         self.special: list[dict[str, Any]] = []
         self.timing: dict[str, float] = {}
@@ -85,6 +92,8 @@ class ResultWriter:
         info = {"id": br.id, "file": f"branch_{br.id}.csv", "parent": br.parent,
                 "parameter": br.parameter, "free": br.free, "points": 0, "stop_reason": ""}
         self.branches.append(info)
+        if self.listener:
+            self.listener("open", br, None)
         if self.out is None:
             return
         fh = open(self.out / info["file"], "w", newline="")
@@ -97,6 +106,8 @@ class ResultWriter:
     def add_point(self, br: Branch, pt: Point) -> None:
         info = next(b for b in self.branches if b["id"] == br.id)
         info["points"] += 1
+        if self.listener:
+            self.listener("point", br, pt)
         if self.out is None:
             return
         fh, w, cols = self._csv[br.id]
@@ -112,6 +123,8 @@ class ResultWriter:
                "parameters": dict(pt.params), "monitors": dict(pt.monitors),
                "error_estimate": pt.error, "multiplicity": pt.multiplicity}
         self.special.append(rec)
+        if self.listener:
+            self.listener("special", br, pt)
         if self.out is not None:
             np.savez(self.out / "solutions" / f"{pt.label}.npz", **_point_arrays(pt),
                      branch=br.id, free=np.array(br.free), parameter=br.parameter)
@@ -120,6 +133,8 @@ class ResultWriter:
     def close_branch(self, br: Branch) -> None:
         info = next(b for b in self.branches if b["id"] == br.id)
         info["stop_reason"] = br.stop_reason
+        if self.listener:
+            self.listener("close", br, None)
         if self.out is None:
             return
         fh, _, _ = self._csv.pop(br.id)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -97,10 +98,21 @@ def initial_guess(coll: Collocation, prob: BVP, mesh: np.ndarray) -> np.ndarray:
     return coll.from_function(mesh, fns, [prob.parameters[f] for f in coll.free])
 
 
-def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
-    """Run a validated config; results are written to ``out`` while the run goes."""
+def run(cfg: dict, out: str | Path | None = None,
+        progress: Callable[[str, Any, Any], None] | None = None) -> dict[str, Any]:
+    """Run a validated config; results are written to ``out`` while the run goes.
+
+    ``progress`` is the results writer's listener (:class:`rodcont.progress.RunProgress`)."""
     out = out or cfg["output"]["dir"] or f"out/{Path(cfg.get('_source', 'run')).stem}"
     prob = build_problem(cfg)
+    restart = cfg["continuation"]["restart"]
+    saved = _read_restart(restart) if restart else None
+    if saved is not None:
+        # a saved solution is one at its own parameter values: they are the run's, except
+        # those the config's `parameters:` section sets (as AUTO's PAR at a restart)
+        for k, v in saved["params"].items():
+            if k in prob.parameters and k not in cfg["parameters"]:
+                prob.parameters[k] = float(v)
     st = settings_from(cfg, prob)
     free = [st.parameter] + [f for f in prob.free if f != st.parameter]
     for f in cfg["continuation"]["free"]:
@@ -110,8 +122,9 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     meta = {"problem": prob.name, "config": {k: v for k, v in cfg.items() if k != "_source"},
             "source": cfg.get("_source"), "versions": versions(),
             "parameters": list(prob.parameters), "monitors": [m.name for m in prob.monitors],
-            "continuation_parameter": st.parameter, "problem_metadata": prob.metadata}
-    writer = ResultWriter(out, meta)
+            "continuation_parameter": st.parameter, "problem_metadata": prob.metadata,
+            "finished": False}  # true once every branch has ended normally (sweeps resume)
+    writer = ResultWriter(out, meta, listener=progress)
     t0 = time.perf_counter()
     coll = Collocation(prob, d["ntst"], d["ncol"], free, compiled=s["compile"])
     corrector = make_corrector(s["corrector"], float(s["tolerance"]), s["max_iterations"])
@@ -121,14 +134,14 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
     build_s = time.perf_counter() - t0
     writer.timing.update({"build_s": build_s, "compiled": coll.compiled})
     try:
-        restart = cfg["continuation"]["restart"]
-        if restart:
-            start = _restart_point(cont, restart)
+        if saved is not None:
+            start = _restart_point(cont, saved, restart)
         else:
             start = cont.start(initial_guess(coll, prob, cont.mesh),
                                direction=np.sign(st.ds))
         main = cont.follow(start, label_start=True)
         _switch(cfg, cont, st, [main])
+        writer.meta["finished"] = True
     finally:
         writer.timing.update({"continuation_s": cont.stats.continuation_s,
                               "steps": cont.stats.steps,
@@ -166,11 +179,27 @@ def _switch(cfg: dict, cont: Continuer, st: Settings, branches) -> None:
         cont.switch(special[label], both=sw["both_directions"])
 
 
-def _restart_point(cont: Continuer, path: str):
+def _read_restart(path: str) -> dict:
     try:
-        d = load_point(path)
+        return load_point(path)
     except (OSError, KeyError, ValueError) as e:
         raise ConfigError(f"continuation.restart: cannot read {path}: {e}") from None
+
+
+def _restart_point(cont: Continuer, d: dict, path: str):
+    free = list(cont.coll.free)
+    saved_free = [str(f) for f in d.get("free", free)]
+    n = cont.coll.n_states_total
+    if saved_free != free and len(d["u"]) - len(saved_free) == n:
+        # another continuation parameter (e.g. tension at fixed turns): the unknowns are the
+        # saved states and the new free parameters' saved values; the tangent is the new
+        # problem's, from a correction at fixed continuation parameter
+        missing = [f for f in free if f not in d["params"]]
+        if missing:
+            raise ConfigError(f"continuation.restart: {path} has no value of {missing}")
+        u = np.concatenate([d["u"][:n], [d["params"][f] for f in free]])
+        cont.use_mesh(d["mesh"])
+        return cont.start(u, direction=np.sign(cont.set.ds))
     if len(d["u"]) != cont.coll.size:
         raise ConfigError(f"continuation.restart: {path} has {len(d['u'])} unknowns, this "
                           f"discretisation {cont.coll.size} (same ntst/ncol/free needed)")
