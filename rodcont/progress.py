@@ -157,7 +157,7 @@ class SweepProgress:
 
     @staticmethod
     def line(c: dict[str, int], elapsed: float) -> str:
-        done = c["ok"] + c["failed"] + c["interrupted"]
+        done = c["ok"] + c["failed"]
         extra = f", {c['interrupted']} interrupted" if c["interrupted"] else ""
         return (f"sweep: {done}/{c['total']} done, {c['running']} running, {c['failed']} "
                 f"failed{extra}, {_clock(elapsed)} elapsed")

@@ -163,12 +163,12 @@ def _absolute_paths(cfg: dict) -> None:
 
 
 # -- one run (in a worker) ------------------------------------------------------------------
-class _Interrupted(KeyboardInterrupt):
-    pass
+class SweepStopped(KeyboardInterrupt):
+    """Raised in a run when its sweep stops it (SIGTERM from the sweep's Ctrl-C)."""
 
 
 def _on_sigterm(signum, frame):  # the sweep stopping: end the run as Ctrl-C would
-    raise _Interrupted("sweep stopped")
+    raise SweepStopped("sweep stopped")
 
 
 def _first_line(e: BaseException) -> str:
