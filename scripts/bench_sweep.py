@@ -10,9 +10,11 @@ the wall time of the command a user types:
 * ``dask_2``: ``rodcont -q sweep --scheduler`` on a local Dask cluster of two one-thread
   worker processes (started before the clock, its start-up reported apart).
 
-The compiled model is built once before any timing (``$RODCONT_CACHE``). The machine's load
-(``/proc/loadavg``) is recorded before and after each; on a shared machine the speed-ups are
-indicative. The runs' special points are compared between the four ways (they must agree).
+CPU time of the local ways is that of their processes (the Dask workers' is not counted: they
+outlive the command). The compiled model is built once before any timing
+(``$RODCONT_CACHE``). The machine's load (``/proc/loadavg``) is recorded before and after
+each; on a shared machine the speed-ups are indicative. The runs' special points are compared
+between the four ways (they must agree).
 
     python scripts/bench_sweep.py [--forces 0.25,1.1,2.95] [--json F.json] [--table F.md]
 """
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -49,10 +52,17 @@ def _cli(*args: str) -> float:
     return time.perf_counter() - t0
 
 
+def _cpu() -> float:
+    """CPU seconds of the finished child processes (and theirs): the local ways' work."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def _timed(name: str, fn, results: dict) -> None:
-    before = _load()
+    before, cpu = _load(), _cpu()
     wall = fn()
-    results[name] = {"wall_s": wall, "load_before": before, "load_after": _load()}
+    results[name] = {"wall_s": wall, "cpu_s": _cpu() - cpu, "load_before": before,
+                     "load_after": _load()}
     print(f"{name}: {wall:.1f} s (load {before} -> {results[name]['load_after']})", flush=True)
 
 
@@ -134,11 +144,12 @@ def main() -> None:
            "results": results, "single_runs": per_run,
            "versions": {"python": sys.version.split()[0]}}
     Path(args.json).write_text(json.dumps(doc, indent=2))
-    rows = ["| way | wall time (s) | speed-up vs the single runs | load before → after | "
-            "special points vs single |", "|---|---|---|---|---|"]
+    rows = ["| way | wall time (s) | CPU (s) | speed-up vs the single runs | load before → after "
+            "| special points vs single |", "|---|---|---|---|---|---|"]
     for name, r in results.items():
         diff = r.get("max_special_point_difference")
-        rows.append(f"| {name} | {r['wall_s']:.1f} | {r['speedup_vs_single']:.2f}× | "
+        cpu = "—" if name.startswith("dask") else f"{r['cpu_s']:.1f}"
+        rows.append(f"| {name} | {r['wall_s']:.1f} | {cpu} | {r['speedup_vs_single']:.2f}× | "
                     f"{r['load_before']} → {r['load_after']} | "
                     + ("—" if diff is None else f"{diff:.1e}") + " |")
     text = (f"Force sweep, {CONFIG.name}, {len(forces)} forces ({', '.join(forces)} pN), "
