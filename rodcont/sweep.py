@@ -194,13 +194,15 @@ def run_job(cfg: dict, out: str) -> dict[str, Any]:
     main = threading.current_thread() is threading.main_thread()
     old_term = signal.signal(signal.SIGTERM, _on_sigterm) if main else None
     t0, started = time.perf_counter(), time.time()
-    status, error = "ok", None
+    status, error, stopped = "ok", None, False
     try:
         with single_threaded_blas():  # one worker, one core
             run(cfg, out_dir)
     except Exception as e:
         status, error = "failed", _first_line(e)
         pkg.exception("run failed")
+    except SweepStopped:
+        status, error, stopped = "interrupted", "sweep stopped", True
     except KeyboardInterrupt:
         status, error = "interrupted", "stopped before the end"
     finally:
@@ -209,6 +211,8 @@ def run_job(cfg: dict, out: str) -> dict[str, Any]:
         pkg.removeHandler(handler)
         pkg.setLevel(old_level)
         handler.close()
+    if stopped:  # the run's files are closed; the worker must not take a queued run next
+        os._exit(1)
     summary = _read_summary(out_dir) or {}
     timing = {**summary.get("timing", {}), "wall_s": time.perf_counter() - t0,
               "started": started, "host": socket.gethostname(), "pid": os.getpid()}
@@ -260,11 +264,19 @@ class LocalBackend:
             return {"status": "failed", "error": _first_line(e)}
 
     def stop(self, now: bool) -> None:
-        if now:
-            # SIGTERM: a running job ends as after Ctrl-C, its files closed; idle ones exit
-            for p in list(getattr(self.pool, "_processes", {}).values()):
-                p.terminate()
-        self.pool.shutdown(wait=True, cancel_futures=True)
+        if not now:
+            self.pool.shutdown(wait=True)
+            return
+        procs = list((getattr(self.pool, "_processes", None) or {}).values())
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        # SIGTERM: a running job ends as after Ctrl-C (files closed) and its worker exits;
+        # an idle worker exits at once
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(10)
+            if p.is_alive():
+                p.kill()
 
 
 class DaskBackend:

@@ -169,38 +169,44 @@ def test_dask_cluster_gives_the_local_results(bratu_cfg, local_sweep, tmp_path):
 
 def test_ctrl_c_keeps_finished_runs_and_stops_the_workers(bratu_cfg, tmp_path):
     out = tmp_path / "cc"
-    # one worker: the short run finishes, the long one is running when Ctrl-C comes
+    # two workers, three runs: the short one finishes, the two long ones are running when
+    # Ctrl-C comes (sent to the process group, as a terminal does); before the fix a worker
+    # that had been stopped took the queued run next and the sweep waited for it
     cmd = [sys.executable, "-m", "rodcont.cli", "sweep", str(bratu_cfg), "--grid",
-           "continuation.max_steps=20,100000", "--set", "continuation.ds_max=0.001",
-           "--set", "continuation.events=[]", "--out", str(out), "--workers", "1"]
+           "continuation.max_steps=20,100000,100001", "--set", "continuation.ds_max=0.001",
+           "--set", "continuation.events=[]", "--out", str(out), "--workers", "2"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env=env)
+                         env=env, start_new_session=True)
     try:
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < 60:
-            long_run = out / "max_steps=100000" / "branch_1.csv"
-            if long_run.is_file() and long_run.stat().st_size > 2000:
+            csvs = [out / f"max_steps={n}" / "branch_1.csv" for n in (100000, 100001)]
+            if all(f.is_file() and f.stat().st_size > 2000 for f in csvs):
                 break
             time.sleep(0.1)
-        p.send_signal(signal.SIGINT)
+        os.killpg(p.pid, signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:
         p.kill()
     assert p.returncode == 130, err
+    assert "Traceback" not in err, err
     doc = json.loads((out / "sweep.json").read_text())
     status = {r["settings"]["continuation.max_steps"]: r for r in doc["runs"]}
-    assert status[20]["status"] == "ok" and status[100000]["status"] == "interrupted"
+    assert status[20]["status"] == "ok"
     assert finished(out / "max_steps=20") is not None
-    stopped = json.loads((out / "max_steps=100000" / "summary.json").read_text())
-    assert not stopped["finished"]  # a re-run runs it again
-    assert stopped["branches"][0]["stop_reason"].startswith("interrupted")
-    pid = status[20]["timing"]["pid"]  # the one worker, which also ran the long run
-    assert status[100000]["timing"] == {} or status[100000]["timing"]["pid"] == pid
+    for n in (100000, 100001):
+        assert status[n]["status"] == "interrupted"
+        stopped = json.loads((out / f"max_steps={n}" / "summary.json").read_text())
+        assert not stopped["finished"]  # a re-run runs it again
+        assert stopped["branches"][0]["stop_reason"].startswith("interrupted")
     t0 = time.perf_counter()
-    while not _gone(pid) and time.perf_counter() - t0 < 10:
+    pids = [int(x) for x in subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True,
+                                           text=True).stdout.split()]
+    while pids and time.perf_counter() - t0 < 10:
+        pids = [q for q in pids if not _gone(q)]
         time.sleep(0.1)
-    assert _gone(pid)  # no worker left behind
+    assert not pids  # no worker left behind
 
 
 def _gone(pid: int) -> bool:
