@@ -460,7 +460,8 @@ def _num(v: Any) -> Any:
 def plot_sweep(out: Path, jobs: list[Job], x: str | None = None,
                y: str | None = None) -> Path | None:
     """Every run's branches, ``y`` against ``x`` (default: the config's ``plot_x``/``plot_y``,
-    else the continuation parameter and first monitor), coloured by run in grid order."""
+    else the continuation parameter and first monitor), coloured by the grid value (a colour
+    bar) for one numeric grid key, else by run in grid order."""
     from .plotting import MARKERS, plt, read_branch
 
     runs = [(j, s) for j in jobs if j.result["status"] != "pending"
@@ -473,8 +474,18 @@ def plot_sweep(out: Path, jobs: list[Job], x: str | None = None,
     y = y or o["plot_y"] or (first["monitors"] or first["parameters"])[0]
     fig, ax = plt.subplots(figsize=(7.5, 5.5))
     cmap = plt.get_cmap("viridis")
+    keys = list(jobs[0].settings)
+    values = [j.settings[keys[0]] for j, _ in runs]
+    by_value = len(keys) == 1 and all(isinstance(v, int | float) and not isinstance(v, bool)
+                                      for v in values) and len(set(values)) > 1
+    if by_value:  # one numeric grid key: colour by its value (log scale over decades)
+        import matplotlib.colors as mcolors
+
+        lo, hi = min(values), max(values)
+        norm = mcolors.LogNorm(lo, hi) if lo > 0 and hi / lo >= 20 else mcolors.Normalize(lo, hi)
+        fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=keys[0])
     for i, (job, summary) in enumerate(runs):
-        colour = cmap(i / max(1, len(runs) - 1))
+        colour = cmap(norm(values[i]) if by_value else i / max(1, len(runs) - 1))
         label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in job.settings.items())
         for br in summary["branches"]:
             f = job.out / br["file"]

@@ -19,7 +19,7 @@ import pytest
 from rodcont import config, runner
 from rodcont.cli import main
 from rodcont.problems import bratu
-from rodcont.progress import LiveLine, RunProgress
+from rodcont.progress import LiveLine, RunProgress, SweepProgress
 from rodcont.sweep import finished, parse_grid, plan, run_sweep, split_values
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -131,10 +131,16 @@ def test_local_sweep_runs_every_combination(local_sweep):
     assert (out / "sweep_u_max_vs_lambda.png").stat().st_size > 10_000
 
 
-def test_resume_skips_finished_runs(bratu_cfg, local_sweep):
+def test_resume_skips_finished_runs(bratu_cfg, local_sweep, caplog):
     out, jobs = local_sweep
     stamps = {j.name: (j.out / "summary.json").stat().st_mtime_ns for j in jobs}
-    again = run_sweep(plan(bratu_cfg, GRID, [], out), out, workers=1)
+    with caplog.at_level(logging.INFO, logger="rodcont"):
+        again = run_sweep(plan(bratu_cfg, GRID, [], out), out, workers=1,
+                          progress=SweepProgress(None))
+    lines = [r.getMessage() for r in caplog.records if r.name == "rodcont.progress"]
+    # plain log lines: the resumed runs count as done from the start
+    assert lines[0].startswith("sweep: 2/4 done, 1 running, 0 failed, 0:")
+    assert lines[-1].startswith("sweep: 4/4 done, 0 running, 2 failed, 0:")
     for j in again:
         same = (j.out / "summary.json").stat().st_mtime_ns == stamps[j.name]
         if j.settings["parameters.lambda"] == 0.0:
