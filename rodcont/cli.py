@@ -22,6 +22,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default: output.dir or out/<config name>)")
     r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a config value (typed as YAML); repeatable")
+    _quiet(r)
     w = sub.add_parser("sweep", help="one run per combination of grid values")
     w.add_argument("config")
     w.add_argument("--grid", action="append", default=[], metavar="KEY.PATH=V1,V2,...",
@@ -35,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="local worker processes (default: the core count)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                        help="run on this Dask distributed cluster (pip install rodcont[dask])")
+    _quiet(w)
     p = sub.add_parser("plot", help="draw the bifurcation diagram of a run folder")
     p.add_argument("run_dir")
     p.add_argument("--x", help="x axis: parameter or monitor (default: continuation parameter)")
@@ -47,6 +49,12 @@ def _parser() -> argparse.ArgumentParser:
     except ImportError:  # pragma: no cover - the DNA module is part of the package
         pass
     return ap
+
+
+def _quiet(sub: argparse.ArgumentParser) -> None:
+    """``-q`` after the subcommand too (SUPPRESS: absent, it leaves the top-level value)."""
+    sub.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                     help="as rodcont -q")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -243,25 +243,55 @@ class LocalBackend:
     """Worker processes on this machine (spawned: no state shared with the parent)."""
 
     def __init__(self, workers: int):
+        self.slots = workers
+        self.pool = self._pool()
+
+    def _pool(self):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        self.slots = workers
-        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_init_worker)
+        return ProcessPoolExecutor(self.slots, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker)
 
     def submit(self, job: Job):
         return self.pool.submit(run_job, job.cfg, str(job.out))
 
     @staticmethod
     def outcome(fut) -> dict[str, Any] | None:
-        """The job's result if its future is done (a crashed worker becomes a failure)."""
-        if not fut.done() or fut.cancelled():
+        """The job's result if its future is done; None while it runs or when its pool broke
+        (:meth:`recover`)."""
+        from concurrent.futures.process import BrokenProcessPool
+
+        if not fut.done():
             return None
+        if fut.cancelled():
+            return {"status": "failed", "error": "cancelled"}
         try:
             return fut.result()
+        except BrokenProcessPool:
+            return None
         except Exception as e:
             return {"status": "failed", "error": _first_line(e)}
+
+    def recover(self, futures: dict, started: float) -> dict:
+        """After a worker process died (a crash in compiled code, the OOM killer), which
+        breaks the whole pool: the runs that had started are failures, the others go to a
+        new pool. Returns the new futures."""
+        if not getattr(self.pool, "_broken", False):
+            return futures
+        self.pool.shutdown(wait=True)
+        self.pool = self._pool()
+        new = {}
+        for job in futures.values():
+            log_file = job.out / "run.log"
+            if log_file.is_file() and log_file.stat().st_mtime >= started:
+                job.result = {"status": "failed", "timing": {}, "special_points": [],
+                              "error": "the worker process died during the run (a crash, or "
+                                       "killed); its files hold what it computed"}
+                _report(job)
+            else:
+                new[self.submit(job)] = job
+        return new
 
     def stop(self, now: bool) -> None:
         if not now:
@@ -301,11 +331,12 @@ class DaskBackend:
     def outcome(fut) -> dict[str, Any] | None:
         if fut.status == "finished":
             return fut.result()
-        if fut.status in ("error", "lost"):
+        if fut.status in ("error", "lost", "cancelled"):
             try:
                 fut.result()
-            except Exception as e:
+            except Exception as e:  # includes CancelledError (e.g. its worker was lost)
                 return {"status": "failed", "error": _first_line(e)}
+            return {"status": "failed", "error": f"task {fut.status}"}
         return None
 
     def stop(self, now: bool) -> None:
@@ -369,6 +400,8 @@ def run_sweep(jobs: list[Job], out: str | Path, workers: int | None = None,
                         job.result = res
                         _report(job)
                         write_json(out, jobs, meta)
+                if isinstance(backend, LocalBackend):
+                    futures = backend.recover(futures, started)
                 if progress:
                     progress(_counts(jobs, len(futures), backend.slots),
                              time.perf_counter() - t0)
@@ -379,10 +412,16 @@ def run_sweep(jobs: list[Job], out: str | Path, workers: int | None = None,
     except BaseException:
         if backend is not None:
             backend.stop(now=True)
-        for job in todo:  # started by this sweep, not finished
+        for job in todo:  # started by this sweep, result not collected
             f = job.out / "summary.json"
-            if job.result["status"] == "pending" and f.is_file() and \
-                    f.stat().st_mtime >= started:
+            if job.result["status"] != "pending" or not f.is_file() or \
+                    f.stat().st_mtime < started:
+                continue
+            done = finished(job.out)
+            if done is not None:  # it ended just before the stop
+                job.result.update(status="ok", timing=done.get("timing", {}),
+                                  special_points=done.get("special_points", []))
+            else:
                 job.result.update(status="interrupted", error="sweep stopped")
         raise
     finally:

@@ -223,6 +223,34 @@ def _gone(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] == "Z"  # a zombie has exited too
 
 
+@pytest.mark.slow  # two pools of spawned workers: ~5 s, 11 s on a loaded machine
+def test_a_crashing_worker_fails_its_run_only(tmp_path):
+    """A run that kills its worker process (as a crash in compiled code would) breaks the
+    process pool; the queued run after it still runs, in a new pool."""
+    user = tmp_path / "crashy.py"
+    user.write_text(textwrap.dedent("""
+        import os
+        from rodcont.problems import bratu
+
+        def make(mode="ok"):
+            if mode == "crash":
+                os._exit(3)
+            return bratu.build()
+    """))
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(BRATU.replace("problem: bratu", f"problem: {user}:make"))
+    out = tmp_path / "crash"
+    # planning builds every run's problem in this process: the crash is put into the planned
+    # config of the middle run, so that it happens in the worker only
+    jobs = plan(cfg, ["problem_options.mode=ok,crash_later,ok_too"], [], out)
+    jobs[1].cfg["problem_options"]["mode"] = "crash"
+    run_sweep(jobs, out, workers=1)
+    status = {j.settings["problem_options.mode"]: j.result for j in jobs}
+    assert status["crash_later"]["status"] == "failed"
+    assert "worker process died" in status["crash_later"]["error"]
+    assert status["ok"]["status"] == "ok" and status["ok_too"]["status"] == "ok"
+
+
 def _rod_cfg(**sets) -> dict:
     over = ["discretization.ntst=10", "output.plot=false",
             "continuation.events=[{monitor: mirror_distance, value: 0.0, stop: true}, "
