@@ -104,6 +104,9 @@ def _check(path: str | Path, overrides: list[str], where: str) -> dict:
     try:
         cfg = config.load(path, overrides)
         settings_from(cfg, build_problem(cfg))
+        restart = cfg["continuation"]["restart"]
+        if restart and not Path(restart).is_file():
+            raise ConfigError(f"continuation.restart: file not found: {restart}")
     except ConfigError as e:
         raise ConfigError(f"{where}: {e}") from None
     return cfg

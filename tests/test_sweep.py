@@ -73,6 +73,8 @@ def test_grid_values_split_and_typed_as_set_values():
     ("continuation.parameter=lambda,mu", "--grid continuation.parameter=mu"),
     ("continuation.ds_min=0.01,1.0", "--grid continuation.ds_min=1.0: continuation.ds_min"),
     ("nogrid", "--grid expects KEY=V1,V2"),
+    ("continuation.restart=no/such/A.npz,B.npz",
+     "--grid continuation.restart=no/such/A.npz: continuation.restart: file not found"),
 ])
 def test_bad_grid_fails_before_anything_runs(bratu_cfg, tmp_path, capsys, grid, needle):
     out = tmp_path / "never"
