@@ -156,12 +156,20 @@ def test_dask_cluster_gives_the_local_results(bratu_cfg, local_sweep, tmp_path):
     _, local = local_sweep
     out = tmp_path / "dask"
     grid = ["discretization.ntst=6,10"]
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
+    import dask
+
+    # bounded in time: connections time out, the sweep is given 120 s, the cluster (scheduler
+    # here, two worker processes) is closed whatever happens
+    with dask.config.set({"distributed.comm.timeouts.connect": "20s"}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     host="127.0.0.1", dashboard_address=None) as cluster:
         args = ["sweep", str(bratu_cfg), "--grid", grid[0], "--out", str(out),
                 "--scheduler", cluster.scheduler_address]
-        with concurrent.futures.ThreadPoolExecutor(1) as ex:  # bounded in time
+        ex = concurrent.futures.ThreadPoolExecutor(1)
+        try:
             assert ex.submit(main, args).result(timeout=120) == 0
+        finally:
+            ex.shutdown(wait=False)
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["backend"].startswith("dask tcp://127.0.0.1")
     ref = {j.settings["discretization.ntst"]: j.result for j in local
