@@ -9,7 +9,7 @@ cluster, and writes::
     DIR/sweep.json       {"runs": [{"settings", "dir", "status", "error", "timing",
                           "special_points"}, ...]}, rewritten as runs finish
     DIR/sweep.csv        one row per special point, the grid values as columns
-    DIR/sweep_<y>_vs_<x>.png   the runs' diagrams overlaid, coloured by run
+    DIR/sweep_<y>_vs_<x>.png   the runs' diagrams overlaid, coloured by the grid value
 
 A run whose folder holds a finished ``summary.json`` (``"finished": true``) is not run again.
 """
