@@ -68,6 +68,7 @@ def _run_lines() -> list[str]:
     lines = []
     for lang in ("bash", ""):
         for _, block in _blocks(lang):
+            block = block.replace("\\\n", " ")  # shell line continuations
             lines += [ln.split("#")[0].strip() for ln in block.splitlines()
                       if "rodcont run " in ln]
     return [ln[ln.index("rodcont run "):] for ln in lines]
