@@ -32,8 +32,11 @@ SCHEMA: dict[str, Any] = {
         "bending_stiffness": (NUM + (type(None),), None),
         "twist_stiffness": (NUM + (type(None),), None),
         "bending_stiffness_2": (NUM + (type(None),), None),
-        "radius": (NUM + (type(None),), None),
         "formulation": ((str, type(None)), None),
+    },
+    # self-contact of a rod scene (passed as contact=...; absent: no contact)
+    "contact": {
+        "radius": (NUM + (type(None),), None),
     },
     "load": {
         "tension": (NUM + (type(None),), None),
@@ -184,7 +187,7 @@ def _check_values(cfg: dict) -> None:
     if cfg["units"]["system"] not in ("dimensionless", "physical"):
         raise ConfigError(f"units.system must be 'dimensionless' or 'physical', got "
                           f"{cfg['units']['system']!r}")
-    for sect in ("rod", "load"):
+    for sect in ("rod", "load", "contact"):
         for k, v in cfg[sect].items():
             if isinstance(v, int | float) and k != "bending_stiffness_2" and v <= 0 \
                     and not (sect == "load" and k == "tension" and v == 0):

@@ -28,12 +28,14 @@ def build_problem(cfg: dict) -> BVP:
         raise ConfigError(str(e).strip("'\"")) from None
     kwargs = dict(cfg["problem_options"])
     scene = {k: {kk: vv for kk, vv in cfg[k].items() if vv is not None}
-             for k in ("rod", "load", "units")}
+             for k in ("rod", "load", "units", "contact")}
+    if not scene["contact"]:  # only the scenes with self-contact take the section
+        del scene["contact"]
     if getattr(factory, "accepts_scene", False):  # rod scenes take the rod/load/units sections
         kwargs.update(scene)
-    elif any(scene["rod"].values()) or any(scene["load"].values()):
-        raise ConfigError(f"rod/load sections given but problem {cfg['problem']!r} is not a "
-                          "rod scene")
+    elif any(scene["rod"].values()) or any(scene["load"].values()) or "contact" in scene:
+        raise ConfigError(f"rod/load/contact sections given but problem {cfg['problem']!r} is "
+                          "not a rod scene")
     try:
         prob = factory(**kwargs)
     except TypeError as e:
@@ -123,7 +125,7 @@ def run(cfg: dict, out: str | Path | None = None) -> dict[str, Any]:
         return Continuer(coll, corrector, settings, problem.parameters, writer, stats=stats)
 
     t0 = time.perf_counter()
-    run_ = Run(make_continuer, writer)
+    run_ = getattr(prob, "run_class", Run)(make_continuer, writer)  # e.g. contact scenes
     cont = run_.continuer(prob, st)
     coll = cont.coll
     if cfg["continuation"]["switch"]["at"]:

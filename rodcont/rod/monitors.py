@@ -378,11 +378,10 @@ def view(sol, lay: Layout, numpy: bool = False) -> RodView:
         h = half_view(sol, lay, numpy)
         s, f = h.s, {"R": h.R, "q": h.q, "M": h.M}
         Z = 2.0 * f["R"][-1, 2]
-        Fh = np.asarray(lay.force(p, 0), float)
-        sm, mir = mirror_half_rod(n, Z, L, s, f)
+        sm, mir = mirror_half_rod(n, Z, L, s, {**f, "F": h.F})
         s_all = np.concatenate([s, sm[::-1][1:]])
         f_all = {k: np.concatenate([f[k], mir[k][::-1][1:]]) for k in f}
-        F_all = np.repeat(Fh[None, :], len(s_all), axis=0)
+        F_all = np.concatenate([h.F, mir["F"][::-1][1:]])
     elif lay.formulation in ("full", "full2"):
         parts_s, parts_f, parts_F = [], [], []
         for si in range(len(sol.coll.bvp.segments)):
@@ -412,6 +411,11 @@ def half_view(sol, lay: Layout, numpy: bool = False) -> RodView:
     """The (cached) :class:`RodView` of the computed half ``[0, L/2]`` of a half-rod solution
     (``length`` is L: the whole rod's), from the compiled fields; with ``numpy``, computed
     anew by numpy (the reference)."""
+    if len(sol.coll.bvp.segments) > 1:  # a contact structure: segments with R collocated
+        cached = getattr(sol, "_rod_half_view", None)
+        if cached is None:
+            cached = sol._rod_half_view = _segments_view(sol, lay)
+        return cached
     if not numpy:
         cached = getattr(sol, "_rod_half_view", None)
         if cached is None:
@@ -423,6 +427,34 @@ def half_view(sol, lay: Layout, numpy: bool = False) -> RodView:
     D = directors_np(f["q"])
     return RodView(s, f["R"], D[:, :, 2], f["q"], f["M"], F, sol.coll.ncol, p["turns"],
                    lay.length, tuple(float(k) for k in lay.stiffness(p)), D)
+
+
+def _segments_view(sol, lay: Layout) -> RodView:
+    """The :class:`RodView` of a half rod split into segments (the contact structures of
+    :mod:`rodcont.rod.contact`), whose states include the collocated centreline
+    ``Rx, Ry, Rz``: the segments' nodes in order, the shared junction nodes once (q, M, R are
+    continuous there; F, constant on each segment, is the left segment's at a junction)."""
+    p = sol.params
+    parts_s, parts_X, parts_F = [], [], []
+    s0 = 0.0
+    for si, seg in enumerate(sol.coll.bvp.segments):
+        sig, X = sol.sample_segment(si, per_interval=sol.coll.ncol)
+        col = [seg.states.index(k) for k in ("Rx", "Ry", "Rz", "q0", "q1", "q2", "q3",
+                                             "Mx", "My", "Mz")]
+        ell = sol.length(seg.name)
+        s, X = s0 + sig * ell, X[:, col]
+        F = np.repeat(np.asarray(lay.force(p, si), float)[None, :], len(s), axis=0)
+        if si > 0:
+            s, X, F = s[1:], X[1:], F[1:]
+        parts_s.append(s)
+        parts_X.append(X)
+        parts_F.append(F)
+        s0 += ell
+    X = np.concatenate(parts_X)
+    D = directors_np(X[:, 3:7])
+    return RodView(np.concatenate(parts_s), X[:, :3], D[:, :, 2], X[:, 3:7], X[:, 7:],
+                   np.concatenate(parts_F), sol.coll.ncol, p["turns"], lay.length,
+                   tuple(float(k) for k in lay.stiffness(p)), D)
 
 
 # ------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..bvp import BVP
 from . import boundary
+from .contact import ContactModel, ContactRun, attach, segment_force
 from .model import (
     HALF_STATES,
     PLANAR_STATES,
@@ -53,14 +54,14 @@ def _straight_guess(offset: float, ell: float) -> Callable:
 
 
 def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict | None = None,
-                turns: float = 0.0) -> BVP:
+                turns: float = 0.0, contact: dict | None = None) -> BVP:
     """The magnetic-tweezer twisted rod (see the module docstring).
 
     Parameters
     ----------
     rod
         ``length``, ``bending_stiffness`` (K0), ``twist_stiffness`` (K3),
-        ``bending_stiffness_2`` (K2; absent = isotropic), ``radius``, ``formulation``
+        ``bending_stiffness_2`` (K2; absent = isotropic), ``formulation``
         (``half`` | ``full``; default ``half`` if isotropic, ``full`` otherwise).
     load
         ``tension`` (f).
@@ -68,6 +69,10 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         See :mod:`rodcont.rod.units`.
     turns
         Starting end rotation (turns).
+    contact
+        ``radius`` (ρ, in the scene's length unit): self-contact between mirror partners
+        (:mod:`rodcont.rod.contact`; half formulation only). Absent: no contact unknowns,
+        monitors or events.
 
     Returns
     -------
@@ -80,11 +85,24 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         For an impossible combination (the message names the key).
     """
     rod = dict(rod or {})
+    if rod.get("radius") is not None:
+        raise ValueError("rod.radius is now contact.radius (the cross-section radius switches "
+                         "self-contact on)")
+    contact = {k: v for k, v in dict(contact or {}).items() if v is not None}
+    if contact:
+        unknown = set(contact) - {"radius"}
+        if unknown or "radius" not in contact:
+            raise ValueError(f"contact: expected {{radius: RHO}}, got {contact!r}")
+        rod["radius"] = contact["radius"]  # scaled with the rod's length unit
     sc, val = scene_values(rod, load, units)
     aniso = val["K2"] is not None
     form = rod.get("formulation") or ("full" if aniso else "half")
     if form not in FORMULATIONS:
         raise ValueError(f"rod.formulation must be one of {list(FORMULATIONS)}, got {form!r}")
+    if contact and form != "half":
+        raise ValueError("contact: self-contact is modelled between mirror partners of the "
+                         "symmetric half rod only; it needs rod.formulation: half (isotropic "
+                         f"section), got {form!r}")
     if aniso and form == "half":
         raise ValueError("rod.formulation: 'half' needs an isotropic section (the π-rotation "
                          "symmetry); with rod.bending_stiffness_2 use 'full'")
@@ -113,6 +131,8 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         return (p["force_x"] + mu * b[0], p["force_y"] + mu * b[1], p["tension"])
 
     def force_of_segment(p, si):  # numbers in, numbers out: the monitors' force
+        if layout_name == "half":  # also the segments of the contact structures
+            return segment_force(p, si)
         return (force_left if layout_name == "full2" and si == 0 else force)(p)
 
     if layout_name == "half":
@@ -140,15 +160,29 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         prob.add_integral(*boundary.phase_condition())
         for name, fn in boundary.end_on_axis():
             prob.add_integral(name, fn)
+    units_block = sc.block({k: v for k, v in val.items() if v is not None})
+
+    def finish(pr: BVP, lay: Layout) -> None:
+        add_rod_monitors(pr, lay, isotropic=not aniso, scales=sc)
+        if not sc.trivial:
+            unit = "pN" if sc.system == "physical" else "user"
+            pr.add_monitor(f"tension_{unit}", lambda sol: sol.params["tension"] * sc.force)
+        pr.layout = lay
+        pr.units = units_block
+        pr.metadata["units"] = pr.units
+
     lay = Layout(layout_name, force_of_segment, stiffness, 1.0)
-    add_rod_monitors(prob, lay, isotropic=not aniso, scales=sc)
-    if not sc.trivial:
-        unit = "pN" if sc.system == "physical" else "user"
-        prob.add_monitor(f"tension_{unit}", lambda sol: sol.params["tension"] * sc.force)
-    prob.layout = lay
-    prob.units = sc.block({k: v for k, v in val.items() if v is not None})
-    prob.metadata["units"] = prob.units
-    prob.radius = val["radius"]
+    finish(prob, lay)
+    if contact:
+        def base(p):
+            return twisted_rod(rod={k: v for k, v in rod.items() if k != "radius"},
+                               load=load, units=units, turns=p["turns"], contact=contact)
+
+        model = ContactModel(val["radius"], stiffness, finish, base,
+                             lambda pr: Layout("half", force_of_segment, stiffness, 1.0))
+        prob.structure = {"contacts": 0}
+        attach(prob, model, lay)
+        prob.run_class = ContactRun
     return prob
 
 
