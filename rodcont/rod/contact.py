@@ -289,9 +289,10 @@ def contact_curvature(hf: HalfFields, i: int) -> float:
     at a simple contact, 0 where it turns degenerate (CS)."""
     s = hf.breaks[i]
     P, c = _perp(hf)
-    w0 = P @ (hf.R(s) - c)
-    w1 = P @ hf.R.derivative(1)(s)
-    w2 = P @ hf.R.derivative(2)(s)
+    q, M = hf.q(s), hf.M(s)
+    t = np.array(directors(*q)[2]) / (q @ q)
+    dt = np.cross(M, t)  # t' = M × t / K0 on the isotropic rod (K0 = 1): the states' own
+    w0, w1, w2 = P @ (hf.R(s) - c), P @ t, P @ dt  # t', not R'' of the polynomial
     return float(w1 @ w1 + w0 @ w2)
 
 

@@ -1,0 +1,242 @@
+"""Self-contact of the twisted rod (issue 12): the contact structures against an independent
+shooting code (tests/contact_reference.py: rotation-matrix frame, scipy DOP853 + fsolve).
+
+The scene of configs/twisted_rod_contact.yaml (f L²/K0 = 100, ρ/L = 0.02) runs once per module
+(~8 s; the shooting comparisons along the branch are marked slow):
+straight → BP1 → buckled → CE (one contact enters) → one-contact branch → its fold of n →
+CS (the contact turns degenerate), where the branch stops.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rodcont.config import ConfigError, load
+from rodcont.profiles import load_profile
+from rodcont.rod.scenes import twisted_rod
+from rodcont.rod.symmetry import mirror_half_rod
+from rodcont.runner import build_problem, run
+
+sys.path.insert(0, str(Path(__file__).parent))
+from contact_reference import one_contact, perp, solve_one_contact  # noqa: E402
+
+CONFIG = Path(__file__).parent.parent / "configs" / "twisted_rod_contact.yaml"
+K3 = 1.5
+
+
+def run_scene(tmp: Path, overrides: list[str] | None = None) -> Path:
+    cfg = load(CONFIG, ["output.plot=false", *(overrides or [])])
+    run(cfg, out=tmp)
+    return tmp
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> Path:
+    return run_scene(tmp_path_factory.mktemp("contact"))
+
+
+def rows(out: Path, branch: int) -> list[dict]:
+    with open(out / f"branch_{branch}.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def label(out: Path, lab: str):
+    return load_profile(out / "solutions" / f"{lab}.npz")
+
+
+def guess_from(p, n_free: bool = False) -> np.ndarray:
+    """Shooting unknowns from a one-contact profile (the reference converges on its own)."""
+    P = p.params
+    s0 = p.segment_names[0]
+    st = p.states(s0)
+    X0 = p.at_sigma([0.0], s0)[:, 0]
+    Xe = p.at_sigma([1.0], p.segment_names[-1])[:, 0]
+    M0 = X0[[st.index(k) for k in ("Mx", "My", "Mz")]]
+    fifth = P["turns"] if n_free else P["contact_dF1"]
+    return np.r_[M0, P["force_x"], P["force_y"], P["contact_s1"], fifth, Xe[st.index("Rz")]]
+
+
+# ------------------------------------------------------------------------------------------
+def test_no_contact_section_no_contact_unknowns():
+    plain = twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 100.0})
+    assert plain.rebuild is None and not plain.events
+    assert not [m.name for m in plain.monitors if m.name.startswith("contact")]
+    assert not [p for p in plain.parameters if p.startswith("contact")]
+    with_c = twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 100.0},
+                         contact={"radius": 0.02})
+    assert with_c.rebuild is not None and {e.kind for e in with_c.events} == {"CE"}
+    assert {"contacts", "contact_gap"} <= {m.name for m in with_c.monitors}
+    # the rest of the problem is the same: same unknowns, same conditions
+    assert with_c.parameters == plain.parameters and with_c.free == plain.free
+    # the shipped default scene keeps its self-crossing stop
+    cfg = load(CONFIG.parent / "twisted_rod.yaml")
+    assert {"monitor": "mirror_distance", "value": 0.0, "stop": True} in \
+        cfg["continuation"]["events"]
+    assert build_problem(cfg).rebuild is None
+
+
+def test_contact_config_errors():
+    with pytest.raises(ValueError, match="contact.radius"):
+        twisted_rod(rod={"radius": 0.02})
+    with pytest.raises(ValueError, match="formulation: half"):
+        twisted_rod(rod={"formulation": "full"}, contact={"radius": 0.02})
+    with pytest.raises(ValueError, match="formulation: half"):
+        twisted_rod(rod={"bending_stiffness_2": 2.0}, contact={"radius": 0.02})
+    with pytest.raises(ConfigError, match="contact.radius"):
+        load(CONFIG, ["contact.radius=-1.0"])
+    with pytest.raises(ConfigError, match="contact"):
+        build_problem(load(CONFIG.parent / "elastica.yaml", ["contact.radius=0.1"]))
+
+
+def test_route_and_transitions(scene):
+    s = summary(scene)
+    tr = s["transitions"]
+    assert [(t["type"], t["from_structure"], t["to_structure"]) for t in tr] == \
+        [("CE", {"contacts": 0}, {"contacts": 1})]
+    structures = {b["id"]: b.get("structure") for b in s["branches"]}
+    assert structures[tr[0]["from_branch"]] == {"contacts": 0}
+    assert structures[tr[0]["to_branch"]] == {"contacts": 1}
+    r = rows(scene, tr[0]["to_branch"])
+    dF = np.array([float(x["contact_dF1"]) for x in r])
+    assert np.all(dF[1:] > 0)  # started on the admissible side (the run turned back in n)
+    n = np.array([float(x["turns"]) for x in r])
+    assert n[5] > n[0]
+    types = [x["type"] for x in r if x["type"]]
+    assert types == ["LP", "CS"]  # the fold of n, then the contact turns degenerate
+
+
+def test_onset_against_shooting(scene):
+    """CE: (n, z, torque) against the shooting solution with ΔF = 0 and n free. Measured:
+    n 4e-11, z 2e-12, torque 4e-10."""
+    r = rows(scene, summary(scene)["transitions"][0]["to_branch"])[0]
+    p = label(scene, "CE1")
+    P = p.params
+    st = p.states()
+    M0 = p.at_sigma([0.0])[:, 0][[st.index(k) for k in ("Mx", "My", "Mz")]]
+    g = np.r_[M0, P["force_x"], P["force_y"], float(r["contact_s1"]), P["turns"],
+              0.5 * float(r["extension"])]
+    ref = solve_one_contact(g, None, 100.0, K3, 0.02, dF_zero=True)
+    assert abs(ref["n"] - P["turns"]) < 1e-9
+    assert abs(ref["z"] - float(r["extension"])) < 1e-10
+    assert abs(ref["torque"] - float(r["torque"])) < 1e-8
+    assert abs(ref["s1"] - float(r["contact_s1"])) < 1e-8
+
+
+@pytest.mark.slow
+def test_one_contact_points_against_shooting(scene):
+    """Points of the one-contact branch at their n: z, torque, ΔF, s1. Measured on the
+    sampled rows: z <= 2e-11, torque <= 4e-10, ΔF <= 3e-9 (relative 1e-11), s1 <= 1e-12;
+    the jump keeps H continuous to 1e-13 (tangency), in the reference and in the code."""
+    b = summary(scene)["transitions"][0]["to_branch"]
+    r = rows(scene, b)
+    u = np.load(scene / f"branch_{b}.npz")["u"]  # u[:, 4:7]: M at s = 0 (first mesh node)
+    for k in range(5, len(r) - 5, 12):
+        x = r[k]
+        p_guess = np.r_[u[k, 4:7], float(x["force_x"]), float(x["force_y"]),
+                        float(x["contact_s1"]), float(x["contact_dF1"]),
+                        0.5 * float(x["extension"])]
+        ref = solve_one_contact(p_guess, float(x["turns"]), 100.0, K3, 0.02)
+        assert abs(ref["z"] - float(x["extension"])) < 2e-10
+        assert abs(ref["torque"] - float(x["torque"])) < 4e-9
+        assert abs(ref["dF"] - float(x["contact_dF1"])) < 3e-8 * max(1, ref["dF"])
+        assert abs(ref["s1"] - float(x["contact_s1"])) < 1e-10
+        assert abs(ref["H_left"] - ref["H_right"]) < 1e-10
+        assert float(x["hamiltonian_spread"]) < 1e-5  # measured <= 4e-7 (NTST 30)
+
+
+@pytest.mark.slow
+def test_fold_and_end_of_one_contact(scene):
+    """LP of n on the contact branch against the maximum of n(s1) by shooting at fixed s1
+    (parabola through 5 points), CS against the shooting solution with the degenerate
+    distance (|P t|² + P d·P t' = 0) and n free. Measured: LP 1.9e-8, CS 5e-14 (n and s1)."""
+    lp, cs = label(scene, "LP2"), label(scene, "CS1")
+    g = guess_from(lp, n_free=True)
+
+    # n(s1) along the branch: unknowns M0 (3), Fx, Fy, n, ΔF, Cz at fixed s1
+    from scipy.optimize import fsolve
+
+    def branch_n(s1, y0):
+        def res(y):
+            M0, Fx, Fy, n, dF, cz = y[:3], y[3], y[4], y[5], y[6], y[7]
+            return one_contact(np.r_[M0, Fx, Fy, s1, dF, cz], n, 100.0, K3, 0.02)[0]
+        y = fsolve(res, y0, xtol=1e-13)
+        assert np.max(np.abs(res(y))) < 1e-9
+        return y
+
+    P = lp.params
+    y0 = np.r_[g[:5], P["turns"], P["contact_dF1"], g[7]]
+    s1c = P["contact_s1"]
+    hs = np.linspace(-6e-4, 6e-4, 5)
+    ns = []
+    for h in hs:
+        y0 = branch_n(s1c + h, y0)
+        ns.append(y0[5])
+    c = np.polyfit(hs, ns, 2)
+    n_max = c[2] - c[1] ** 2 / (4 * c[0])
+    assert abs(n_max - P["turns"]) < 1e-7
+
+    # CS: the contact's distance minimum degenerates
+    Q = cs.params
+
+    def res_cs(x):
+        M0, Fx, Fy, s1, dF, cz, n = x[:3], x[3], x[4], x[5], x[6], x[7], x[8]
+        rr, d = one_contact(np.r_[M0, Fx, Fy, s1, dF, cz], n, 100.0, K3, 0.02)
+        y1 = d["y1"]
+        d1, d2, t, M = y1[3:6], y1[6:9], y1[9:12], y1[12:15]
+        om = (M @ d1) * d1 + (M @ d2) * d2 + (M @ t) / K3 * t
+        w = perp(y1[0:3], cz, n)
+        a = np.array([np.cos(np.pi * n), np.sin(np.pi * n), 0.0])
+        Pt = t - (t @ a) * a
+        dt = np.cross(om, t)
+        return np.r_[rr, Pt @ Pt + w @ (dt - (dt @ a) * a)]
+
+    x = fsolve(res_cs, np.r_[guess_from(cs), Q["turns"]], xtol=1e-13)
+    assert np.max(np.abs(res_cs(x))) < 1e-9
+    assert abs(x[8] - Q["turns"]) < 1e-8
+    assert abs(x[5] - Q["contact_s1"]) < 1e-8
+
+
+@pytest.mark.slow
+def test_full_rod_distance(scene):
+    """The whole rod rebuilt from the half (π rotation): the minimum distance over non-local
+    pairs (|s − s'| > 0.1: the rod's loop radius is > 0.1 here, so local pairs are closer than
+    2ρ only through arc length) is 2ρ at the contact pair (s1, L − s1) and >= 2ρ elsewhere.
+    Measured on 1200 samples: min − 2ρ = -3e-12 at the contact (|s − s1| <= 3e-4)."""
+    rho = 0.02
+    r = rows(scene, summary(scene)["transitions"][0]["to_branch"])
+    for lab in ("LP2", "CS1"):
+        p = label(scene, lab)
+        P = p.params
+        s, R = [], []
+        off = 0.0
+        for seg in p.segment_names:
+            ell = p._segment(seg).length
+            sig = np.linspace(0.0, 1.0, 600)
+            X = p.at_sigma(sig, seg)
+            st = p.states(seg)
+            s.append(off + ell * sig)
+            R.append(X[[st.index(k) for k in ("Rx", "Ry", "Rz")]].T)
+            off += ell
+        s, R = np.concatenate(s), np.concatenate(R)
+        Z = 2 * R[-1, 2]
+        sm, mir = mirror_half_rod(P["turns"], Z, 1.0, s, {"R": R})
+        S = np.concatenate([s, sm])
+        RR = np.concatenate([R, mir["R"]])
+        D = np.linalg.norm(RR[:, None, :] - RR[None, :, :], axis=2)
+        far = np.abs(S[:, None] - S[None, :]) > 0.1
+        dmin = np.where(far, D, np.inf)
+        i, j = np.unravel_index(np.argmin(dmin), D.shape)
+        assert abs(dmin[i, j] - 2 * rho) < 1e-6  # sampled near the contact
+        assert min(abs(S[i] - P["contact_s1"]), abs(S[i] - 1 + P["contact_s1"])) < 2e-3
+        assert np.all(dmin >= 2 * rho - 1e-9)
+    assert r  # the branch exists
