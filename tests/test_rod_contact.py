@@ -240,3 +240,38 @@ def test_full_rod_distance(scene):
         assert min(abs(S[i] - P["contact_s1"]), abs(S[i] - 1 + P["contact_s1"])) < 2e-3
         assert np.all(dmin >= 2 * rho - 1e-9)
     assert r  # the branch exists
+
+
+def _onset_check(out: Path, f: float, rho: float) -> float:
+    s = summary(out)
+    tr = s["transitions"][0]
+    assert tr["type"] == "CE"
+    r = rows(out, tr["to_branch"])
+    p = label(out, tr["at"])
+    P = p.params
+    st = p.states()
+    M0 = p.at_sigma([0.0])[:, 0][[st.index(k) for k in ("Mx", "My", "Mz")]]
+    g = np.r_[M0, P["force_x"], P["force_y"], float(r[0]["contact_s1"]), P["turns"],
+              0.5 * float(r[0]["extension"])]
+    ref = solve_one_contact(g, None, f, K3, rho, dF_zero=True)
+    assert abs(ref["n"] - P["turns"]) < 1e-9
+    assert abs(ref["z"] - float(r[0]["extension"])) < 1e-10
+    assert abs(ref["torque"] - float(r[0]["torque"])) < 1e-8
+    dF = np.array([float(x["contact_dF1"]) for x in r])
+    assert np.all(dF[1:] > 0)
+    return P["turns"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("f, rho", [(30.0, 0.02), (10.0, 0.01)])
+def test_onset_other_scenes(tmp_path, f, rho):
+    """Contact onsets at other (f, ρ) against the shooting code (measured as at f = 100:
+    n <= 1e-10). f L²/K0 = 10, ρ/L = 0.01 is the hard case of a contact entering just past the
+    buckled branch's second fold (measured 1.1e-3 turn after it): both are located, in order,
+    and the contact branch leaves CE with n increasing (no turning back needed there)."""
+    out = run_scene(tmp_path, [f"load.tension={f}", f"contact.radius={rho}"])
+    n_ce = _onset_check(out, f, rho)
+    if f == 10.0:
+        r = rows(out, summary(out)["transitions"][0]["from_branch"])
+        lps = [float(x["turns"]) for x in r if x["type"] == "LP"]
+        assert len(lps) == 2 and 0 < n_ce - lps[1] < 2e-3

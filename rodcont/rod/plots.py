@@ -149,6 +149,114 @@ def plot_rod_run(run_dir: str | Path) -> list[Path]:
         views = {}
     for label, v in views.items():
         files.append(_draw_rod(v, label, run_dir / f"rod_{label}.png"))
+    if (summary["config"].get("contact") or {}).get("radius"):
+        files += plot_contact_tubes(run_dir)
     for f in files:
         log.info("wrote %s", f)
+    return files
+
+
+def _half_centreline(p, samples: int = 800) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length and centreline of the half rod of a saved profile (any contact structure):
+    R from the states where it is collocated, else by cumulative Simpson quadrature of d3."""
+    s_all, R_all, off = [], [], 0.0
+    for seg in p.segment_names:
+        ell = p._segment(seg).length
+        sig = np.linspace(0.0, 1.0, samples + 1)
+        X = p.at_sigma(sig, seg)
+        st = p.states(seg)
+        if "Rx" in st:
+            R = X[[st.index(k) for k in ("Rx", "Ry", "Rz")]].T
+        else:
+            q = X[[st.index(k) for k in ("q0", "q1", "q2", "q3")]].T
+            t = directors_np(q)[:, :, 2]
+            mid = directors_np(p.at_sigma(0.5 * (sig[1:] + sig[:-1]), seg)[
+                [st.index(k) for k in ("q0", "q1", "q2", "q3")]].T)[:, :, 2]
+            h = ell / samples
+            inc = h / 6.0 * (t[:-1] + 4.0 * mid + t[1:])
+            R = np.vstack([np.zeros(3), np.cumsum(inc, axis=0)])
+            R += R_all[-1][-1] if R_all else 0.0
+        s_all.append(off + ell * sig)
+        R_all.append(R)
+        off += ell
+    return np.concatenate(s_all), np.concatenate(R_all)
+
+
+def _tube(R: np.ndarray, radius: float, sides: int = 14) -> tuple[np.ndarray, ...]:
+    """Surface arrays (X, Y, Z) of a tube of ``radius`` around the polyline ``R`` (frames by
+    parallel transport of a normal, so that the surface does not twist)."""
+    t = np.gradient(R, axis=0)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    n = np.cross(t[0], [1.0, 0.0, 0.0] if abs(t[0][0]) < 0.9 else [0.0, 1.0, 0.0])
+    normals = np.empty_like(R)
+    for i in range(len(R)):
+        n = n - (n @ t[i]) * t[i]
+        n /= np.linalg.norm(n)
+        normals[i] = n
+    binormals = np.cross(t, normals)
+    phi = np.linspace(0.0, 2.0 * np.pi, sides + 1)
+    P = R[:, None, :] + radius * (np.cos(phi)[None, :, None] * normals[:, None, :]
+                                  + np.sin(phi)[None, :, None] * binormals[:, None, :])
+    return P[..., 0], P[..., 1], P[..., 2]
+
+
+def plot_contact_tubes(run_dir: str | Path) -> list[Path]:
+    """The rod at every labelled point of a self-contact run drawn as a tube of the contact
+    radius ρ (``rod_tube_<LABEL>.png``, equal axis scales), the whole rod rebuilt from the
+    computed half by the π rotation, contact points marked.
+
+    Parameters
+    ----------
+    run_dir
+        A run folder of a scene with a ``contact`` section.
+
+    Returns
+    -------
+    list of Path
+        The PNG files written.
+    """
+    from ..profiles import load_profile
+    from .symmetry import mirror_half_rod
+
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    rod = summary["config"].get("rod", {})
+    radius = summary["config"]["contact"]["radius"] / (rod.get("length") or 1.0)
+    files = []
+    for f in sorted((run_dir / "solutions").glob("*.npz")):
+        p = load_profile(f)
+        if "turns" not in p.params:
+            continue
+        n = p.params["turns"]
+        s, R = _half_centreline(p)
+        sm, mir = mirror_half_rod(n, 2.0 * R[-1, 2], 1.0, s, {"R": R})
+        full = np.vstack([R, mir["R"][::-1][1:]])
+        sfull = np.concatenate([s, sm[::-1][1:]])
+        fig = plt.figure(figsize=(6, 7))
+        ax = fig.add_subplot(projection="3d")
+        X, Y, Z = _tube(full, radius)
+        colors = plt.cm.viridis(np.repeat(sfull[:, None], X.shape[1], axis=1))
+        ax.plot_surface(X, Y, Z, facecolors=colors, linewidth=0, antialiased=False,
+                        shade=True, rstride=1, cstride=1)
+        k = sum(1 for key in p.params if key.startswith("contact_s"))
+        for i in range(1, k + 1):
+            si = p.params[f"contact_s{i}"]
+            for sc in (si, 1.0 - si):
+                c = full[np.argmin(np.abs(sfull - sc))]
+                ax.scatter(*c, color="tab:red", s=30, depthshade=False)
+        span = max(np.ptp(full, axis=0).max(), 1e-3) / 2 + radius
+        mid = 0.5 * (full.max(axis=0) + full.min(axis=0))
+        ax.set_xlim(mid[0] - span, mid[0] + span)
+        ax.set_ylim(mid[1] - span, mid[1] + span)
+        ax.set_zlim(mid[2] - span, mid[2] + span)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_zlabel("z")
+        ax.set_title(f"{f.stem}: n = {n:.4g}, {k} contact point(s) (red), tube radius ρ")
+        out = run_dir / f"rod_tube_{f.stem}.png"
+        fig.tight_layout()
+        fig.savefig(out, dpi=110)
+        plt.close(fig)
+        files.append(out)
     return files
