@@ -95,3 +95,39 @@ def solve_one_contact(guess: np.ndarray, n: float | None, f: float, K3: float, r
     return dict(n=d["n"], z=2 * y2[2], torque=float(x[2]), dF=d["dF"], s1=x[5],
                 residual=float(np.max(np.abs(res))), x=x,
                 H_left=e + d["F0"] @ t1, H_right=e + d["F1"] @ t1)
+
+
+def k_contacts(x: np.ndarray, n: float, f: float, K3: float, rho: float, k: int):
+    """Residual of the half rod with ``k`` contacts, ``x = [M0 (3), Fx, Fy, s_1..s_k,
+    ΔF_1..ΔF_k, Cz]``; also the forces on the pieces and the states at the contacts."""
+    M0, Fx, Fy = x[:3], x[3], x[4]
+    s, dF, cz = x[5:5 + k], x[5 + k:5 + 2 * k], x[5 + 2 * k]
+    F = np.array([Fx, Fy, f])
+    y, s_prev, res, forces, at = start(M0), 0.0, [], [F], []
+    for i in range(k):
+        y = integrate(y, s_prev, s[i], K3, F)
+        w = perp(y[0:3], cz, n)
+        res += [w @ w - rho * rho, w @ y[9:12]]
+        F = F - dF[i] * w / np.linalg.norm(w)
+        forces.append(F)
+        at.append(y)
+        s_prev = s[i]
+    y = integrate(y, s_prev, 0.5, K3, F)
+    return np.array(midpoint(y, F, n) + res + [cz - y[2]]), forces, at, y
+
+
+def solve_k_contacts(guess: np.ndarray, n: float, f: float, K3: float, rho: float, k: int
+                     ) -> dict:
+    """Solve :func:`k_contacts` from ``guess``: z, torque, s, ΔF, H on both sides of each
+    contact."""
+    x = fsolve(lambda x: k_contacts(x, n, f, K3, rho, k)[0], guess, xtol=1e-13)
+    res, forces, at, y = k_contacts(x, n, f, K3, rho, k)
+    if np.max(np.abs(res)) > 1e-9:
+        raise RuntimeError(f"shooting did not converge (residual {res})")
+    H = []
+    for i, yi in enumerate(at):
+        d1, d2, t, M = yi[3:6], yi[6:9], yi[9:12], yi[12:15]
+        e = 0.5 * ((M @ d1) ** 2 + (M @ d2) ** 2 + (M @ t) ** 2 / K3)
+        H.append((e + forces[i] @ t, e + forces[i + 1] @ t))
+    return dict(z=2 * y[2], torque=float(x[2]), s=x[5:5 + k], dF=x[5 + k:5 + 2 * k], H=H,
+                residual=float(np.max(np.abs(res))))

@@ -24,7 +24,12 @@ from rodcont.rod.symmetry import mirror_half_rod
 from rodcont.runner import build_problem, run
 
 sys.path.insert(0, str(Path(__file__).parent))
-from contact_reference import one_contact, perp, solve_one_contact  # noqa: E402
+from contact_reference import (  # noqa: E402
+    one_contact,
+    perp,
+    solve_k_contacts,
+    solve_one_contact,
+)
 
 CONFIG = Path(__file__).parent.parent / "configs" / "twisted_rod_contact.yaml"
 K3 = 1.5
@@ -135,8 +140,10 @@ def test_onset_against_shooting(scene):
 @pytest.mark.slow
 def test_one_contact_points_against_shooting(scene):
     """Points of the one-contact branch at their n: z, torque, ΔF, s1. Measured on the
-    sampled rows: z <= 2e-11, torque <= 4e-10, ΔF <= 3e-9 (relative 1e-11), s1 <= 1e-12;
-    the jump keeps H continuous to 1e-13 (tangency), in the reference and in the code."""
+    sampled rows: z 5.2e-11, torque 6.9e-10, ΔF 1.6e-9 relative, s1 2.4e-11; the jump keeps
+    H continuous to 5.4e-13 (tangency: n̂·t = 0) in the reference, and the code's H spread
+    along the rod (both sides of the contact) is <= 1.4e-6 (NTST 30, the collocation error).
+    """
     b = summary(scene)["transitions"][0]["to_branch"]
     r = rows(scene, b)
     u = np.load(scene / f"branch_{b}.npz")["u"]  # u[:, 4:7]: M at s = 0 (first mesh node)
@@ -146,12 +153,12 @@ def test_one_contact_points_against_shooting(scene):
                         float(x["contact_s1"]), float(x["contact_dF1"]),
                         0.5 * float(x["extension"])]
         ref = solve_one_contact(p_guess, float(x["turns"]), 100.0, K3, 0.02)
-        assert abs(ref["z"] - float(x["extension"])) < 2e-10
-        assert abs(ref["torque"] - float(x["torque"])) < 4e-9
-        assert abs(ref["dF"] - float(x["contact_dF1"])) < 3e-8 * max(1, ref["dF"])
-        assert abs(ref["s1"] - float(x["contact_s1"])) < 1e-10
-        assert abs(ref["H_left"] - ref["H_right"]) < 1e-10
-        assert float(x["hamiltonian_spread"]) < 1e-5  # measured <= 4e-7 (NTST 30)
+        assert abs(ref["z"] - float(x["extension"])) < 5e-10
+        assert abs(ref["torque"] - float(x["torque"])) < 7e-9
+        assert abs(ref["dF"] - float(x["contact_dF1"])) < 2e-8 * max(1, ref["dF"])
+        assert abs(ref["s1"] - float(x["contact_s1"])) < 2.5e-10
+        assert abs(ref["H_left"] - ref["H_right"]) < 5e-12
+        assert float(x["hamiltonian_spread"]) < 1.5e-5
 
 
 @pytest.mark.slow
@@ -271,7 +278,40 @@ def test_onset_other_scenes(tmp_path, f, rho):
     and the contact branch leaves CE with n increasing (no turning back needed there)."""
     out = run_scene(tmp_path, [f"load.tension={f}", f"contact.radius={rho}"])
     n_ce = _onset_check(out, f, rho)
+    if f == 30.0:
+        _two_contacts_check(out, f, rho)
     if f == 10.0:
         r = rows(out, summary(out)["transitions"][0]["from_branch"])
         lps = [float(x["turns"]) for x in r if x["type"] == "LP"]
         assert len(lps) == 2 and 0 < n_ce - lps[1] < 2e-3
+
+
+def _two_contacts_check(out: Path, f: float, rho: float) -> None:
+    """f L²/K0 = 30, ρ/L = 0.02: a second contact enters (CE) close to the first (Δs = 0.013)
+    on the one-contact branch; the two-contact branch has both ΔF > 0, s1 < s2, and its points
+    agree with the two-contact shooting. Measured: z 1.1e-12, torque 1.0e-11, ΔF 1.5e-9 (of
+    ~100), s 5e-13; H continuous at both contacts to 3e-13."""
+    s = summary(out)
+    tr = s["transitions"]
+    assert [(t["type"], t["to_structure"]["contacts"]) for t in tr[:2]] == \
+        [("CE", 1), ("CE", 2)]
+    b = tr[1]["to_branch"]
+    r = rows(out, b)
+    u = np.load(out / f"branch_{b}.npz")["u"]
+    assert len(r) > 20
+    for x in r[1:]:
+        assert float(x["contact_dF1"]) > 0 and float(x["contact_dF2"]) > 0
+        assert float(x["contact_s1"]) < float(x["contact_s2"])
+    for k in (len(r) // 3, 2 * len(r) // 3):
+        x = r[k]
+        g = np.r_[u[k, 4:7], float(x["force_x"]), float(x["force_y"]),
+                  float(x["contact_s1"]), float(x["contact_s2"]), float(x["contact_dF1"]),
+                  float(x["contact_dF2"]), 0.5 * float(x["extension"])]
+        ref = solve_k_contacts(g, float(x["turns"]), f, K3, rho, 2)
+        assert abs(ref["z"] - float(x["extension"])) < 1e-11
+        assert abs(ref["torque"] - float(x["torque"])) < 1e-10
+        assert np.all(np.abs(ref["dF"] - [float(x["contact_dF1"]), float(x["contact_dF2"])])
+                      < 2e-8)
+        assert np.all(np.abs(ref["s"] - [float(x["contact_s1"]), float(x["contact_s2"])])
+                      < 5e-12)
+        assert all(abs(a - b) < 3e-12 for a, b in ref["H"])

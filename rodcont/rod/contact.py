@@ -252,7 +252,6 @@ def gap_minima(hf: HalfFields, rho: float, samples: int = GAP_SAMPLES
     each inside one segment (the contact points, which are segment ends, and the apex never
     count), refined by Newton on ``(P d)·(P d)' = 0``."""
     P, c = _perp(hf)
-    dR, d2R = hf.R.derivative(1), hf.R.derivative(2)
     out = []
     total = hf.breaks[-1] - hf.breaks[0]
     for a, b in zip(hf.breaks[:-1], hf.breaks[1:], strict=True):
@@ -264,9 +263,7 @@ def gap_minima(hf: HalfFields, rho: float, samples: int = GAP_SAMPLES
         for j in i:
             lo, hi, x = s[j - 1], s[j + 1], s[j]
             for _ in range(30):
-                w0 = P @ (hf.R(x) - c)
-                w1 = P @ dR(x)
-                w2 = P @ d2R(x)
+                w0, w1, w2 = _partner_derivatives(hf, P, c, x)
                 g, dg = w0 @ w1, w1 @ w1 + w0 @ w2
                 xn = min(max(x - (g / dg if dg > 0 else 0.0), lo), hi)
                 step, x = xn - x, xn
@@ -278,6 +275,17 @@ def gap_minima(hf: HalfFields, rho: float, samples: int = GAP_SAMPLES
     return out
 
 
+def _partner_derivatives(hf: HalfFields, P: np.ndarray, c: np.ndarray, s: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``P d``, ``P t`` and ``P t'`` at ``s`` (``d = R − C``), the tangent and its derivative
+    from the frame and moment states (``t = d3(q)``, ``t' = M × t`` on the isotropic rod,
+    K0 = 1): the quantities of the tangency condition, more accurate than the derivatives of
+    the centreline polynomial (R' = d3 holds at the collocation points only)."""
+    q, M = hf.q(s), hf.M(s)
+    t = np.array(directors(*q)[2]) / (q @ q)
+    return P @ (hf.R(s) - c), P @ t, P @ np.cross(M, t)
+
+
 def contact_gap(hf: HalfFields, rho: float) -> float:
     """Smallest interior local minimum of the partner distance minus 2ρ (NaN if none)."""
     m = gap_minima(hf, rho)
@@ -287,12 +295,8 @@ def contact_gap(hf: HalfFields, rho: float) -> float:
 def contact_curvature(hf: HalfFields, i: int) -> float:
     """Half the second derivative of ``|P d|²`` at contact ``i`` (``|P t|² + P d·t'``): > 0
     at a simple contact, 0 where it turns degenerate (CS)."""
-    s = hf.breaks[i]
     P, c = _perp(hf)
-    q, M = hf.q(s), hf.M(s)
-    t = np.array(directors(*q)[2]) / (q @ q)
-    dt = np.cross(M, t)  # t' = M × t / K0 on the isotropic rod (K0 = 1): the states' own
-    w0, w1, w2 = P @ (hf.R(s) - c), P @ t, P @ dt  # t', not R'' of the polynomial
+    w0, w1, w2 = _partner_derivatives(hf, P, c, hf.breaks[i])
     return float(w1 @ w1 + w0 @ w2)
 
 
@@ -372,8 +376,10 @@ def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
         name = f"contact_dF{j + 1}"
         new.orient = lambda cont, pt: float(pt.tangent[cont.coll.free.index(name)
                                                       + cont.ipar])
+        new.entered = name
     else:  # the partner distance at the leaving contact must open
         new.orient = _gap_growth
+        new.entered = "contact_gap"
     return Rebuilt(new, params=params, guess=guess, structure={"contacts": k_new})
 
 
@@ -383,6 +389,29 @@ def _gap_growth(cont, pt, eps: float = 1e-4) -> float:
     vals = [fn(Solution(cont.coll, pt.u + h * pt.tangent, cont.p_fixed, pt.mesh))
             for h in (eps, -eps)]
     return (vals[0] - vals[1]) / (2 * eps)
+
+
+def _start_margin(problem: BVP, pt) -> None:
+    """Keep the event of the quantity that starts the new structure at 0 (the new ΔF, or the
+    gap of the contact that left) from firing at the start.
+
+    On the new discretisation that quantity is 0 only to the discretisation error (the point
+    is carried onto new segments and re-converged; measured: ΔF = −9e-6 against 150 for the
+    other contact), and a first step that starts on the wrong side of 0 would cross it at
+    once and undo the structure change. The event's value is moved to twice the start value
+    when the start is past 0 (a shift of the order of the discretisation error).
+    """
+    name = getattr(problem, "entered", None)
+    if name is None:
+        return
+    v = pt.params.get(name, pt.monitors.get(name))
+    if v is None or not np.isfinite(v) or v >= 0:
+        return
+    for ev in problem.events:
+        if ev.monitor == name and ev.value == 0.0:
+            ev.value = 2.0 * float(v)
+            log.info("%s starts at %.3g (discretisation error): its event value is set to "
+                     "twice that", name, v)
 
 
 class ContactRun(Run):
@@ -410,6 +439,7 @@ class ContactRun(Run):
                     log.info("%s: the admissible side is against the old direction: "
                              "turning back", problem.name)
                     pt = base(pt.u, -direction)
+                _start_margin(problem, pt)
                 return pt
 
             cont.start = start
