@@ -315,3 +315,25 @@ def _two_contacts_check(out: Path, f: float, rho: float) -> None:
         assert np.all(np.abs(ref["s"] - [float(x["contact_s1"]), float(x["contact_s2"])])
                       < 5e-12)
         assert all(abs(a - b) < 3e-12 for a, b in ref["H"])
+
+
+def test_tip_tangent_crosses_minus_ez_on_contact_branch(scene):
+    """On the one-contact branch the loop tip's tangent passes through −e_z (n ≈ 1.85):
+    Fuller's writhe jumps by 2 there while n (the frame's end rotation) and Tw stay smooth.
+    Where Fuller is valid, n − Tw − Wr_F is 0 before and 2 after (measured 3.6e-11); the
+    Gauss writhe (closed curve, independent of Fuller) gives n = Tw + Wr_G at the labels
+    after the crossing (measured 6.5e-12 at LP2 and CS1)."""
+    r = rows(scene, summary(scene)["transitions"][0]["to_branch"])
+    margin = np.array([float(x["fuller_margin"]) for x in r])
+    defect = np.array([float(x["link_defect"]) for x in r])
+    valid = np.array([float(x["fuller_valid"]) for x in r]) == 1
+    i = int(np.argmin(margin))
+    assert margin[i] < 1e-3 and 0 < i < len(r) - 1
+    assert np.all(np.abs(defect[:i][valid[:i]]) < 4e-10)
+    assert np.all(np.abs(defect[i:][valid[i:]] - 2) < 4e-10)
+    tw = np.array([float(x["twist"]) for x in r])
+    assert np.max(np.abs(np.diff(tw))) < 0.05  # no jump in the twist
+    special = {p["label"]: p for p in summary(scene)["special_points"]}
+    for lab in ("LP2", "CS1"):
+        m = special[lab]["monitors"]
+        assert abs(m["link_defect_gauss"]) < 6e-11
