@@ -2,9 +2,11 @@
 shooting code (tests/contact_reference.py: rotation-matrix frame, scipy DOP853 + fsolve).
 
 The scene of configs/twisted_rod_contact.yaml (f L²/K0 = 100, ρ/L = 0.02) runs once per module
-(~8 s; the shooting comparisons along the branch are marked slow):
-straight → BP1 → buckled → CE (one contact enters) → one-contact branch → its fold of n →
-CS (the contact turns degenerate), where the branch stops.
+(~30 s without generated C; marked slow, a shorter run to just past the first contact is
+the default test's): straight → BP1 →
+buckled → CE (one contact enters) → one-contact branch → its fold of n → CS (the contact
+turns degenerate and splits: two contacts) → CE (a third between them) → CS (the middle one
+splits: four) → CS of the outer one, whose split does not converge: the run ends there.
 """
 
 from __future__ import annotations
@@ -42,8 +44,16 @@ def run_scene(tmp: Path, overrides: list[str] | None = None) -> Path:
 
 
 @pytest.fixture(scope="module")
+def onset(tmp_path_factory) -> Path:
+    """The scene up to just past the first contact (until z < 0.6 after the switch)."""
+    return run_scene(tmp_path_factory.mktemp("onset"),
+                     ["solver.compile=false", "continuation.switch.bounds.extension=[0.6,1.01]"])
+
+
+@pytest.fixture(scope="module")
 def scene(tmp_path_factory) -> Path:
-    return run_scene(tmp_path_factory.mktemp("contact"))
+    # no generated C: the four structures would each compile on a cold cache (~15 s each)
+    return run_scene(tmp_path_factory.mktemp("contact"), ["solver.compile=false"])
 
 
 def rows(out: Path, branch: int) -> list[dict]:
@@ -103,28 +113,77 @@ def test_contact_config_errors():
         build_problem(load(CONFIG.parent / "elastica.yaml", ["contact.radius=0.1"]))
 
 
+def test_contact_enters_and_run_turns_back(onset):
+    """CE on the buckled branch rebuilds the one-contact structure; it starts on the side
+    where ΔF grows (n increasing: against the old direction)."""
+    tr = summary(onset)["transitions"]
+    assert [(t["type"], t["to_structure"]) for t in tr] == [("CE", {"contacts": 1})]
+    r = rows(onset, tr[0]["to_branch"])
+    assert float(r[-1]["turns"]) > float(r[0]["turns"])
+    assert all(float(x["contact_dF1"]) > 0 for x in r[1:])
+    assert all(float(x["contacts"]) == 1 for x in r)
+
+
+@pytest.mark.slow
 def test_route_and_transitions(scene):
+    """The route of the scene: CE (0 → 1), the fold of n and CS on the one-contact branch,
+    where the contact splits (1 → 2), CE of a third contact between them (2 → 3), then CS of
+    the middle one, whose split is refused (the strands between the contacts come below 2ρ:
+    a line contact opens). Every branch admissible: all ΔF > 0 after the start, contacts in
+    order, the gap >= 0."""
     s = summary(scene)
     tr = s["transitions"]
-    assert [(t["type"], t["from_structure"], t["to_structure"]) for t in tr] == \
-        [("CE", {"contacts": 0}, {"contacts": 1})]
+    assert [(t["type"], t["from_structure"]["contacts"], t["to_structure"]["contacts"])
+            for t in tr] == [("CE", 0, 1), ("CS", 1, 2), ("CE", 2, 3)]
     structures = {b["id"]: b.get("structure") for b in s["branches"]}
-    assert structures[tr[0]["from_branch"]] == {"contacts": 0}
-    assert structures[tr[0]["to_branch"]] == {"contacts": 1}
+    for t in tr:
+        assert structures[t["from_branch"]] == t["from_structure"]
+        assert structures[t["to_branch"]] == t["to_structure"]
+    for t in tr:
+        k = t["to_structure"]["contacts"]
+        r = rows(scene, t["to_branch"])
+        assert len(r) > 10
+        for x in r[1:]:
+            assert min(float(x[f"contact_dF{i}"]) for i in range(1, k + 1)) > 0
+            assert all(float(x[f"contact_s{i}"]) < float(x[f"contact_s{i + 1}"])
+                       for i in range(1, k))
+            assert float(x["contact_gap"]) > -1e-10
     r = rows(scene, tr[0]["to_branch"])
-    dF = np.array([float(x["contact_dF1"]) for x in r])
-    assert np.all(dF[1:] > 0)  # started on the admissible side (the run turned back in n)
     n = np.array([float(x["turns"]) for x in r])
-    assert n[5] > n[0]
-    types = [x["type"] for x in r if x["type"]]
-    assert types == ["LP", "CS"]  # the fold of n, then the contact turns degenerate
+    assert n[5] > n[0]  # started on the admissible side: the run turned back in n
+    assert [x["type"] for x in r if x["type"]] == ["LP", "CS"]
+    last = s["branches"][-1]
+    assert last["stop"]["kind"] == "event" and last["structure"] == {"contacts": 3}
+    assert last["stop"]["label"].startswith("CS")
 
 
-def test_onset_against_shooting(scene):
+@pytest.mark.slow
+def test_multi_contact_points_against_shooting(scene):
+    """Points of the 2- and 3-contact branches against the k-contact shooting. Measured:
+    z 4e-13, torque 8e-13, ΔF 2.6e-8 (of ~100), s 6e-12, H across every contact 7e-13."""
+    for t in summary(scene)["transitions"][1:]:
+        k, b = t["to_structure"]["contacts"], t["to_branch"]
+        r = rows(scene, b)
+        u = np.load(scene / f"branch_{b}.npz")["u"]
+        for j in (len(r) // 3, 2 * len(r) // 3):
+            x = r[j]
+            sv = [float(x[f"contact_s{i}"]) for i in range(1, k + 1)]
+            dv = [float(x[f"contact_dF{i}"]) for i in range(1, k + 1)]
+            g = np.r_[u[j, 4:7], float(x["force_x"]), float(x["force_y"]), sv, dv,
+                      0.5 * float(x["extension"])]
+            ref = solve_k_contacts(g, float(x["turns"]), 100.0, K3, 0.02, k)
+            assert abs(ref["z"] - float(x["extension"])) < 4e-12
+            assert abs(ref["torque"] - float(x["torque"])) < 8e-12
+            assert np.max(np.abs(ref["dF"] - dv)) < 3e-7
+            assert np.max(np.abs(ref["s"] - sv)) < 6e-11
+            assert all(abs(a - c) < 7e-12 for a, c in ref["H"])
+
+
+def test_onset_against_shooting(onset):
     """CE: (n, z, torque) against the shooting solution with ΔF = 0 and n free. Measured:
     n 4e-11, z 2e-12, torque 4e-10."""
-    r = rows(scene, summary(scene)["transitions"][0]["to_branch"])[0]
-    p = label(scene, "CE1")
+    r = rows(onset, summary(onset)["transitions"][0]["to_branch"])[0]
+    p = label(onset, "CE1")
     P = p.params
     st = p.states()
     M0 = p.at_sigma([0.0])[:, 0][[st.index(k) for k in ("Mx", "My", "Mz")]]
@@ -221,7 +280,7 @@ def test_full_rod_distance(scene):
     Measured on 1200 samples: min − 2ρ = -3e-12 at the contact (|s − s1| <= 3e-4)."""
     rho = 0.02
     r = rows(scene, summary(scene)["transitions"][0]["to_branch"])
-    for lab in ("LP2", "CS1"):
+    for lab in ("LP2", "CS1", "CE2", "CS2"):
         p = label(scene, lab)
         P = p.params
         s, R = [], []
@@ -243,8 +302,9 @@ def test_full_rod_distance(scene):
         far = np.abs(S[:, None] - S[None, :]) > 0.1
         dmin = np.where(far, D, np.inf)
         i, j = np.unravel_index(np.argmin(dmin), D.shape)
-        assert abs(dmin[i, j] - 2 * rho) < 1e-6  # sampled near the contact
-        assert min(abs(S[i] - P["contact_s1"]), abs(S[i] - 1 + P["contact_s1"])) < 2e-3
+        assert abs(dmin[i, j] - 2 * rho) < 1e-6  # sampled near a contact
+        cs = [P[k] for k in P if k.startswith("contact_s")]
+        assert min(min(abs(S[i] - c), abs(S[i] - 1 + c)) for c in cs) < 2e-3 or lab == "CE2"
         assert np.all(dmin >= 2 * rho - 1e-9)
     assert r  # the branch exists
 
@@ -317,6 +377,7 @@ def _two_contacts_check(out: Path, f: float, rho: float) -> None:
         assert all(abs(a - b) < 3e-12 for a, b in ref["H"])
 
 
+@pytest.mark.slow
 def test_tip_tangent_crosses_minus_ez_on_contact_branch(scene):
     """On the one-contact branch the loop tip's tangent passes through −e_z (n ≈ 1.85):
     Fuller's writhe jumps by 2 there while n (the frame's end rotation) and Tw stay smooth.

@@ -286,10 +286,19 @@ def _partner_derivatives(hf: HalfFields, P: np.ndarray, c: np.ndarray, s: float
     return P @ (hf.R(s) - c), P @ t, P @ np.cross(M, t)
 
 
+NO_MINIMUM_GAP = 1.0
+"""``contact_gap`` where the partner distance has no interior minimum (nothing can touch):
+finite and above any real gap (distances are below L), so that a minimum born between two
+points and already through 2ρ at the second still gives a sign change (event detection skips
+NaN intervals; measured at f = 100 beside a degenerating contact: no minimum, then −3e-5
+one step later)."""
+
+
 def contact_gap(hf: HalfFields, rho: float) -> float:
-    """Smallest interior local minimum of the partner distance minus 2ρ (NaN if none)."""
+    """Smallest interior local minimum of the partner distance minus 2ρ
+    (:data:`NO_MINIMUM_GAP` if there is none)."""
     m = gap_minima(hf, rho)
-    return min(d for _, d in m) - 2.0 * rho if m else float("nan")
+    return min(d for _, d in m) - 2.0 * rho if m else NO_MINIMUM_GAP
 
 
 def contact_curvature(hf: HalfFields, i: int) -> float:
@@ -324,13 +333,14 @@ def attach(prob: BVP, model: ContactModel, lay) -> None:
     for i in range(1, k + 1):
         prob.add_monitor(f"contact_curv{i}", lambda sol, i=i: contact_curvature(hf(sol), i))
         prob.add_event(f"contact_dF{i}", 0.0, kind="CX", action="rebuild")
-        prob.add_event(f"contact_curv{i}", 0.0, kind="CS", action="stop")
+        prob.add_event(f"contact_curv{i}", 0.0, kind="CS", action="rebuild")
     prob.rebuild = lambda sol, stop: rebuild(model, lay, sol, stop)
     prob.contact_model = model
 
 
 def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
-    """The rebuild hook: one contact more at ``CE``, one fewer at ``CX``."""
+    """The rebuild hook: one contact more at ``CE``, one fewer at ``CX``, two instead of a
+    degenerate one at ``CS`` (:func:`split`)."""
     hf = half_fields(sol, lay)
     p = sol.params
     k = n_contacts(sol.coll.bvp)
@@ -348,6 +358,9 @@ def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
         contacts.insert(j, (s_new, 0.0))
         forces.insert(j + 1, forces[j])  # no jump yet: the new segment has the old force
         log.info("%s: contact %d enters at s = %.6g", stop.label, j + 1, s_new)
+    elif kind == "CS":
+        i = int(stop.event.monitor.removeprefix("contact_curv"))
+        return split(model, lay, sol, hf, i, contacts, forces, stop.label)
     elif kind == "CX":
         i = int(stop.event.monitor.removeprefix("contact_dF"))
         log.info("%s: contact %d leaves at s = %.6g", stop.label, i, contacts[i - 1][0])
@@ -355,9 +368,23 @@ def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
         forces.pop(i)  # segments i-1 and i merge; the force of i-1 = the one of i (ΔF = 0)
     else:
         return None
-    k_new = len(contacts)
     scene_par = {n: p[n] for n in ("turns", "tension", "K3")}
-    new = scene_problem(model, k_new, scene_par)
+    new = scene_problem(model, len(contacts), scene_par)
+    params, guess = _start_of(new, hf, contacts, forces)
+    if kind == "CE":  # the new contact's force must grow from 0
+        name = f"contact_dF{j + 1}"
+        new.orient = lambda cont, pt: float(pt.tangent[cont.coll.free.index(name)
+                                                      + cont.ipar])
+        new.entered = name
+    else:  # the partner distance at the leaving contact must open
+        new.orient = _gap_growth
+        new.entered = "contact_gap"
+    return Rebuilt(new, params=params, guess=guess, structure={"contacts": len(contacts)})
+
+
+def _start_of(new: BVP, hf: HalfFields, contacts: list, forces: list) -> tuple[dict, Callable]:
+    """Parameters and the state guess of structure ``new`` from the fields ``hf`` of an old
+    solution, the new contacts ``[(s_i, ΔF_i)]`` and the segment forces."""
     params = {"force_x": forces[0][0], "force_y": forces[0][1]}
     for i, (s_i, dF) in enumerate(contacts, start=1):
         params[f"contact_s{i}"] = s_i
@@ -367,20 +394,101 @@ def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
     seg_range = {nm: (breaks[i], breaks[i + 1]) for i, nm in
                  enumerate([s.name for s in new.segments])}
 
-    def guess(seg, sigma, profile):
+    def guess(seg, sigma, profile=None):
         a, b = seg_range[seg]
         states = new.segment(seg).states
         return hf.states(a + (b - a) * np.asarray(sigma, float), states)
 
-    if kind == "CE":  # the new contact's force must grow from 0
-        name = f"contact_dF{j + 1}"
-        new.orient = lambda cont, pt: float(pt.tangent[cont.coll.free.index(name)
-                                                      + cont.ipar])
-        new.entered = name
-    else:  # the partner distance at the leaving contact must open
-        new.orient = _gap_growth
-        new.entered = "contact_gap"
-    return Rebuilt(new, params=params, guess=guess, structure={"contacts": k_new})
+    return params, guess
+
+
+SPLIT_GAP_TOLERANCE = 1e-10
+"""A split whose first point has an interior partner distance below 2ρ by more than this
+(in L) is refused: measured −2.5e-9 growing to −2.4e-5 along the four-contact branch at
+f = 100, where the strands between the point contacts sag below 2ρ (a line contact opening)."""
+
+SPLIT_HALF_WIDTH = 2e-3
+"""Half the distance (in s/L) of the two contacts that a degenerate contact splits into, at
+the first point of the new structure."""
+
+
+def split(model: ContactModel, lay, sol, hf: HalfFields, i: int, contacts: list,
+          forces: list, label: str) -> Rebuilt | None:
+    """CS: contact ``i`` splits into two at ``s_i ∓ e`` (``e`` = :data:`SPLIT_HALF_WIDTH`).
+
+    At the degenerate point itself the two-contact structure is singular (the two contacts
+    coincide) and no two-contact solution with separated contacts exists at its ``n``: along
+    the new branch ``n − n_CS ∝ e²``. So the first point is found at fixed ``e`` with ``n``
+    free (a small problem solved here: the two-contact structure plus ``s_{i+1} − s_i = 2e``),
+    then handed to the run at its own ``n``, where the two-contact structure is regular.
+    """
+    from ..collocation import Collocation
+    from ..continuation import Continuer, Settings
+    from ..correctors import NewtonCorrector
+
+    s_c, dF = contacts[i - 1]
+    e = SPLIT_HALF_WIDTH
+    P, c = _perp(hf)
+    w = P @ (hf.R(s_c) - c)
+    nhat = w / np.linalg.norm(w)
+    new_contacts = contacts[: i - 1] + [(s_c - e, 0.5 * dF), (s_c + e, 0.5 * dF)] \
+        + contacts[i:]
+    new_forces = forces[:i] + [tuple(np.asarray(forces[i - 1]) - 0.5 * dF * nhat)] \
+        + forces[i:]
+    p = sol.params
+    scene_par = {n: p[n] for n in ("turns", "tension", "K3")}
+    k = len(new_contacts)
+    tmp = contact_problem(model, k, scene_par)
+    tmp.add_parameter("split_half_width", e)
+    tmp.add_conditions("split", lambda a, b, q: [q[f"contact_s{i + 1}"] - q[f"contact_s{i}"]
+                                                 - 2 * q["split_half_width"]])
+    params, guess = _start_of(tmp, hf, new_contacts, new_forces)
+    for n, v in params.items():
+        tmp.parameters[n] = float(v)
+    coll = Collocation(tmp, sol.coll.ntst, sol.coll.ncol,
+                       ["split_half_width", "turns", *tmp.free])
+    cont = Continuer(coll, NewtonCorrector(1e-9, 12), Settings("split_half_width"),
+                     tmp.parameters)
+    u0 = coll.from_function(cont.mesh, [lambda sg, nm=sg.name: guess(nm, sg)
+                                        for sg in tmp.segments],
+                            [tmp.parameters[f] for f in coll.free])
+    try:
+        pt = cont.start(u0)
+    except Exception as err:  # noqa: BLE001 - any failure: the branch ends at CS
+        log.warning("%s: the split of contact %d did not converge (%s); the branch ends "
+                    "here", label, i, err)
+        return None
+    sol2 = cont.solution(pt)
+    lay2 = model.layout_for(tmp)
+    hf2 = half_fields(sol2, lay2)
+    q = sol2.params
+    contacts2 = [(q[f"contact_s{j}"], q[f"contact_dF{j}"]) for j in range(1, k + 1)]
+    forces2 = [tuple(f) for f in hf2.forces]
+    log.info("%s: contact %d splits: s = %.6g, %.6g (ΔF = %.4g, %.4g) at n = %.10g (n at CS "
+             "%.10g)", label, i, contacts2[i - 1][0], contacts2[i][0], contacts2[i - 1][1],
+             contacts2[i][1], q["turns"], p["turns"])
+    gap = contact_gap(hf2, model.radius)
+    if gap < -SPLIT_GAP_TOLERANCE:
+        log.warning("%s: after the split of contact %d the partner distance dips below 2ρ "
+                    "between the contacts (gap %.3g): the contact region is turning into a "
+                    "line contact (not modelled); the branch ends", label, i, gap)
+        return None
+    if min(c[1] for c in contacts2) < 0:
+        log.warning("%s: the split of contact %d gives a contact force ΔF < 0 (%s): not a "
+                    "split into two point contacts (a line contact may open here); the branch "
+                    "ends", label, i, ", ".join(f"{c[1]:.4g}" for c in contacts2))
+        return None
+    new = scene_problem(model, k, {**scene_par, "turns": q["turns"]})
+    params2, guess2 = _start_of(new, hf2, contacts2, forces2)
+    params2["turns"] = q["turns"]
+    width = (f"contact_s{i}", f"contact_s{i + 1}")
+
+    def orient(cont, pt):  # the two contacts separate
+        a, b = (cont.coll.free.index(n) + cont.ipar for n in width)
+        return float(pt.tangent[b] - pt.tangent[a])
+
+    new.orient = orient
+    return Rebuilt(new, params=params2, guess=guess2, structure={"contacts": k})
 
 
 def _gap_growth(cont, pt, eps: float = 1e-4) -> float:
