@@ -1,7 +1,9 @@
 # Self-contact of the magnetic-tweezer rod (K0 = L = 1), f L^2/K0 = 100, cross-section radius
 # rho/L = 0.02. Straight branch from n = 0 -> BP1 -> switch -> buckled branch (fold) -> the
 # partner distance reaches 2 rho (CE): the run rebuilds the half rod with one contact point
-# (unknown position, force jump dF >= 0) and goes on through the contact branches; a contact
+# (unknown position, force jump dF >= 0) and goes on through the contact branches: 1 -> 2 contacts
+# by a split (CS) past the fold of n, 2 -> 3 by a new contact (CE), until the contact region turns
+# into a line contact (n ~ 2.6; not modelled). A contact
 # leaving (CX) or entering (CE) rebuilds again. See docs/rod.md, "Self-contact".
 problem: twisted_rod
 rod:

@@ -34,9 +34,10 @@ Structures (``k`` = number of contact points on the half rod ``[0, L/2]``):
 Events of a ``k``-contact structure: ``CE`` (``contact_gap`` reaches 0: one contact more),
 ``CX`` (a ``contact_dF{i}`` reaches 0: that contact leaves), ``CS`` (``contact_curv{i}``,
 half the second derivative of ``|P d|²`` at contact ``i``, reaches 0: the contact turns
-degenerate; labelled only, the split into two contacts is not built). Each ``CE``/``CX``
+degenerate: :func:`split` into two, refused where a line contact opens). Each event
 rebuilds the problem with the new structure (:class:`rodcont.run.Rebuilt`) from the located
-point.
+point (CS: from a first point of the new structure that the hook solves for), started on the
+admissible side by :class:`ContactRun`.
 """
 
 from __future__ import annotations
