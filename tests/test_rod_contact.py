@@ -103,6 +103,8 @@ def test_no_contact_section_no_contact_unknowns():
 def test_contact_config_errors():
     with pytest.raises(ValueError, match="contact.radius"):
         twisted_rod(rod={"radius": 0.02})
+    with pytest.raises(ValueError, match="contact.radius must be > 0"):
+        twisted_rod(contact={"radius": 0.0})
     with pytest.raises(ValueError, match="formulation: half"):
         twisted_rod(rod={"formulation": "full"}, contact={"radius": 0.02})
     with pytest.raises(ValueError, match="formulation: half"):

@@ -93,6 +93,8 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         unknown = set(contact) - {"radius"}
         if unknown or "radius" not in contact:
             raise ValueError(f"contact: expected {{radius: RHO}}, got {contact!r}")
+        if not float(contact["radius"]) > 0:
+            raise ValueError(f"contact.radius must be > 0, got {contact['radius']}")
         rod["radius"] = contact["radius"]  # scaled with the rod's length unit
     sc, val = scene_values(rod, load, units)
     aniso = val["K2"] is not None

@@ -4,7 +4,8 @@ Two systems (config section ``units.system``):
 
 * ``dimensionless`` (default): ``rod.length`` (default 1), ``rod.bending_stiffness`` (K0,
   default 1), ``rod.twist_stiffness`` (K3, default 1.5 K0), ``rod.bending_stiffness_2``,
-  ``rod.radius``, ``load.tension`` (default 10 K0/L²) in any consistent units;
+  ``contact.radius`` (passed in as ``rod.radius`` by the scene), ``load.tension`` (default
+  10 K0/L²) in any consistent units;
 * ``physical``: forces in pN, lengths in nm, stiffnesses in pN·nm²; ``K0`` either as
   ``rod.bending_stiffness`` or as ``K0 = A kT`` from ``units.persistence_length_nm`` (A, nm) and
   ``units.kT_pN_nm`` (kT, pN·nm; no default: it depends on the experiment's temperature).
