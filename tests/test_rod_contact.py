@@ -400,3 +400,13 @@ def test_tip_tangent_crosses_minus_ez_on_contact_branch(scene):
     for lab in ("LP2", "CS1"):
         m = special[lab]["monitors"]
         assert abs(m["link_defect_gauss"]) < 6e-11
+
+
+def test_contact_radius_in_physical_units():
+    """contact.radius is in the scene's length unit: nm with units.system: physical, scaled by
+    rod.length like every length (ρ/L internally)."""
+    prob = twisted_rod(rod={"length": 1000.0, "bending_stiffness": 205.0,
+                            "twist_stiffness": 300.0}, load={"tension": 1.0},
+                       units={"system": "physical"}, contact={"radius": 2.0})
+    assert prob.contact_model.radius == pytest.approx(2.0 / 1000.0, rel=1e-15)
+    assert prob.units["internal"]["radius"] == pytest.approx(0.002, rel=1e-15)
