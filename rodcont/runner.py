@@ -71,8 +71,14 @@ def _make_problem(cfg: dict) -> tuple[BVP, bool]:
     kwargs = dict(cfg["problem_options"])
     kind = registry.kind_of(spec)
     if kind is not None:  # a scene takes its kind's sections (rod=..., load=..., ...)
-        kwargs.update({k: {kk: vv for kk, vv in (cfg.get(k) or {}).items() if vv is not None}
-                       for k in kind.sections})
+        try:
+            takes = set(inspect.signature(factory).parameters)
+        except ValueError:
+            takes = set(kind.sections)
+        for k in kind.sections:  # an empty section only to a factory that names it
+            given = {kk: vv for kk, vv in (cfg.get(k) or {}).items() if vv is not None}
+            if given or k in takes:
+                kwargs[k] = given
     for other in registry.kinds().values():
         if other is kind:
             continue
@@ -202,7 +208,7 @@ def run(cfg: dict, out: str | Path | None = None,
         return Continuer(coll, corrector, settings, problem.parameters, writer, stats=stats)
 
     t0 = time.perf_counter()
-    run_ = Run(make_continuer, writer)
+    run_ = getattr(prob, "run_class", Run)(make_continuer, writer)  # e.g. contact scenes
     cont = run_.continuer(prob, st)
     coll = cont.coll
     columns = cont._columns()

@@ -14,8 +14,11 @@ SECTIONS = {
         "bending_stiffness": (NUM + (type(None),), None),
         "twist_stiffness": (NUM + (type(None),), None),
         "bending_stiffness_2": (NUM + (type(None),), None),
-        "radius": (NUM + (type(None),), None),
         "formulation": ((str, type(None)), None),
+    },
+    # self-contact (passed as contact=...; absent: no contact unknowns)
+    "contact": {
+        "radius": (NUM + (type(None),), None),
     },
     "load": {
         "tension": (NUM + (type(None),), None),
@@ -35,7 +38,7 @@ def check(cfg: dict) -> None:
     if cfg["units"]["system"] not in ("dimensionless", "physical"):
         raise ConfigError(f"units.system must be 'dimensionless' or 'physical', got "
                           f"{cfg['units']['system']!r}")
-    for sect in ("rod", "load"):
+    for sect in ("rod", "load", "contact"):
         for k, v in cfg[sect].items():
             if isinstance(v, int | float) and k != "bending_stiffness_2" and v <= 0 \
                     and not (sect == "load" and k == "tension" and v == 0):
