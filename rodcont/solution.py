@@ -37,6 +37,9 @@ class Solution:
         self.p_fixed = np.asarray(p_fixed)
         self.params = coll.all_params(self.u, self.p_fixed) if params is None else params
         self._segnames = [s.name for s in coll.bvp.segments]
+        # what monitors derive from this solution and share (e.g. the rod's nodal fields),
+        # keyed by the deriving module: computed once per point, not once per monitor
+        self.cache: dict[str, object] = {}
 
     def profile(self) -> Profile:
         """The states as a callable of arc length, per segment

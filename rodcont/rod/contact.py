@@ -226,7 +226,7 @@ class HalfFields:
 
 def half_fields(sol, lay) -> HalfFields:
     """:class:`HalfFields` of a half-rod solution of any structure (cached on it)."""
-    cached = getattr(sol, "_contact_fields", None)
+    cached = sol.cache.get("contact_fields")
     if cached is not None:
         return cached
     from .monitors import half_view
@@ -236,7 +236,7 @@ def half_fields(sol, lay) -> HalfFields:
     breaks = np.array([0.0] + [sol.params[f"contact_s{i}"] for i in range(1, k + 1)] + [0.5])
     forces = np.array([[sol.params[n] for n in force_names(i)] for i in range(k + 1)])
     hf = HalfFields(breaks, v.pp("R"), v.pp("q"), v.pp("M"), forces, sol.params["turns"])
-    sol._contact_fields = hf
+    sol.cache["contact_fields"] = hf
     return hf
 
 
@@ -323,7 +323,7 @@ def attach(prob: BVP, model: ContactModel, lay) -> None:
         return half_fields(sol, lay)
 
     def gap(sol):
-        c = sol.__dict__.setdefault("_rod_cache", {})
+        c = sol.cache.setdefault("rod", {})
         if "contact_gap" not in c:
             c["contact_gap"] = contact_gap(hf(sol), rho)
         return c["contact_gap"]

@@ -1,14 +1,14 @@
 """The rod monitors' arithmetic as one compiled CasADi function of the collocation unknowns.
 
 :mod:`rodcont.rod.monitors` computes every per-point monitor from a :class:`RodView` in numpy:
-about twenty small array operations per monitor, ~1.3 ms per continuation point in all, more
-than a Newton iteration. All of it is fixed arithmetic on the unknowns of one segment: the
-nodal fields of the view (``NCOL + 1`` equispaced nodes per interval), the centreline by the
-collocation's own quadrature of ``d3``, and the Gauss rules of the monitors on every interval.
-:class:`RodKernel` builds that arithmetic once per discretisation as a CasADi function of
-``(u, mesh, ℓ, K, F, axis)``; one call gives the nodal fields, the integrals and the half
-rod's mirror samples. The numpy functions of :mod:`~rodcont.rod.monitors` stay the
-reference: tests compare the two to rounding.
+about twenty small array operations per monitor, more in all than a Newton iteration. All of it
+is fixed arithmetic on the unknowns of one segment: the nodal fields of the view (``NCOL + 1``
+equispaced nodes per interval), the centreline by the collocation's own quadrature of ``d3``,
+and the Gauss rules of the monitors on every interval. :class:`RodKernel` builds that
+arithmetic once per discretisation as a CasADi function of ``(u, mesh, ℓ, K, F, axis)``; one
+call gives the nodal fields, the integrals and the half rod's mirror samples. The numpy
+functions of :mod:`~rodcont.rod.monitors` stay the reference: tests compare the two to
+rounding.
 """
 
 from __future__ import annotations

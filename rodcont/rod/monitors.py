@@ -342,14 +342,14 @@ def compiled(sol, lay: Layout) -> KernelResult | None:
     rod, full rod); None for the two-segment full rod, whose monitors stay in numpy."""
     if len(sol.coll.bvp.segments) != 1:
         return None
-    cached = getattr(sol, "_rod_kernel", None)
+    cached = sol.cache.get("rod_kernel")
     if cached is None:
         p = sol.params
         k = kernel(sol.coll, half=lay.formulation == "half")
         cached = k(sol.u, sol.mesh, sol.length(sol.coll.bvp.segments[0].name),
                    np.asarray(lay.stiffness(p), float), np.asarray(lay.force(p, 0), float),
                    symmetry_axis(p["turns"]))
-        sol._rod_kernel = cached
+        sol.cache["rod_kernel"] = cached
     return cached
 
 
@@ -364,7 +364,7 @@ def _segment_view(sol, lay: Layout, kr: KernelResult) -> RodView:
 def view(sol, lay: Layout, numpy: bool = False) -> RodView:
     """The (cached) :class:`RodView` of a solution; with ``numpy``, computed anew by numpy
     from the solution's polynomials (the reference of the compiled fields)."""
-    cached = getattr(sol, "_rod_view", None)
+    cached = sol.cache.get("rod_view")
     if cached is not None and not numpy:
         return cached
     p = sol.params
@@ -372,7 +372,7 @@ def view(sol, lay: Layout, numpy: bool = False) -> RodView:
     L = lay.length
     kr = compiled(sol, lay) if lay.formulation == "full" and not numpy else None
     if kr is not None:
-        v = sol._rod_view = _segment_view(sol, lay, kr)
+        v = sol.cache["rod_view"] = _segment_view(sol, lay, kr)
         return v
     if lay.formulation == "half":
         h = half_view(sol, lay, numpy)
@@ -403,7 +403,7 @@ def view(sol, lay: Layout, numpy: bool = False) -> RodView:
     v = RodView(s_all, f_all["R"], D[:, :, 2], f_all["q"], f_all["M"], F_all, sol.coll.ncol,
                 n, L, tuple(float(k) for k in lay.stiffness(p)), D)
     if not numpy:
-        sol._rod_view = v
+        sol.cache["rod_view"] = v
     return v
 
 
@@ -412,14 +412,15 @@ def half_view(sol, lay: Layout, numpy: bool = False) -> RodView:
     (``length`` is L: the whole rod's), from the compiled fields; with ``numpy``, computed
     anew by numpy (the reference)."""
     if len(sol.coll.bvp.segments) > 1:  # a contact structure: segments with R collocated
-        cached = getattr(sol, "_rod_half_view", None)
+        cached = sol.cache.get("rod_half_view")
         if cached is None:
-            cached = sol._rod_half_view = _segments_view(sol, lay)
+            cached = sol.cache["rod_half_view"] = _segments_view(sol, lay)
         return cached
     if not numpy:
-        cached = getattr(sol, "_rod_half_view", None)
+        cached = sol.cache.get("rod_half_view")
         if cached is None:
-            cached = sol._rod_half_view = _segment_view(sol, lay, compiled(sol, lay))
+            cached = sol.cache["rod_half_view"] = _segment_view(sol, lay,
+                                                                compiled(sol, lay))
         return cached
     p = sol.params
     s, f = _segment_fields(sol, 0, np.zeros(3))
@@ -502,8 +503,8 @@ def gauss(v: RodView, max_points: int = 64) -> float:
     Measured on the buckled rod (pieces ``h = 1/60``): 12 points give 1e-10 while the strands
     stay ``d > 0.05`` apart, but 1e-3 at ``d = 2e-3``, where 48 points give 4e-9. Below
     ``d ≈ 1e-3`` the cap limits the accuracy (1e-7 … 1e-3). Refining only the close pairs
-    costs 9 ms at contact instead of 115 ms for the whole double sum at 64 points, with the
-    same values (within 2e-10, and closer to a 200-point reference).
+    costs a small fraction of the whole double sum at 64 points, with the same values
+    (within 2e-10, and closer to a 200-point reference).
     """
     nq = max(12, 2 * v.degree + 4)
     return gauss_writhe(v.centreline(), closure="axis", nq=nq, max_nq=max(nq, max_points))
@@ -669,7 +670,7 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
         return half_view(sol, lay) if half else view(sol, lay)
 
     def cached(sol, key, fn, whole=False, with_sol=True):
-        c = sol.__dict__.setdefault("_rod_cache", {})
+        c = sol.cache.setdefault("rod", {})
         if key not in c:
             v = V(sol) if whole else P(sol)
             c[key] = fn(v, sol) if with_sol else fn(v)
