@@ -41,8 +41,9 @@ class BandedChain:
         If the band would be too wide to pay off (``max_band``).
     """
 
-    def __init__(self, rows: np.ndarray, cols: np.ndarray, r: int, col_block: np.ndarray,
-                 max_band: int = 200):
+    def __init__(
+        self, rows: np.ndarray, cols: np.ndarray, r: int, col_block: np.ndarray, max_band: int = 200
+    ):
         rows, cols, col_block = (np.asarray(a, np.int64) for a in (rows, cols, col_block))
         self.r = r
         self.nb = int(col_block.max()) + 1
@@ -166,8 +167,9 @@ class BandedChain:
         vr = self.row_of[rows].copy()
         to_link = is_g & (b_of < nb - 1)
         vr[to_link] = self._sigma_link_row[b_of[to_link]] + gr_index[rows[to_link]]
-        vc = np.where(gc, self._pcopy(np.minimum(b_of, nb - 1), self._gindex[cols]),
-                      self.aug_col[cols])
+        vc = np.where(
+            gc, self._pcopy(np.minimum(b_of, nb - 1), self._gindex[cols]), self.aug_col[cols]
+        )
         vs = np.where(to_link, -1.0, 1.0)
         return vr, vc, vs
 
@@ -239,8 +241,12 @@ class BandedBordered:
     def __init__(self, sparsity, col_block: np.ndarray):
         rows, colind, (nr, nc) = sparsity
         jc = np.repeat(np.arange(nc), np.diff(colind))
-        self.chain = BandedChain(np.concatenate([rows, np.full(nc, nr)]),
-                                 np.concatenate([jc, np.arange(nc)]), nc, col_block)
+        self.chain = BandedChain(
+            np.concatenate([rows, np.full(nc, nr)]),
+            np.concatenate([jc, np.arange(nc)]),
+            nc,
+            col_block,
+        )
         self._vals = np.empty(len(rows) + nc)
         self._nnz = len(rows)
 
@@ -248,8 +254,9 @@ class BandedBordered:
     def flops(self) -> float:
         return self.chain.flops
 
-    def factor(self, jac_nz: np.ndarray, border: np.ndarray,
-               rhs: np.ndarray | None = None) -> BandedLU:
+    def factor(
+        self, jac_nz: np.ndarray, border: np.ndarray, rhs: np.ndarray | None = None
+    ) -> BandedLU:
         """Factorise (``rhs`` is solved afterwards by the caller, as for the dense LU)."""
         self._vals[: self._nnz] = jac_nz
         self._vals[self._nnz :] = border

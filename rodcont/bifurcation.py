@@ -25,8 +25,15 @@ from scipy.linalg import lapack
 from .nullspace import Bases, nullspace_bases
 from .results import Point
 
-__all__ = ["Bases", "Locator", "TestFunction", "crossing_tests", "locate", "nullspace_bases",
-           "switching_directions"]
+__all__ = [
+    "Bases",
+    "Locator",
+    "TestFunction",
+    "crossing_tests",
+    "locate",
+    "nullspace_bases",
+    "switching_directions",
+]
 
 
 class Continuer(Protocol):
@@ -44,9 +51,18 @@ class Continuer(Protocol):
 
     def wnorm(self, v: np.ndarray) -> float: ...
 
-    def correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
-                     near: tuple[float, Point] | None = None, bases: bool = True,
-                     chord: bool = False, polish: float = ...) -> tuple[Any, Point | None]: ...
+    def correct_from(
+        self,
+        A: Point,
+        s: float,
+        refactor: bool = False,
+        monitors: bool = True,
+        near: tuple[float, Point] | None = None,
+        bases: bool = True,
+        chord: bool = False,
+        polish: float = ...,
+    ) -> tuple[Any, Point | None]: ...
+
 
 log = logging.getLogger(__name__)
 
@@ -108,17 +124,25 @@ def crossing_tests(cont: Continuer, A: Point, B: Point, skip_bp: bool) -> list[T
     if st.detect_branch_points and not skip_bp and not sub:
         ref = A.logdet
         # relative |det| (capped: only its sign and the secant through it matter)
-        cands.append(TestFunction(
-            "BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0))))
+        cands.append(TestFunction("BP", lambda p: p.bp_sign * math.exp(min(p.logdet - ref, 700.0))))
     params = cont.coll.param_names
     for ev in st.events:
         rule = StopRule("event", ev.monitor, ev.value, ev) if ev.action else None
-        cands.append(TestFunction(ev.kind, _minus(ev.monitor, ev.value), rule,
-                                  needs_monitors=ev.monitor not in params))
+        cands.append(
+            TestFunction(
+                ev.kind, _minus(ev.monitor, ev.value), rule, needs_monitors=ev.monitor not in params
+            )
+        )
     for name, (lo, hi) in st.bounds.items():
         for v in (lo, hi):
-            cands.append(TestFunction("EP", _minus(name, v), StopRule("bound", name, v),
-                                      needs_monitors=name not in params))
+            cands.append(
+                TestFunction(
+                    "EP",
+                    _minus(name, v),
+                    StopRule("bound", name, v),
+                    needs_monitors=name not in params,
+                )
+            )
     out = []
     for t in cands:
         a, b = (A, B) if t.span is None else t.span[:2]
@@ -140,8 +164,12 @@ def _reduced_eigs(p: Point, bases: Bases, ref: np.ndarray | None = None):
         if ref is None:
             return 1.0 / bases.sigma, np.eye(len(bases.sigma))  # σ descending: |1/σ| ascending
         H = np.diag(bases.sigma)
-    elif (own is not None and own.warm_H is not None and own.warm_V is bases[0]
-            and own.warm_U is bases[1]):
+    elif (
+        own is not None
+        and own.warm_H is not None
+        and own.warm_V is bases[0]
+        and own.warm_U is bases[1]
+    ):
         H = own.warm_H  # computed with the point's own bases
     elif p.fac is None:
         raise RuntimeError("factorisation of the point was released before its test")
@@ -177,8 +205,9 @@ def _eig(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 MAX_SPLITS = 3  # halvings of a step whose reduced eigenvalues turn complex
 
 
-def _subspace_crossings(cont: Continuer, A: Point, B: Point, offset: float = 0.0,
-                        depth: int = 0) -> list[tuple[TestFn, Span]]:
+def _subspace_crossings(
+    cont: Continuer, A: Point, B: Point, offset: float = 0.0, depth: int = 0
+) -> list[tuple[TestFn, Span]]:
     """One test function per reduced eigenvalue that changes sign between A and B, with the
     span to locate it in.
 
@@ -195,14 +224,15 @@ def _subspace_crossings(cont: Continuer, A: Point, B: Point, offset: float = 0.0
     if depth < MAX_SPLITS and np.any(unreal & (wa.real * wb.real < 0)):
         _, P = cont.correct_from(A, 0.5 * ds, refactor=True, monitors=False)
         if P is not None and P.nullspace is not None:
-            log.debug("reduced eigenvalues not real over steps %d-%d: step halved", A.step,
-                      B.step)
-            return (_subspace_crossings(cont, A, P, offset, depth + 1)
-                    + _subspace_crossings(cont, P, B, offset + 0.5 * ds, depth + 1))
+            log.debug("reduced eigenvalues not real over steps %d-%d: step halved", A.step, B.step)
+            return _subspace_crossings(cont, A, P, offset, depth + 1) + _subspace_crossings(
+                cont, P, B, offset + 0.5 * ds, depth + 1
+            )
     out: list[tuple[TestFn, Span]] = []
     for i in range(len(wa)):
         real = abs(wa[i].imag) <= 1e-6 * abs(wa[i]) and abs(wb[i].imag) <= 1e-6 * abs(wb[i])
         if real and wa[i].real * wb[i].real < 0:
+
             def fn(p: Point, i: int = i) -> float:
                 return float(_reduced_eigs(p, bases, Ya)[0][i].real)
 
@@ -215,8 +245,12 @@ def merge_coincident(found: list, ds: float) -> list:
     multiplicity two: symmetry makes it double, and simple switching does not apply."""
     out: list = []
     for item in sorted(found, key=lambda f: f[0]):
-        if out and item[1] == "BP" and out[-1][1] == "BP" and \
-                abs(item[0] - out[-1][0]) <= 1e-6 * max(ds, 1e-12):
+        if (
+            out
+            and item[1] == "BP"
+            and out[-1][1] == "BP"
+            and abs(item[0] - out[-1][0]) <= 1e-6 * max(ds, 1e-12)
+        ):
             out[-1][2].multiplicity += 1
             continue
         out.append(item)
@@ -225,8 +259,10 @@ def merge_coincident(found: list, ds: float) -> list:
 
 def _minus(name: str, value: float) -> TestFn:
     """``point ↦ (parameter or monitor name) − value``."""
+
     def fn(p: Point) -> float:
         return (p.params[name] if name in p.params else p.monitors[name]) - value
+
     return fn
 
 
@@ -247,9 +283,16 @@ class Locator:
     tolerance: float
 
 
-def locate(loc: Locator, A: Point, B: Point, ds: float, fn: TestFn,
-           max_iterations: int = 60, warm: bool = True, singular: bool = False
-           ) -> tuple[float, Point | None]:
+def locate(
+    loc: Locator,
+    A: Point,
+    B: Point,
+    ds: float,
+    fn: TestFn,
+    max_iterations: int = 60,
+    warm: bool = True,
+    singular: bool = False,
+) -> tuple[float, Point | None]:
     """Zero of ``fn`` between A (s = 0) and B (s = ds) by regula falsi with the
     Anderson–Björck weighting (superlinear, the bracket kept).
 
@@ -291,8 +334,13 @@ def locate(loc: Locator, A: Point, B: Point, ds: float, fn: TestFn,
             P = loc.trial(s, None)
         if P is None:
             if hi - lo > 1e-6 * abs(ds):
-                log.warning("location failed: corrector does not converge near s=%.3g "
-                            "(between steps %d and %d)", s, A.step, B.step)
+                log.warning(
+                    "location failed: corrector does not converge near s=%.3g "
+                    "(between steps %d and %d)",
+                    s,
+                    A.step,
+                    B.step,
+                )
                 return s, None
             break
         fs = fn(P)
@@ -316,8 +364,7 @@ def locate(loc: Locator, A: Point, B: Point, ds: float, fn: TestFn,
         else:
             break
         stalled = stalled + 1 if abs(fs) > 0.5 * best_f_before else 0
-        if (hi - lo <= tol or abs(fs) <= 1e-15 * scale
-                or abs(s - s_prev) <= tol or stalled >= 3):
+        if hi - lo <= tol or abs(fs) <= 1e-15 * scale or abs(s - s_prev) <= tol or stalled >= 3:
             break  # bracket or step below tolerance, or the test at its noise level
         s_prev = s
     if singular and h > 0:
@@ -332,8 +379,9 @@ def locate(loc: Locator, A: Point, B: Point, ds: float, fn: TestFn,
 NODE_SPACING = 3e-3  # of the span: nodes around a singular zero (see _zero_from_nodes)
 
 
-def _zero_from_nodes(loc: Locator, fn: TestFn, s0: float, h: float, known: list
-                     ) -> tuple[float, Point] | None:
+def _zero_from_nodes(
+    loc: Locator, fn: TestFn, s0: float, h: float, known: list
+) -> tuple[float, Point] | None:
     """The zero of ``fn`` near ``s0`` and the point there, by cubic interpolation through four
     points at ``s0 + h (−3/2, −1/2, 1/2, 3/2)``: none of them is closer than ~h/2 to the
     singular point, so each is converged to the tolerance, and the interpolation error is
@@ -360,8 +408,9 @@ def _zero_from_nodes(loc: Locator, fn: TestFn, s0: float, h: float, known: list
         log.debug("no zero of the cubic through the nodes near s=%.6g", s0)
         return None
     x = float(real[np.argmin(np.abs(real))])
-    w = np.array([np.prod([(x - xs[j]) / (xs[i] - xs[j]) for j in range(4) if j != i])
-                  for i in range(4)])  # Lagrange weights at x
+    w = np.array(
+        [np.prod([(x - xs[j]) / (xs[i] - xs[j]) for j in range(4) if j != i]) for i in range(4)]
+    )  # Lagrange weights at x
     return s0 + x * h, loc.combine(nodes, w)
 
 
@@ -376,9 +425,12 @@ def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list
     """
     coll, W = cont.coll, cont.W
     if bp.multiplicity > 1:
-        log.warning("%s is a branch point of multiplicity %d (symmetry): the crossing branches "
-                    "form a family; switching along one kernel direction", bp.label,
-                    bp.multiplicity)
+        log.warning(
+            "%s is a branch point of multiplicity %d (symmetry): the crossing branches "
+            "form a family; switching along one kernel direction",
+            bp.label,
+            bp.multiplicity,
+        )
     t = bp.tangent
     _, Jnz = cont.ev(bp.u)
     fac = cont.bm.factor(Jnz, W * t)
@@ -402,15 +454,20 @@ def switching_directions(cont: Continuer, bp: Point, both: bool = False) -> list
     a, b, c = q(t, t), q(t, phi), q(phi, phi)
     disc = b * b - a * c
     if disc < 0 or abs(b) < 1e-12 * max(abs(a), abs(c), 1e-300):
-        log.warning("branching equation degenerate at %s (a=%.3g b=%.3g c=%.3g): "
-                    "using the kernel direction transverse to the branch", bp.label, a, b, c)
+        log.warning(
+            "branching equation degenerate at %s (a=%.3g b=%.3g c=%.3g): "
+            "using the kernel direction transverse to the branch",
+            bp.label,
+            a,
+            b,
+            c,
+        )
         alpha = 0.0
     else:
         alpha = c / (-b - np.copysign(np.sqrt(disc), b))  # the root away from the old branch
     d = alpha * t + phi
     d /= cont.wnorm(d) * _orientation(cont, d)
-    log.info("%s: branching equation a=%.3g b=%.3g c=%.3g -> alpha=%.3g", bp.label, a, b, c,
-             alpha)
+    log.info("%s: branching equation a=%.3g b=%.3g c=%.3g -> alpha=%.3g", bp.label, a, b, c, alpha)
     return [d, -d] if both else [d]
 
 

@@ -190,10 +190,10 @@ class BVP:
             raise ProblemError(f"segment {name!r} defined twice")
         algebraic = list(algebraic or [])
         if len(set(states) | set(algebraic)) != len(states) + len(algebraic):
-            raise ProblemError(f"segment {name!r}: repeated state names {list(states)} "
-                               f"(algebraic {algebraic})")
-        if ntst is not None and (isinstance(ntst, bool) or not isinstance(ntst, int)
-                                 or ntst < 1):
+            raise ProblemError(
+                f"segment {name!r}: repeated state names {list(states)} (algebraic {algebraic})"
+            )
+        if ntst is not None and (isinstance(ntst, bool) or not isinstance(ntst, int) or ntst < 1):
             raise ProblemError(f"segment {name!r}: ntst must be an integer >= 1, got {ntst!r}")
         seg = Segment(name, list(states), rhs, length, guess, ntst, algebraic)
         self.segments.append(seg)
@@ -204,8 +204,9 @@ class BVP:
         self.conditions.append(Condition(name, fn))
         return self
 
-    def glue(self, first: str, second: str, states: Sequence[str] | None = None,
-             name: str | None = None) -> BVP:
+    def glue(
+        self, first: str, second: str, states: Sequence[str] | None = None, name: str | None = None
+    ) -> BVP:
         """Continuity from the end of segment ``first`` to the start of ``second``:
         ``x_first(σ=1) = x_second(σ=0)`` for ``states`` (default: every state the two share).
 
@@ -216,11 +217,14 @@ class BVP:
         shared = [x for x in s1.states if x in s2.states] if states is None else list(states)
         missing = [x for x in shared if x not in s1.states or x not in s2.states]
         if missing or not shared:
-            raise ProblemError(f"glue({first!r}, {second!r}): states {missing or shared} are "
-                               f"not in both segments ({s1.states} / {s2.states})")
+            raise ProblemError(
+                f"glue({first!r}, {second!r}): states {missing or shared} are "
+                f"not in both segments ({s1.states} / {s2.states})"
+            )
         return self.add_conditions(
             name or f"glue {first}->{second}",
-            lambda a, b, p: [b[first, x] - a[second, x] for x in shared])
+            lambda a, b, p: [b[first, x] - a[second, x] for x in shared],
+        )
 
     def add_integral(
         self, name: str, fn: IntegrandFn, segments: Sequence[str] | None = None
@@ -239,8 +243,9 @@ class BVP:
         self.monitors.append(Monitor(name, fn, at_labels_only))
         return self
 
-    def add_event(self, monitor: str, value: float = 0.0, kind: str = "UZ",
-                  action: str | None = None) -> BVP:
+    def add_event(
+        self, monitor: str, value: float = 0.0, kind: str = "UZ", action: str | None = None
+    ) -> BVP:
         """Locate where ``monitor`` (a per-point monitor or a parameter) crosses ``value``,
         label it ``kind``; ``action`` ``"stop"`` ends the branch there, ``"rebuild"`` hands
         the located point to :attr:`rebuild` for the problem of the new structure."""

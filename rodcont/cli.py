@@ -16,40 +16,71 @@ from .config import ConfigError
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rodcont", description=__doc__)
     ap.add_argument("--version", action="version", version=f"rodcont {__version__}")
-    ap.add_argument("-v", "--verbose", action="store_true",
-                    help="debug logging, tracebacks of errors (also after the subcommand)")
-    ap.add_argument("-q", "--quiet", action="store_true",
-                    help="no progress and no log lines but warnings and errors")
+    ap.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="debug logging, tracebacks of errors (also after the subcommand)",
+    )
+    ap.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="no progress and no log lines but warnings and errors",
+    )
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a continuation from a YAML config")
     r.add_argument("config", help="a YAML file, or the name of a shipped scene (rodcont scene)")
     r.add_argument("--out", help="output folder (default: output.dir or out/<config name>)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
-                   help="override a config value (typed as YAML); repeatable")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a config value (typed as YAML); repeatable",
+    )
     _quiet(r)
     w = sub.add_parser("sweep", help="one run per combination of grid values")
     w.add_argument("config")
-    w.add_argument("--grid", action="append", default=[], metavar="KEY.PATH=V1,V2,...",
-                   help="values of a config key (typed as YAML, as --set); repeatable: "
-                        "every combination is run")
-    w.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
-                   help="override a config value for every run; repeatable")
+    w.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=V1,V2,...",
+        help="values of a config key (typed as YAML, as --set); repeatable: "
+        "every combination is run",
+    )
+    w.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a config value for every run; repeatable",
+    )
     w.add_argument("--out", required=True, help="sweep folder (one run folder per combination)")
     where = w.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N",
-                       help="local worker processes (default: the core count)")
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                       help="run on this Dask distributed cluster (pip install rodcont[dask])")
+    where.add_argument(
+        "--workers", type=int, metavar="N", help="local worker processes (default: the core count)"
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="run on this Dask distributed cluster (pip install rodcont[dask])",
+    )
     _quiet(w)
     p = sub.add_parser("plot", help="draw the bifurcation diagram of a run folder")
     p.add_argument("run_dir")
     p.add_argument("--x", help="x axis: parameter or monitor (default: continuation parameter)")
     p.add_argument("--y", help="y axis: parameter or monitor (default: first monitor)")
     p.add_argument("--out", help="PNG file")
-    p.add_argument("--profile", metavar="LABEL",
-                   help="draw the state profiles of solutions/LABEL.npz instead")
-    sc = sub.add_parser("scene", help="list the shipped example configs, or print one "
-                        "(`rodcont scene twisted_rod > my.yaml` gives a config to edit)")
+    p.add_argument(
+        "--profile", metavar="LABEL", help="draw the state profiles of solutions/LABEL.npz instead"
+    )
+    sc = sub.add_parser(
+        "scene",
+        help="list the shipped example configs, or print one "
+        "(`rodcont scene twisted_rod > my.yaml` gives a config to edit)",
+    )
     sc.add_argument("name", nargs="?", help="scene to print (omit to list them)")
     try:
         from .dna.cli import add_extract_parser
@@ -59,8 +90,13 @@ def _parser() -> argparse.ArgumentParser:
         pass
     for sp in sub.choices.values():  # -v also after the subcommand (rodcont run -v ...)
         try:
-            sp.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                            help="debug logging, tracebacks of errors")
+            sp.add_argument(
+                "-v",
+                "--verbose",
+                action="store_true",
+                default=argparse.SUPPRESS,
+                help="debug logging, tracebacks of errors",
+            )
         except argparse.ArgumentError:  # the subcommand has its own -v (extract)
             pass
     return ap
@@ -68,8 +104,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _quiet(sub: argparse.ArgumentParser) -> None:
     """``-q`` after the subcommand too (SUPPRESS: absent, it leaves the top-level value)."""
-    sub.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
-                     help="as rodcont -q")
+    sub.add_argument(
+        "-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="as rodcont -q"
+    )
 
 
 def _scene(name: str | None) -> int:
@@ -100,8 +137,10 @@ def main(argv: list[str] | None = None) -> int:
             progress = None if args.quiet else RunProgress(live, cfg["output"]["plot_y"])
             summary = runner.run(cfg, args.out, progress)
             if not args.quiet:
-                print(f"results in {summary['out']}: "
-                      + ", ".join(f"{p['label']}" for p in summary["special_points"]))
+                print(
+                    f"results in {summary['out']}: "
+                    + ", ".join(f"{p['label']}" for p in summary["special_points"])
+                )
             return 0
         if args.command == "sweep":
             return _sweep(args, live)
@@ -114,8 +153,10 @@ def main(argv: list[str] | None = None) -> int:
                 path = Path(args.run_dir) / "solutions" / f"{args.profile}.npz"
                 if not path.exists():
                     found = sorted(p.stem for p in path.parent.glob("*.npz"))
-                    raise ConfigError(f"--profile: no solution {args.profile!r} in "
-                                      f"{path.parent} (labels: {found})")
+                    raise ConfigError(
+                        f"--profile: no solution {args.profile!r} in "
+                        f"{path.parent} (labels: {found})"
+                    )
                 print(plot_profile(path, args.out))
                 return 0
             if args.out:
@@ -185,8 +226,10 @@ def _sweep(args, live) -> int:
     jobs = run_sweep(jobs, args.out, args.workers, args.scheduler, progress, meta)
     failed = [j for j in jobs if j.result["status"] != "ok"]
     if not args.quiet:
-        print(f"sweep of {len(jobs)} runs in {args.out}: {len(jobs) - len(failed)} ok"
-              + (f", {len(failed)} not ok (see sweep.json)" if failed else ""))
+        print(
+            f"sweep of {len(jobs)} runs in {args.out}: {len(jobs) - len(failed)} ok"
+            + (f", {len(failed)} not ok (see sweep.json)" if failed else "")
+        )
     return 1 if failed else 0
 
 

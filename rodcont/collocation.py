@@ -153,14 +153,17 @@ def segment_ntsts(bvp: BVP, ntst: NtstSpec) -> tuple[int, ...]:
             raise ProblemError(f"{key}: {len(ntst)} values for {len(names)} segments {names}")
         given = dict(zip(names, ntst, strict=True))
     else:
-        raise ProblemError(f"{key} must be an integer >= 1 or a mapping segment -> integer, "
-                           f"got {ntst!r}")
+        raise ProblemError(
+            f"{key} must be an integer >= 1 or a mapping segment -> integer, got {ntst!r}"
+        )
     out = []
     for seg in bvp.segments:
         v = given.get(seg.name, seg.ntst)
         if v is None:
-            raise ProblemError(f"{key}: no NTST for segment {seg.name!r} (give an integer, "
-                               "a mapping with every segment, or the segment's own ntst)")
+            raise ProblemError(
+                f"{key}: no NTST for segment {seg.name!r} (give an integer, "
+                "a mapping with every segment, or the segment's own ntst)"
+            )
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
             where = key if isinstance(ntst, int) else f"{key}[{seg.name!r}]"
             raise ProblemError(f"{where} must be an integer >= 1, got {v!r}")
@@ -206,8 +209,9 @@ class Collocation:
         ``self.compiled`` says which is used.
     """
 
-    def __init__(self, bvp: BVP, ntst: NtstSpec, ncol: int, free: list[str],
-                 compiled: bool = False):
+    def __init__(
+        self, bvp: BVP, ntst: NtstSpec, ncol: int, free: list[str], compiled: bool = False
+    ):
         bvp.check()
         self.ntsts = segment_ntsts(bvp, ntst)
         if not isinstance(ncol, int) or not NCOL_RANGE[0] <= ncol <= NCOL_RANGE[1]:
@@ -230,8 +234,16 @@ class Collocation:
         for seg, nt in zip(bvp.segments, self.ntsts, strict=True):
             nm, ns = seg.n * (nt + 1), (seg.n + seg.nz) * nt * ncol
             self.layout.append(
-                SegmentLayout(seg.name, seg.n, slice(off, off + nm), slice(off + nm, off + nm + ns),
-                              nt, slice(moff, moff + nt + 1), seg.nz))
+                SegmentLayout(
+                    seg.name,
+                    seg.n,
+                    slice(off, off + nm),
+                    slice(off + nm, off + nm + ns),
+                    nt,
+                    slice(moff, moff + nt + 1),
+                    seg.nz,
+                )
+            )
             off += nm + ns
             moff += nt + 1
         self.n_states_total = off
@@ -244,8 +256,9 @@ class Collocation:
         # small caches keyed on array contents (see _mesh_data, _error_terms)
         self._mesh_cache: dict[tuple, _MeshData] = {}
         self._node_positions: dict[tuple[int, int], np.ndarray] = {}
-        self._error_cache: tuple[tuple[bytes, bytes],
-                                 tuple[float, tuple[np.ndarray, ...]]] | None = None
+        self._error_cache: (
+            tuple[tuple[bytes, bytes], tuple[float, tuple[np.ndarray, ...]]] | None
+        ) = None
         t0 = time.perf_counter()
         self._build()
         if self.n_equations != self.size - 1:
@@ -291,7 +304,8 @@ class Collocation:
             if len(f) != n + nz:
                 raise ProblemError(
                     f"segment {seg.name!r}: rhs returns {len(f)} components for {n} states"
-                    + (f" and {nz} algebraic residuals" if nz else ""))
+                    + (f" and {nz} algebraic residuals" if nz else "")
+                )
             dP = P @ B.D[k]
             if nz:  # the algebraic residuals beside the collocation rows of their point
                 res_col.append(ca.vertcat(dP / h - ell * ca.vertcat(*f[:n]), *f[n:]))
@@ -311,8 +325,9 @@ class Collocation:
         outs = [ca.vertcat(*res_col), res_cont, ca.vertcat(*integ) if integ else ca.SX(0, 1)]
         return ca.Function(f"interval_{seg.name}", [xj, X, xj1, pv, sig0, h], outs)
 
-    def _interval_args(self, u: ca.MX, mesh: ca.MX, pvec: ca.MX, si: int
-                       ) -> tuple[list, dict, dict]:
+    def _interval_args(
+        self, u: ca.MX, mesh: ca.MX, pvec: ca.MX, si: int
+    ) -> tuple[list, dict, dict]:
         """Arguments of segment ``si``'s interval function mapped over the mesh
         (``x_j``, ``X_j``, ``x_{j+1}``, parameters, ``σ_j``, ``h_j``), and its start and end
         values by state: the layout of ``u`` for both residual builders (here and
@@ -323,8 +338,11 @@ class Collocation:
         Xs = ca.reshape(u[lay.stage_slice], lay.stride, N * m)
         sg = mesh[lay.mesh_block]
         args = [xm[:, :N], Xs, xm[:, 1:], pvec, sg[:N].T, (sg[1:] - sg[:-1]).T]
-        return (args, {nm: xm[i, 0] for i, nm in enumerate(seg.states)},
-                {nm: xm[i, N] for i, nm in enumerate(seg.states)})
+        return (
+            args,
+            {nm: xm[i, 0] for i, nm in enumerate(seg.states)},
+            {nm: xm[i, N] for i, nm in enumerate(seg.states)},
+        )
 
     def _conditions(self, starts: dict, ends: dict, params: list) -> list:
         """The boundary conditions' expressions, from the segments' start and end values
@@ -349,8 +367,7 @@ class Collocation:
         starts, ends = {}, {}
         for si, seg in enumerate(bvp.segments):
             args, starts[seg.name], ends[seg.name] = self._interval_args(u, mesh, pvec, si)
-            rc, rk, ri = self._interval_function(seg, self.param_names).map(
-                self.ntsts[si])(*args)
+            rc, rk, ri = self._interval_function(seg, self.param_names).map(self.ntsts[si])(*args)
             col.append(ca.vec(rc))
             cont.append(ca.vec(rk))
             if bvp.integrals:
@@ -378,18 +395,23 @@ class Collocation:
 
         rng = np.random.default_rng(7)
         u0, p0 = rng.standard_normal(self.size), rng.standard_normal(len(self.param_names))
-        random_mesh = np.concatenate([np.sort(np.concatenate([[0.0, 1.0], rng.random(nt - 1)]))
-                                      for nt in self.ntsts])
-        probes = [[u0, p0, random_mesh],
-                  [0.1 * rng.standard_normal(self.size), self.param_vector(self.bvp.parameters),
-                   self.uniform_mesh()]]
+        random_mesh = np.concatenate(
+            [np.sort(np.concatenate([[0.0, 1.0], rng.random(nt - 1)])) for nt in self.ntsts]
+        )
+        probes = [
+            [u0, p0, random_mesh],
+            [
+                0.1 * rng.standard_normal(self.size),
+                self.param_vector(self.bvp.parameters),
+                self.uniform_mesh(),
+            ],
+        ]
         try:
             fn = compiled.compile_function(compiled.residual_jacobian(self))
             for probe in probes:
                 compiled.check_equal(self.residual_jacobian, fn, probe)
         except Exception as e:  # speed only: the virtual machine gives the same numbers
-            log.warning("compiled evaluation unavailable (%s); using CasADi's virtual machine",
-                        e)
+            log.warning("compiled evaluation unavailable (%s); using CasADi's virtual machine", e)
             return False
         self.evaluation = fn
         return True
@@ -464,8 +486,7 @@ class Collocation:
         lay = self.layout[si]
         return u[lay.stage_slice].reshape(lay.ntst, self.ncol, lay.stride)[:, :, lay.n :]
 
-    def evaluate_algebraic(self, u: np.ndarray, mesh: np.ndarray, si: int, sigma
-                           ) -> np.ndarray:
+    def evaluate_algebraic(self, u: np.ndarray, mesh: np.ndarray, si: int, sigma) -> np.ndarray:
         """Algebraic unknowns of segment ``si`` at arbitrary ``sigma`` (array (len, nz)): on
         each interval the polynomial of degree m − 1 through the Gauss-point values."""
         sigma = np.atleast_1d(np.asarray(sigma, float))
@@ -490,8 +511,7 @@ class Collocation:
             if lay.nz == 0:
                 xm = np.asarray(fn_per_segment[si](sg), float).reshape(lay.ntst + 1, lay.n)
                 st = self.stage_sigma(sg).ravel()
-                Xs = np.asarray(fn_per_segment[si](st), float).reshape(lay.ntst, self.ncol,
-                                                                        lay.n)
+                Xs = np.asarray(fn_per_segment[si](st), float).reshape(lay.ntst, self.ncol, lay.n)
                 parts.append((xm, Xs))
                 continue
             # with algebraic unknowns: their columns (after the states') optional, else 0
@@ -529,8 +549,9 @@ class Collocation:
         key = (si, k)
         if key not in self._node_positions:
             lay = self.layout[si]
-            self._node_positions[key] = np.append(self._coeffs[si][:, :, k].ravel(),
-                                                  lay.mesh_slice.start + lay.ntst * lay.n + k)
+            self._node_positions[key] = np.append(
+                self._coeffs[si][:, :, k].ravel(), lay.mesh_slice.start + lay.ntst * lay.n + k
+            )
         return self._node_positions[key]
 
     def norm_weights(self, mesh: np.ndarray, theta: float | np.ndarray) -> np.ndarray:
@@ -569,8 +590,9 @@ class Collocation:
             new[block] = ns
         return new
 
-    def remesh(self, vectors: list[np.ndarray], mesh: np.ndarray, new_mesh: np.ndarray
-               ) -> list[np.ndarray]:
+    def remesh(
+        self, vectors: list[np.ndarray], mesh: np.ndarray, new_mesh: np.ndarray
+    ) -> list[np.ndarray]:
         """Interpolate unknown vectors (a point, its tangent) from ``mesh`` onto ``new_mesh``."""
         old, new = self._mesh_data(mesh), self._mesh_data(new_mesh)
         out = np.empty((len(vectors), self.size))
@@ -579,8 +601,10 @@ class Collocation:
                 for k, v in enumerate(vectors):
                     out[k, lay.mesh_slice.start : lay.stage_slice.stop] = self._segment_block(
                         lambda s, v=v, si=si: self.evaluate(v, mesh, si, s),
-                        lambda s, v=v, si=si: self.evaluate_algebraic(v, mesh, si, s), lay,
-                        new.nodes[si])
+                        lambda s, v=v, si=si: self.evaluate_algebraic(v, mesh, si, s),
+                        lay,
+                        new.nodes[si],
+                    )
                 continue
             sig, sg = new.nodes[si], old.sg[si]
             j = self._interval_of(sg, sig)
@@ -595,8 +619,9 @@ class Collocation:
             out[k, self.n_states_total :] = v[self.n_states_total :]
         return list(out)
 
-    def _segment_block(self, states, algebraic, lay: SegmentLayout, nodes: np.ndarray
-                       ) -> np.ndarray:
+    def _segment_block(
+        self, states, algebraic, lay: SegmentLayout, nodes: np.ndarray
+    ) -> np.ndarray:
         """Segment ``lay``'s part of ``u`` from ``states(σ) -> (len, n)`` at its mesh and stage
         nodes ``nodes`` (σ of the mesh nodes, then of the stage nodes) and, when it has
         algebraic unknowns, ``algebraic(σ) -> (len, nz)`` at the stage nodes."""
@@ -658,8 +683,7 @@ class Collocation:
             a.flags.writeable = False
         return _MeshData(sg=tuple(sgs), h=tuple(hs), nodes=tuple(nodes), weights=weights)
 
-    def _error_terms(self, u: np.ndarray, mesh: np.ndarray
-                     ) -> tuple[float, tuple[np.ndarray, ...]]:
+    def _error_terms(self, u: np.ndarray, mesh: np.ndarray) -> tuple[float, tuple[np.ndarray, ...]]:
         """Error estimate and the mesh density ``‖x^{(m+1)}‖₂^{1/(m+1)}`` (Euclidean norm over
         the states) per interval, one array (NTST_i,) per segment, in one compiled call
         (:meth:`_error_function`).
@@ -693,8 +717,10 @@ class Collocation:
             h = sg[1:] - sg[:-1]
             co = self._coeffs[si]  # (NTST, m+1, n)
             # m-th derivative, (n, NTST): column j from the coefficients of interval j
-            dm = sum(B.Dm[i] * ca.reshape(u[co[:, i, :].ravel().tolist()], lay.n, nt)
-                     for i in range(m + 1)) / ca.repmat(h**m, lay.n, 1)
+            dm = sum(
+                B.Dm[i] * ca.reshape(u[co[:, i, :].ravel().tolist()], lay.n, nt)
+                for i in range(m + 1)
+            ) / ca.repmat(h**m, lay.n, 1)
             if nt == 1:
                 jumps = ca.SX.zeros(lay.n, 1)
             else:
@@ -717,10 +743,15 @@ class Collocation:
 SourceSpec = str | tuple[str, float, float]
 
 
-def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
-             new_coll: Collocation, new_mesh: np.ndarray,
-             sources: Mapping[str, SourceSpec] | None = None,
-             params: Mapping[str, float] | None = None) -> np.ndarray:
+def transfer(
+    u: np.ndarray,
+    old_coll: Collocation,
+    old_mesh: np.ndarray,
+    new_coll: Collocation,
+    new_mesh: np.ndarray,
+    sources: Mapping[str, SourceSpec] | None = None,
+    params: Mapping[str, float] | None = None,
+) -> np.ndarray:
     """Carry the unknown vector ``u`` of ``old_coll`` on ``old_mesh`` over to another
     discretisation (other NTSTs, meshes, segments, states or free parameters).
 
@@ -747,8 +778,9 @@ def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
     """
     sources = dict(sources or {})
     old_names = [seg.name for seg in old_coll.bvp.segments]
-    unknown = {k: v for k, v in sources.items()
-               if (v if isinstance(v, str) else v[0]) not in old_names}
+    unknown = {
+        k: v for k, v in sources.items() if (v if isinstance(v, str) else v[0]) not in old_names
+    }
     if unknown:
         raise ProblemError(f"transfer: source segment(s) {unknown} not in {old_names}")
     out = np.zeros(new_coll.size)
@@ -780,10 +812,10 @@ def transfer(u: np.ndarray, old_coll: Collocation, old_mesh: np.ndarray,
 
         lay = new_coll.layout[si]
         out[lay.mesh_slice.start : lay.stage_slice.stop] = new_coll._segment_block(
-            states, algebraic, lay, new_md.nodes[si])
+            states, algebraic, lay, new_md.nodes[si]
+        )
     old_free = old_coll.free_values(u)
-    defaults = new_coll.bvp.parameters if params is None else {**new_coll.bvp.parameters,
-                                                                 **params}
+    defaults = new_coll.bvp.parameters if params is None else {**new_coll.bvp.parameters, **params}
     for k, name in enumerate(new_coll.free):
         out[new_coll.n_states_total + k] = old_free.get(name, defaults[name])
     return out

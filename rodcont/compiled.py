@@ -112,8 +112,12 @@ def _compile(fn: ca.Function) -> ca.Function:
         c_file, so = Path(tmp) / "f.c", Path(tmp) / "f.so"
         c_file.write_bytes(code)
         try:
-            run = subprocess.run([*cc, *FLAGS, str(c_file), "-o", str(so)], capture_output=True,
-                                 text=True, timeout=COMPILE_TIMEOUT_S)
+            run = subprocess.run(
+                [*cc, *FLAGS, str(c_file), "-o", str(so)],
+                capture_output=True,
+                text=True,
+                timeout=COMPILE_TIMEOUT_S,
+            )
         except subprocess.TimeoutExpired:
             raise RuntimeError(f"{cc[0]} took more than {COMPILE_TIMEOUT_S} s") from None
         if run.returncode != 0:
@@ -159,9 +163,11 @@ def residual_jacobian(coll) -> ca.Function:
         # where every local nonzero goes: interval j's block is nonzeros j·nnz … of JL
         lr, lc = np.array(Jl.sparsity().get_triplet())
         for j in range(N):
-            rows = np.where(lr < nq, row_col + j * nq + lr,
-                            np.where(lr < nq + n, n_col_rows + row_cont + j * n + lr - nq,
-                                     -1 - (lr - nq - n)))  # integral rows: placed below
+            rows = np.where(
+                lr < nq,
+                row_col + j * nq + lr,
+                np.where(lr < nq + n, n_col_rows + row_cont + j * n + lr - nq, -1 - (lr - nq - n)),
+            )  # integral rows: placed below
             cols = _local_columns(coll, lay, j, lc)
             for k in map(int, np.flatnonzero(cols >= 0)):
                 sources[(int(rows[k]), int(cols[k]))].append(n_src + j * Jl.nnz() + k)
@@ -221,8 +227,9 @@ def _local_columns(coll, lay, j: int, lc: np.ndarray) -> np.ndarray:
     return out
 
 
-def check_equal(reference: ca.Function, candidate: ca.Function, args: list[np.ndarray],
-                rtol: float = 1e-12) -> float:
+def check_equal(
+    reference: ca.Function, candidate: ca.Function, args: list[np.ndarray], rtol: float = 1e-12
+) -> float:
     """Largest entry-wise difference of the outputs relative to each entry (entries below a
     thousandth of the output's largest compared at that size: sums that cancel keep rounding
     of the size of their terms); NaN and inf must sit in the same places. Raises

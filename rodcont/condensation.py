@@ -73,8 +73,9 @@ class CondensedBordered:
         the Schur complement is then factorised by a banded LU (:mod:`rodcont.banded`).
     """
 
-    def __init__(self, sparsity, blocks: list[tuple[int, int, int]],
-                 chain: np.ndarray | None = None):
+    def __init__(
+        self, sparsity, blocks: list[tuple[int, int, int]], chain: np.ndarray | None = None
+    ):
         rows, colind, (nr, nc) = sparsity
         rows, colind = np.asarray(rows), np.asarray(colind)
         self.n = nc
@@ -151,11 +152,21 @@ class CondensedBordered:
             i = np.arange(nb * q)
             g_dsts.append(split[1] + ((i // q) * (L + 1) + L) * q + i % q)
             ek_flats.append((E_rows[:, :, None] + r * B_cols[:, None, :]).ravel())
-            self.groups.append(_Group(
-                q, nb, np.concatenate([np.arange(r0, r0 + q) for r0, _, _ in members]),
-                np.concatenate([np.arange(c0, c0 + q) for _, c0, _ in members]),
-                B_cols, L, E_rows, Rm, _scatter_matrix(E_rows, r), _scatter_matrix(B_cols, r),
-                split))
+            self.groups.append(
+                _Group(
+                    q,
+                    nb,
+                    np.concatenate([np.arange(r0, r0 + q) for r0, _, _ in members]),
+                    np.concatenate([np.arange(c0, c0 + q) for _, c0, _ in members]),
+                    B_cols,
+                    L,
+                    E_rows,
+                    Rm,
+                    _scatter_matrix(E_rows, r),
+                    _scatter_matrix(B_cols, r),
+                    split,
+                )
+            )
             off = split[3]
         self.C_rows = np.concatenate([gp.C_rows for gp in self.groups])
         self.I_cols = np.concatenate([gp.I_cols for gp in self.groups])
@@ -181,8 +192,13 @@ class CondensedBordered:
         self._g_dst = np.concatenate(g_dsts)
         rows_s, cols_s = self._S_flat % r, self._S_flat // r
         self._S_csc = sps.csc_matrix(
-            (np.zeros(nS), rows_s.astype(np.int32),
-             np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))])), shape=(r, r))
+            (
+                np.zeros(nS),
+                rows_s.astype(np.int32),
+                np.concatenate([[0], np.cumsum(np.bincount(cols_s, minlength=r))]),
+            ),
+            shape=(r, r),
+        )
         self._S_csc.has_canonical_format = True  # sorted, no duplicates by construction
         self._S_band = None
         if chain is not None:
@@ -195,8 +211,9 @@ class CondensedBordered:
             except ValueError:  # band too wide: dense or sparse LU
                 pass
 
-    def factor(self, jac_nz: np.ndarray, border: np.ndarray,
-               rhs: np.ndarray | None = None) -> CondensedLU:
+    def factor(
+        self, jac_nz: np.ndarray, border: np.ndarray, rhs: np.ndarray | None = None
+    ) -> CondensedLU:
         """Factorise; with ``rhs``, its solution is formed in the same batched block solve
         (``.presolved``), which is how the Newton corrector calls it."""
         v = self._vals
@@ -272,8 +289,11 @@ class LapackBlocks:
         return out
 
     def slogdet(self) -> tuple[float, float]:
-        return lu_slogdet(np.diagonal(self.LU, axis1=1, axis2=2), self.piv,
-                          np.arange(self.LU.shape[1], dtype=np.int32))
+        return lu_slogdet(
+            np.diagonal(self.LU, axis1=1, axis2=2),
+            self.piv,
+            np.arange(self.LU.shape[1], dtype=np.int32),
+        )
 
 
 class BatchedBlocks:
@@ -300,8 +320,9 @@ class CondensedLU:
     interval blocks, K = A⁻¹B and E; the factorised Schur complement. ``solve`` takes one
     right-hand side or a matrix of them."""
 
-    def __init__(self, st: CondensedBordered, blocks: list, K: list[np.ndarray],
-                 E: list[np.ndarray], fS):
+    def __init__(
+        self, st: CondensedBordered, blocks: list, K: list[np.ndarray], E: list[np.ndarray], fS
+    ):
         self.st, self.blocks, self.K, self.E, self.fS = st, blocks, K, E, fS
         self.presolved: np.ndarray | None = None
 
@@ -364,8 +385,9 @@ def _bmv(M: np.ndarray, x: np.ndarray) -> np.ndarray:
     return (M @ x[:, :, None])[:, :, 0] if x.ndim == 2 else M @ x
 
 
-def _scatter_add(index: np.ndarray, values: np.ndarray, r: int,
-                 matrix: sps.csr_array) -> np.ndarray:
+def _scatter_add(
+    index: np.ndarray, values: np.ndarray, r: int, matrix: sps.csr_array
+) -> np.ndarray:
     """``out[index[b, i]] += values[b, i(, k)]`` over all b, i (one or k right-hand sides;
     several by the precomputed 0/1 ``matrix`` of :func:`_scatter_matrix`: ``np.add.at`` costs
     three times as much)."""
@@ -380,8 +402,9 @@ def _scatter_matrix(index: np.ndarray, r: int) -> sps.csr_array:
     return sps.csr_array((np.ones(n), (index.ravel(), np.arange(n))), shape=(r, n))
 
 
-def _padded_sets(block: np.ndarray, index: np.ndarray, nb: int, r: int
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _padded_sets(
+    block: np.ndarray, index: np.ndarray, nb: int, r: int
+) -> tuple[np.ndarray, np.ndarray]:
     """For each block, the sorted distinct indices (in 0..r) it touches, padded with 0 to one
     width (padding pairs with zero entries, so it contributes nothing), and the map
     ``local[block, index]`` to the position within that list."""
@@ -404,4 +427,3 @@ def collocation_blocks(coll) -> list[tuple[int, int, int]]:
             blocks.append((row + j * q, lay.stage_slice.start + j * q, q))
         row += lay.ntst * q
     return blocks
-

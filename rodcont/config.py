@@ -171,12 +171,15 @@ def _check_two_parameter(c: dict) -> None:
     for i, e in enumerate(c["two_parameter"]):
         key = f"continuation.two_parameter[{i}]"
         if not isinstance(e, dict) or "at" not in e or "parameter" not in e:
-            raise ConfigError(f"{key} must be {{at: LABEL, parameter: NAME[, ds, ds_max, "
-                              f"max_steps, bounds, direction]}}, got {e!r}")
+            raise ConfigError(
+                f"{key} must be {{at: LABEL, parameter: NAME[, ds, ds_max, "
+                f"max_steps, bounds, direction]}}, got {e!r}"
+            )
         unknown = set(e) - TWO_PARAMETER_KEYS
         if unknown:
-            raise ConfigError(f"{key}: unknown key(s) {sorted(unknown)}; known: "
-                              f"{sorted(TWO_PARAMETER_KEYS)}")
+            raise ConfigError(
+                f"{key}: unknown key(s) {sorted(unknown)}; known: {sorted(TWO_PARAMETER_KEYS)}"
+            )
         for k in ("ds", "ds_max"):
             if k in e:
                 _check_type(f"{key}.{k}", e[k], NUM)
@@ -192,7 +195,7 @@ def _check_values(cfg: dict) -> None:
     _check_two_parameter(c)
     _name_list(c, "free", "continuation.free")
     _name_list(c["switch"], "at", "continuation.switch.at")
-    for seg, n in (d["ntst"].items() if isinstance(d["ntst"], dict) else [(None, d["ntst"])]):
+    for seg, n in d["ntst"].items() if isinstance(d["ntst"], dict) else [(None, d["ntst"])]:
         key = "discretization.ntst" + ("" if seg is None else f".{seg}")
         if isinstance(n, float) and n.is_integer():
             n = int(n)
@@ -219,27 +222,38 @@ def _check_values(cfg: dict) -> None:
     if c["max_steps"] < 1:
         raise ConfigError(f"continuation.max_steps must be >= 1, got {c['max_steps']}")
     if c["switch"]["side"] not in ("positive", "negative", "both"):
-        raise ConfigError(f"continuation.switch.side must be 'positive', 'negative' or "
-                          f"'both', got {c['switch']['side']!r}")
+        raise ConfigError(
+            f"continuation.switch.side must be 'positive', 'negative' or "
+            f"'both', got {c['switch']['side']!r}"
+        )
     if c["bp_test"] not in ("determinant", "subspace"):
-        raise ConfigError(f"continuation.bp_test must be 'determinant' or 'subspace', got "
-                          f"{c['bp_test']!r}")
+        raise ConfigError(
+            f"continuation.bp_test must be 'determinant' or 'subspace', got {c['bp_test']!r}"
+        )
     if not 1 <= c["nullspace_dimension"] <= 6:
-        raise ConfigError(f"continuation.nullspace_dimension must be in 1..6, got "
-                          f"{c['nullspace_dimension']}")
+        raise ConfigError(
+            f"continuation.nullspace_dimension must be in 1..6, got {c['nullspace_dimension']}"
+        )
     if c["direction"] not in (-1, 1):
         raise ConfigError(f"continuation.direction must be 1 or -1, got {c['direction']}")
-    for sect, bounds in (("continuation.bounds", c["bounds"]),
-                         ("continuation.switch.bounds", c["switch"]["bounds"])):
+    for sect, bounds in (
+        ("continuation.bounds", c["bounds"]),
+        ("continuation.switch.bounds", c["switch"]["bounds"]),
+    ):
         for k, v in bounds.items():
             if len(v) != 2 or not all(isinstance(x, NUM) for x in v) or v[0] >= v[1]:
                 raise ConfigError(f"{sect}.{k} must be [low, high] with low < high, got {v}")
     for i, ev in enumerate(c["events"]):
         key = f"continuation.events[{i}]"
-        if not isinstance(ev, dict) or set(ev) - {"monitor", "value", "stop"} or \
-                "monitor" not in ev or "value" not in ev:
-            raise ConfigError(f"{key} must be {{monitor: NAME, value: X[, stop: bool]}}, "
-                              f"got {ev!r}")
+        if (
+            not isinstance(ev, dict)
+            or set(ev) - {"monitor", "value", "stop"}
+            or "monitor" not in ev
+            or "value" not in ev
+        ):
+            raise ConfigError(
+                f"{key} must be {{monitor: NAME, value: X[, stop: bool]}}, got {ev!r}"
+            )
         _check_type(f"{key}.value", ev["value"], NUM)
         _check_type(f"{key}.stop", ev.get("stop", False), (bool,))
     for kind in registry.kinds().values():  # the scene kinds' own sections
@@ -311,8 +325,10 @@ def find_config(path: str | Path) -> Path:
     scenes = shipped_scenes()
     if p.parent == Path(".") and p.stem in scenes and p.suffix in ("", ".yaml"):
         return scenes[p.stem]
-    raise ConfigError(f"config file not found: {p} (nor the name of a shipped scene: "
-                      f"{', '.join(scenes) or 'none found'}; `rodcont scene` lists them)")
+    raise ConfigError(
+        f"config file not found: {p} (nor the name of a shipped scene: "
+        f"{', '.join(scenes) or 'none found'}; `rodcont scene` lists them)"
+    )
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> dict:

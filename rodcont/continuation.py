@@ -120,13 +120,17 @@ class SwitchSettings:
 
     def __post_init__(self):
         if self.side not in ("positive", "negative", "both"):
-            raise ValueError(f"switch side must be 'positive', 'negative' or 'both', got "
-                             f"{self.side!r}")
+            raise ValueError(
+                f"switch side must be 'positive', 'negative' or 'both', got {self.side!r}"
+            )
 
     def applied_to(self, run: Settings) -> Settings:
         """A copy of the run's settings with these in place."""
-        changes = {k: getattr(self, k) for k in ("ds", "ds_max", "max_steps", "bounds")
-                   if getattr(self, k) is not None}
+        changes = {
+            k: getattr(self, k)
+            for k in ("ds", "ds_max", "max_steps", "bounds")
+            if getattr(self, k) is not None
+        }
         return replace(run, **changes)
 
 
@@ -146,8 +150,10 @@ def not_observable(name: str, parameters, monitors) -> str | None:
     if name in per_point:
         return None
     if any(m.name == name for m in monitors):
-        return (f"{name!r} is computed at labelled points only and cannot bound a run or be "
-                f"an event; per-point ones: {per_point}")
+        return (
+            f"{name!r} is computed at labelled points only and cannot bound a run or be "
+            f"an event; per-point ones: {per_point}"
+        )
     return f"{name!r} is neither a parameter nor a per-point monitor; known: {per_point}"
 
 
@@ -170,9 +176,16 @@ class Continuer:
         Starting mesh (uniform if omitted).
     """
 
-    def __init__(self, coll: Collocation, corrector, settings: Settings,
-                 params: dict[str, float], writer: ResultWriter | None = None,
-                 mesh: np.ndarray | None = None, stats: Stats | None = None):
+    def __init__(
+        self,
+        coll: Collocation,
+        corrector,
+        settings: Settings,
+        params: dict[str, float],
+        writer: ResultWriter | None = None,
+        mesh: np.ndarray | None = None,
+        stats: Stats | None = None,
+    ):
         self.coll, self.corr = coll, corrector
         # the problem's own events (e.g. a contact entering) join the run's
         own = [e for e in coll.bvp.events if e not in settings.events]
@@ -189,8 +202,10 @@ class Continuer:
         self._set_weights()
         self.monitor_names = [m.name for m in coll.bvp.monitors if not m.at_labels_only]
         if settings.parameter != coll.free[0]:
-            raise ValueError(f"Settings.parameter {settings.parameter!r} must be the "
-                             f"discretisation's first free parameter (free: {coll.free})")
+            raise ValueError(
+                f"Settings.parameter {settings.parameter!r} must be the "
+                f"discretisation's first free parameter (free: {coll.free})"
+            )
         self._check_observable(self.set)
 
     def _check_observable(self, settings: Settings) -> None:
@@ -215,8 +230,13 @@ class Continuer:
     def solution(self, pt: Point) -> Solution:
         return Solution(self.coll, pt.u, self.p_fixed, pt.mesh)
 
-    def monitors(self, u: np.ndarray, mesh: np.ndarray, labels_only: bool = False,
-                  params: dict[str, float] | None = None) -> dict[str, float]:
+    def monitors(
+        self,
+        u: np.ndarray,
+        mesh: np.ndarray,
+        labels_only: bool = False,
+        params: dict[str, float] | None = None,
+    ) -> dict[str, float]:
         """Monitors evaluated at every point, or (``labels_only``) those kept for labels."""
         sol = Solution(self.coll, u, self.p_fixed, mesh, params)
         out = {}
@@ -230,11 +250,19 @@ class Continuer:
                 out[m.name] = float("nan")
         return out
 
-
     # ------------------------------------------------------------------------------------
-    def _finish(self, u: np.ndarray, t_border: np.ndarray, fac, iterations: int, ds: float,
-                step: int, warm: tuple | None = None, monitors: bool = True,
-                bases: bool = True) -> Point:
+    def _finish(
+        self,
+        u: np.ndarray,
+        t_border: np.ndarray,
+        fac,
+        iterations: int,
+        ds: float,
+        step: int,
+        warm: tuple | None = None,
+        monitors: bool = True,
+        bases: bool = True,
+    ) -> Point:
         """Tangent, test functions and monitors of a converged point (``warm``: bases that
         start the subspace test's, e.g. the previous point's; no monitors for trial points of
         a location that needs none, no bases of their own for trial points, which are tested
@@ -249,23 +277,41 @@ class Continuer:
         sign, logdet = fac.slogdet()
         params = self.coll.all_params(u, self.p_fixed)
         err = self.coll.error_estimate(u, self.mesh)
-        pt = Point(step=step, u=u.copy(), tangent=t, mesh=self.mesh.copy(), params=params,
-                   monitors=self.monitors(u, self.mesh, params=params) if monitors else {},
-                   ds=ds,
-                   iterations=iterations, error=err,
-                   tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet})
+        pt = Point(
+            step=step,
+            u=u.copy(),
+            tangent=t,
+            mesh=self.mesh.copy(),
+            params=params,
+            monitors=self.monitors(u, self.mesh, params=params) if monitors else {},
+            ds=ds,
+            iterations=iterations,
+            error=err,
+            tests={"fold": float(t[self.ipar]), "bp_sign": sign, "bp_logdet": logdet},
+        )
         if self.set.bp_test == "subspace":
             pt.fac = fac  # the subspace test needs it; released once the step is tested
             if bases:
                 pt.nullspace = bifurcation.nullspace_bases(
-                    fac, warm, self.set.nullspace_dimension, self.coll.size,
-                    refresh_left=step % 2 == 0)
+                    fac,
+                    warm,
+                    self.set.nullspace_dimension,
+                    self.coll.size,
+                    refresh_left=step % 2 == 0,
+                )
         return pt
 
-    def correct_from(self, A: Point, s: float, refactor: bool = False, monitors: bool = True,
-                      near: tuple[float, Point] | None = None, bases: bool = True,
-                      chord: bool = False, polish: float = POLISH
-                      ) -> tuple[CorrectorResult, Point | None]:
+    def correct_from(
+        self,
+        A: Point,
+        s: float,
+        refactor: bool = False,
+        monitors: bool = True,
+        near: tuple[float, Point] | None = None,
+        bases: bool = True,
+        chord: bool = False,
+        polish: float = POLISH,
+    ) -> tuple[CorrectorResult, Point | None]:
         """Predictor A + s t_A (or, given ``near = (s_P, P)``, a converged point P of the
         hyperplane s_P: P + (s − s_P) t_A), corrector on the hyperplane <u − u_A, t_A>_W = s;
         with ``refactor`` the tests use a factorisation at the converged point itself;
@@ -278,8 +324,9 @@ class Continuer:
             return res, None
         try:
             fac = None if refactor else res.factor
-            pt = self._finish(res.u, A.tangent, fac, res.iterations, s, A.step + 1,
-                              A.nullspace, monitors, bases)
+            pt = self._finish(
+                res.u, A.tangent, fac, res.iterations, s, A.step + 1, A.nullspace, monitors, bases
+            )
         except SingularMatrix as e:
             res.converged, res.message = False, f"singular at converged point ({e})"
             return res, None
@@ -326,18 +373,40 @@ class Continuer:
         br.special.append(pt)
         profile = profile_of(self.coll, pt.u, pt.mesh, pt.params) if self.writer.out else None
         self.writer.add_special(br, pt, profile.arrays() if profile else None)
-        log.info("%s at %s = %.12g (branch %d, step %d)", pt.label, self.set.parameter,
-                 pt.params[self.set.parameter], br.id, pt.step)
+        log.info(
+            "%s at %s = %.12g (branch %d, step %d)",
+            pt.label,
+            self.set.parameter,
+            pt.params[self.set.parameter],
+            br.id,
+            pt.step,
+        )
 
     def _columns(self) -> list[str]:
-        return (["step", "label", "type"] + self.coll.param_names + self.monitor_names
-                + ["ds", "newton_iterations", "error_estimate", "arclength",
-                   "test_fold", "test_bp_sign", "test_bp_logdet"])
+        return (
+            ["step", "label", "type"]
+            + self.coll.param_names
+            + self.monitor_names
+            + [
+                "ds",
+                "newton_iterations",
+                "error_estimate",
+                "arclength",
+                "test_fold",
+                "test_bp_sign",
+                "test_bp_logdet",
+            ]
+        )
 
     # ------------------------------------------------------------------------------------
     @blas_single_threaded
-    def follow(self, start: Point, parent: str | None = None, label_start: bool = True,
-               progress: Callable[[Point], None] | None = None) -> Branch:
+    def follow(
+        self,
+        start: Point,
+        parent: str | None = None,
+        label_start: bool = True,
+        progress: Callable[[Point], None] | None = None,
+    ) -> Branch:
         """Follow a branch from ``start`` (whose tangent gives the direction).
 
         ``progress`` is called with every accepted point. BLAS runs single-threaded meanwhile
@@ -369,8 +438,10 @@ class Continuer:
                     write(before[0].s)
                 B, ds_used = self._step(A, ds)
                 if B is None:
-                    msg = (f"step size below ds_min={self.set.ds_min:g} at "
-                           f"{self.set.parameter}={A.params[self.set.parameter]:.10g}")
+                    msg = (
+                        f"step size below ds_min={self.set.ds_min:g} at "
+                        f"{self.set.parameter}={A.params[self.set.parameter]:.10g}"
+                    )
                     if not A.exact:  # no next step will re-test A
                         self._record(br, self._look_back(A, before), A, abs(A.ds))
                     self._label(br, A, "MX")
@@ -388,8 +459,14 @@ class Continuer:
                 if progress:
                     progress(B)
                 if B.step % 50 == 0:
-                    log.info("branch %d: step %d, %s = %.8g, ds = %.3g", br.id, B.step,
-                             self.set.parameter, B.params[self.set.parameter], ds_used)
+                    log.info(
+                        "branch %d: step %d, %s = %.8g, ds = %.3g",
+                        br.id,
+                        B.step,
+                        self.set.parameter,
+                        B.params[self.set.parameter],
+                        ds_used,
+                    )
                 self._check_error(B)
                 ds = self._next_ds(ds_used, B.iterations)
                 if self._adapts(B.step):
@@ -413,15 +490,19 @@ class Continuer:
     def _step(self, A: Point, ds: float) -> tuple[Point | None, float]:
         # the subspace test re-converges an adapted point (exactly), which would leave no
         # approximate test to reveal a zero it hid: such a step ends with Newton
-        chord = self.set.chord and not (self.set.bp_test == "subspace"
-                                        and self._adapts(A.step + 1))
+        chord = self.set.chord and not (self.set.bp_test == "subspace" and self._adapts(A.step + 1))
         while ds >= self.set.ds_min:
             res, B = self.correct_from(A, ds, chord=chord)
             if B is not None and self._acceptable(A, B):
                 return B, ds
             self.stats.failed_steps += 1
-            log.debug("step from step %d failed (%s); ds %.3g -> %.3g", A.step,
-                      res.message if B is None else "tangent turned", ds, ds / 2)
+            log.debug(
+                "step from step %d failed (%s); ds %.3g -> %.3g",
+                A.step,
+                res.message if B is None else "tangent turned",
+                ds,
+                ds / 2,
+            )
             ds /= 2
         return None, ds
 
@@ -443,9 +524,13 @@ class Continuer:
     def _check_error(self, pt: Point) -> None:
         if pt.error > self.set.error_tolerance and not self._warned_error:
             self._warned_error = True
-            log.warning("collocation error estimate %.2e exceeds error_tolerance %.1e at step "
-                        "%d: increase ntst/ncol (results beyond this point may be inaccurate)",
-                        pt.error, self.set.error_tolerance, pt.step)
+            log.warning(
+                "collocation error estimate %.2e exceeds error_tolerance %.1e at step "
+                "%d: increase ntst/ncol (results beyond this point may be inaccurate)",
+                pt.error,
+                self.set.error_tolerance,
+                pt.step,
+            )
 
     def _adapts(self, step: int) -> bool:
         """Whether the mesh is adapted at the point of this step."""
@@ -455,8 +540,15 @@ class Continuer:
         """A copy of P with its point and tangent interpolated from its mesh onto the current
         one (tests kept, factorisation dropped)."""
         u, t = self.coll.remesh([P.u, P.tangent], P.mesh, self.mesh)
-        return Point(**{**P.__dict__, "u": u, "tangent": t / self.wnorm(t),
-                        "mesh": self.mesh.copy(), "fac": None})
+        return Point(
+            **{
+                **P.__dict__,
+                "u": u,
+                "tangent": t / self.wnorm(t),
+                "mesh": self.mesh.copy(),
+                "fac": None,
+            }
+        )
 
     def _adapt(self, B: Point) -> Point:
         """Redistribute the mesh and interpolate the point and its tangent. For the subspace
@@ -493,8 +585,15 @@ class Continuer:
         return pt
 
     # ------------------------------------------------------------------------------------
-    def _detect(self, br: Branch, A: Point, B: Point, ds: float, skip_bp: bool,
-                before: tuple[Point, bool] | None = None) -> Stop | None:
+    def _detect(
+        self,
+        br: Branch,
+        A: Point,
+        B: Point,
+        ds: float,
+        skip_bp: bool,
+        before: tuple[Point, bool] | None = None,
+    ) -> Stop | None:
         """Find, locate and record special points between A and B; return the stop if one of
         them ends the branch.
 
@@ -533,8 +632,11 @@ class Continuer:
         assert hidden is not None  # P and A exact
         P.fac = None
         if hidden:
-            log.debug("%s hidden by step %d's approximate test: located before it",
-                      "/".join(k for _, k, _, _ in hidden), A.step)
+            log.debug(
+                "%s hidden by step %d's approximate test: located before it",
+                "/".join(k for _, k, _, _ in hidden),
+                A.step,
+            )
         return hidden
 
     def _record(self, br: Branch, found: list, A: Point, ds: float = 0.0) -> Stop | None:
@@ -545,12 +647,25 @@ class Continuer:
             self._label(br, pt, kind)
             bisect.insort(br.points, pt, key=lambda p: p.s)  # a zero before A goes before A
             if rule is not None:
-                return Stop(rule.kind, f"{pt.label} reached ({rule.kind} {rule.name} = "
-                            f"{rule.value:.10g})", pt.label, rule.name, rule.value, rule.event)
+                return Stop(
+                    rule.kind,
+                    f"{pt.label} reached ({rule.kind} {rule.name} = {rule.value:.10g})",
+                    pt.label,
+                    rule.name,
+                    rule.value,
+                    rule.event,
+                )
         return None
 
-    def _crossings(self, A: Point, B: Point, ds: float, skip_bp: bool, offset: float,
-                   kinds: tuple[str, ...] | None = None) -> list | None:
+    def _crossings(
+        self,
+        A: Point,
+        B: Point,
+        ds: float,
+        skip_bp: bool,
+        offset: float,
+        kinds: tuple[str, ...] | None = None,
+    ) -> list | None:
         """The special points located between A and B as (arclength from the step's start
         offset by ``offset``, kind, point, stop rule or None), each point's ``ds`` its
         arclength from A;
@@ -566,8 +681,9 @@ class Continuer:
         for t in tests:
             log.debug("%s test changes sign between steps %d and %d", t.kind, A.step, B.step)
             a, b, length, off = (A, B, ds, 0.0) if t.span is None else t.span
-            s, pt = bifurcation.locate(self._locator(a, t), a, b, length, t.fn,
-                                       warm=not t.singular, singular=t.singular)
+            s, pt = bifurcation.locate(
+                self._locator(a, t), a, b, length, t.fn, warm=not t.singular, singular=t.singular
+            )
             if pt is not None:
                 pt.ds = off + s
                 found.append((offset + off + s, t.kind, pt, t.stop))
@@ -575,14 +691,22 @@ class Continuer:
 
     def _locator(self, A: Point, test) -> bifurcation.Locator:
         """Location of ``test``'s zero on the hyperplanes of A, as plain callables."""
-        def trial(s: float, near: tuple[float, Point] | None) -> Point | None:
-            return self.correct_from(A, s, refactor=test.exact, monitors=test.needs_monitors,
-                                     near=near, bases=False, chord=self.set.chord,
-                                     polish=0.0)[1]
 
-        return bifurcation.Locator(trial, self._combine,
-                                   lambda p: self.monitors(p.u, p.mesh),
-                                   self.set.locate_tolerance)
+        def trial(s: float, near: tuple[float, Point] | None) -> Point | None:
+            return self.correct_from(
+                A,
+                s,
+                refactor=test.exact,
+                monitors=test.needs_monitors,
+                near=near,
+                bases=False,
+                chord=self.set.chord,
+                polish=0.0,
+            )[1]
+
+        return bifurcation.Locator(
+            trial, self._combine, lambda p: self.monitors(p.u, p.mesh), self.set.locate_tolerance
+        )
 
     def _combine(self, points: list[Point], w: np.ndarray) -> Point:
         """``Σ wᵢ pointᵢ`` in state and tangent (points of one mesh), its tests from the
@@ -592,25 +716,39 @@ class Continuer:
         t = sum(wi * p.tangent for wi, p in zip(w, points, strict=True))
         t = t / self.wnorm(t)
         ref = points[int(np.argmax(np.abs(w)))]
-        return Point(**{**ref.__dict__, "u": u, "tangent": t,
-                        "params": self.coll.all_params(u, self.p_fixed), "monitors": {},
-                        "error": self.coll.error_estimate(u, ref.mesh), "fac": None,
-                        "nullspace": None, "exact": True,
-                        "tests": {**ref.tests, "fold": float(t[self.ipar])}})
+        return Point(
+            **{
+                **ref.__dict__,
+                "u": u,
+                "tangent": t,
+                "params": self.coll.all_params(u, self.p_fixed),
+                "monitors": {},
+                "error": self.coll.error_estimate(u, ref.mesh),
+                "fac": None,
+                "nullspace": None,
+                "exact": True,
+                "tests": {**ref.tests, "fold": float(t[self.ipar])},
+            }
+        )
 
     def _make_exact(self, P: Point) -> None:
         """Give P (in place) its tangent and tests from a factorisation at P itself."""
         if P.exact:
             return
-        Q = self._finish(P.u, P.tangent, None, P.iterations, P.ds, P.step, P.nullspace,
-                         monitors=False)
+        Q = self._finish(
+            P.u, P.tangent, None, P.iterations, P.ds, P.step, P.nullspace, monitors=False
+        )
         P.tangent, P.tests = Q.tangent, Q.tests
         P.nullspace, P.fac, P.exact = Q.nullspace, Q.fac, True
 
     @blas_single_threaded
-    def switch(self, bp: Point, both: bool = False,
-               settings: SwitchSettings | None = None,
-               follow: Callable[..., Branch] | None = None) -> list[Branch]:
+    def switch(
+        self,
+        bp: Point,
+        both: bool = False,
+        settings: SwitchSettings | None = None,
+        follow: Callable[..., Branch] | None = None,
+    ) -> list[Branch]:
         """Follow the branch(es) crossing at the located branch point ``bp``.
 
         Parameters
@@ -643,8 +781,17 @@ class Continuer:
             for d in dirs:
                 d = d.copy()
                 d[self.ipar] = 0.0 if abs(d[self.ipar]) < 1e-9 else d[self.ipar]  # no LP
-                start = Point(**{**bp.__dict__, "tangent": d, "label": "", "type": "",
-                                 "s": 0.0, "step": 0, "monitors": dict(bp.monitors)})
+                start = Point(
+                    **{
+                        **bp.__dict__,
+                        "tangent": d,
+                        "label": "",
+                        "type": "",
+                        "s": 0.0,
+                        "step": 0,
+                        "monitors": dict(bp.monitors),
+                    }
+                )
                 branches.append(follow(start, parent=bp.label, label_start=False))
         finally:
             self.set = run_settings

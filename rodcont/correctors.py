@@ -61,8 +61,9 @@ class NewtonCorrector:
     def setup(self, coll: Collocation, evaluator: Evaluator, bordered: BorderedSolver) -> None:
         self.coll, self.ev, self.bm = coll, evaluator, bordered
 
-    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False,
-                polish: float = POLISH) -> CorrectorResult:
+    def correct(
+        self, u_pred, u_prev, wt, ds, chord: bool = False, polish: float = POLISH
+    ) -> CorrectorResult:
         """Correct ``u_pred`` onto ``F = 0`` and the hyperplane ``<u − u_prev, wt> = ds``
         (``polish``: a chord point whose estimated error exceeds ``polish`` × tol gets the
         polishing step; 0 for every chord point)."""
@@ -82,15 +83,25 @@ class NewtonCorrector:
             Jnz, gnorm = residual()
             if not math.isfinite(gnorm):
                 return CorrectorResult(u, False, it, "residual not finite")
-            if it > 2 and fresh and fac is not None and gnorm <= 100 * self.tol and (
-                    gnorm > 0.25 * gnorm_old or it == self.max_it):
+            if (
+                it > 2
+                and fresh
+                and fac is not None
+                and gnorm <= 100 * self.tol
+                and (gnorm > 0.25 * gnorm_old or it == self.max_it)
+            ):
                 # Near a branch point the bordered matrix is ill-conditioned: the residual
                 # stalls at rounding level while the step wanders. Accept the point.
-                return CorrectorResult(u, True, it - 1, "converged (residual at rounding level)",
-                                       fac)
+                return CorrectorResult(
+                    u, True, it - 1, "converged (residual at rounding level)", fac
+                )
             halvings = 0
-            while (du is not None and gnorm > 2 * gnorm_old and gnorm > 100 * self.tol
-                   and halvings < self.max_halvings):
+            while (
+                du is not None
+                and gnorm > 2 * gnorm_old
+                and gnorm > 100 * self.tol
+                and halvings < self.max_halvings
+            ):
                 du *= 0.5  # damping: back off along the last Newton direction
                 u -= du
                 Jnz, gnorm = residual()
@@ -112,8 +123,9 @@ class NewtonCorrector:
                 return CorrectorResult(u, False, it, "Newton step not finite")
             # converged when this step, or the next one predicted by quadratic convergence
             # (|Δu_k|² / |Δu_{k−1}|), is below the tolerance
-            if step <= self.tol * scale or (it > 1 and step * step <= self.tol * scale
-                                            * last_step and step < 1e-3 * scale):
+            if step <= self.tol * scale or (
+                it > 1 and step * step <= self.tol * scale * last_step and step < 1e-3 * scale
+            ):
                 if not fresh and step * step > polish * self.tol * scale * last_step:
                     # polish: error ~ rate |Δu| -> rate² |Δu|, as a Newton step's
                     residual()
@@ -134,8 +146,9 @@ class IpoptCorrector:
 
     name = "ipopt"
 
-    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 50,
-                 options: dict | None = None):
+    def __init__(
+        self, tolerance: float = 1e-10, max_iterations: int = 50, options: dict | None = None
+    ):
         self.tol, self.max_it = tolerance, max_iterations
         self.extra = dict(options or {})
 
@@ -150,9 +163,13 @@ class IpoptCorrector:
         g = ca.vertcat(coll.residual(u, pf, mesh), ca.dot(wt, u - u0) - ds)
         opts: dict[str, Any] = {
             "expand": True,  # SX callbacks: 1.4-2x faster corrections than the MX graph
-            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.tol": self.tol, "ipopt.constr_viol_tol": self.tol,
-            "ipopt.max_iter": self.max_it, "ipopt.mu_strategy": "adaptive",
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.tol": self.tol,
+            "ipopt.constr_viol_tol": self.tol,
+            "ipopt.max_iter": self.max_it,
+            "ipopt.mu_strategy": "adaptive",
             "ipopt.linear_solver": "mumps",
         }
         opts.update(self.extra)
@@ -160,8 +177,9 @@ class IpoptCorrector:
         # CasADi's stubs type the NLP dict's values as SX-like only, not MX
         self.solver = ca.nlpsol("corrector", "ipopt", nlp, opts)  # type: ignore[arg-type]
 
-    def correct(self, u_pred, u_prev, wt, ds, chord: bool = False,
-                polish: float = POLISH) -> CorrectorResult:
+    def correct(
+        self, u_pred, u_prev, wt, ds, chord: bool = False, polish: float = POLISH
+    ) -> CorrectorResult:
         del chord, polish  # IPOPT factorises by itself
         prm = np.concatenate([u_prev, wt, [ds], self.ev.p_fixed, self.ev.mesh])
         sol = self.solver(x0=u_pred, p=prm, lbg=0, ubg=0)

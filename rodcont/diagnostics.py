@@ -13,8 +13,7 @@ import numpy as np
 from .collocation import Collocation
 
 
-def vanishing_unknowns(coll: Collocation, Jnz: np.ndarray, skip: tuple[int, ...] = ()
-                       ) -> list[str]:
+def vanishing_unknowns(coll: Collocation, Jnz: np.ndarray, skip: tuple[int, ...] = ()) -> list[str]:
     """Unknowns whose Jacobian column is exactly zero.
 
     Parameters
@@ -46,25 +45,28 @@ def vanishing_unknowns(coll: Collocation, Jnz: np.ndarray, skip: tuple[int, ...]
             for i, state in enumerate(seg.states):
                 k = int(block[:, i].sum())
                 if k:
-                    names.append(f"state {state!r} of segment {seg.name!r} ({k} of "
-                                 f"{block.shape[0]} {'mesh' if sl is lay.mesh_slice else 'stage'}"
-                                 " values)")
+                    names.append(
+                        f"state {state!r} of segment {seg.name!r} ({k} of "
+                        f"{block.shape[0]} {'mesh' if sl is lay.mesh_slice else 'stage'}"
+                        " values)"
+                    )
     for k, name in enumerate(coll.free):
         if zero[coll.n_states_total + k]:
             names.append(f"free parameter {name!r}")
     return names
 
 
-def singular_hint(coll: Collocation, evaluator, u: np.ndarray, skip: tuple[int, ...] = ()
-                  ) -> str:
+def singular_hint(coll: Collocation, evaluator, u: np.ndarray, skip: tuple[int, ...] = ()) -> str:
     """``"; the Jacobian columns of ... vanish ..."`` for an error message, or ``""``."""
     _, Jnz = evaluator(u)
     names = vanishing_unknowns(coll, Jnz, skip)
     if not names:
         return ""
-    return (f"; the Jacobian columns of {', '.join(names)} vanish: no equation depends on "
-            "them at this point (a free parameter that no condition uses, a state that no "
-            "equation reads?)")
+    return (
+        f"; the Jacobian columns of {', '.join(names)} vanish: no equation depends on "
+        "them at this point (a free parameter that no condition uses, a state that no "
+        "equation reads?)"
+    )
 
 
 def start_hint(cont, u: np.ndarray) -> str:

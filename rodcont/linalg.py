@@ -58,8 +58,9 @@ class BorderedSolver(Protocol):
     from J's nonzeros (CasADi CSC order); the result solves (``.solve``, ``.presolved`` for
     ``rhs``) and gives ``.slogdet()``."""
 
-    def factor(self, jac_nz: np.ndarray, border: np.ndarray,
-               rhs: np.ndarray | None = None) -> Any: ...
+    def factor(
+        self, jac_nz: np.ndarray, border: np.ndarray, rhs: np.ndarray | None = None
+    ) -> Any: ...
 
 
 class SingularMatrix(ArithmeticError):

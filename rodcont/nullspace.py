@@ -24,8 +24,9 @@ class Bases(NamedTuple):
     warm_H: np.ndarray | None = None
 
 
-def nullspace_bases(fac, warm: tuple | None, k: int, n: int, rounds: int | None = None,
-                    refresh_left: bool = True) -> Bases:
+def nullspace_bases(
+    fac, warm: tuple | None, k: int, n: int, rounds: int | None = None, refresh_left: bool = True
+) -> Bases:
     """Right and left bases (V, U) of the k smallest singular directions of the bordered
     matrix M: alternating inverse iteration ``U ← orth(M⁻ᵀ V)``, ``V ← orth(M⁻¹ U)``,
     warm-started from the previous point (one round; two from a random start); paired so that

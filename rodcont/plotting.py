@@ -14,8 +14,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-MARKERS = {"BP": ("s", "tab:red"), "LP": ("o", "tab:blue"), "UZ": ("^", "tab:green"),
-           "EP": ("x", "black"), "MX": ("X", "tab:orange")}
+MARKERS = {
+    "BP": ("s", "tab:red"),
+    "LP": ("o", "tab:blue"),
+    "UZ": ("^", "tab:green"),
+    "EP": ("x", "black"),
+    "MX": ("X", "tab:orange"),
+}
 
 
 def read_branch(path: Path) -> dict[str, list]:
@@ -39,12 +44,14 @@ def draw_special_points(ax, summary: dict, x: str, y: str) -> None:
             continue
         mk, col = MARKERS.get(sp["type"], ("d", "gray"))
         ax.plot(vals[x], vals[y], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
-        ax.annotate(sp["label"], (vals[x], vals[y]), textcoords="offset points", xytext=(5, 5),
-                    fontsize=8)
+        ax.annotate(
+            sp["label"], (vals[x], vals[y]), textcoords="offset points", xytext=(5, 5), fontsize=8
+        )
 
 
-def plot_run(run_dir: str | Path, x: str | None = None, y: str | None = None,
-             out: str | Path | None = None) -> Path:
+def plot_run(
+    run_dir: str | Path, x: str | None = None, y: str | None = None, out: str | Path | None = None
+) -> Path:
     """Draw ``y`` against ``x`` for every branch, special points labelled; returns the PNG path.
 
     Defaults: x = the continuation parameter, y = the first monitor.
@@ -61,10 +68,14 @@ def plot_run(run_dir: str | Path, x: str | None = None, y: str | None = None,
         data = read_branch(run_dir / br["file"])
         for name in (x, y):
             if name not in data:
-                raise KeyError(f"{name!r} is not a column of {br['file']} "
-                               f"(columns: {list(data)})")
-        ax.plot(data[x], data[y], "-", lw=1.4,
-                label=f"branch {br['id']}" + (f" (from {br['parent']})" if br["parent"] else ""))
+                raise KeyError(f"{name!r} is not a column of {br['file']} (columns: {list(data)})")
+        ax.plot(
+            data[x],
+            data[y],
+            "-",
+            lw=1.4,
+            label=f"branch {br['id']}" + (f" (from {br['parent']})" if br["parent"] else ""),
+        )
     draw_special_points(ax, summary, x, y)
     ax.set_xlabel(x)
     ax.set_ylabel(y)

@@ -62,8 +62,7 @@ class Profile:
     def _segment(self, segment: str | None) -> SegmentProfile:
         if segment is None:
             if len(self.segments) != 1:
-                raise KeyError(f"{len(self.segments)} segments: name one of "
-                               f"{self.segment_names}")
+                raise KeyError(f"{len(self.segments)} segments: name one of {self.segment_names}")
             return self.segments[0]
         for s in self.segments:
             if s.name == segment:
@@ -98,8 +97,10 @@ class Profile:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The profile as named arrays (what :func:`load_profile` reads back)."""
-        out: dict[str, np.ndarray] = {f"{PREFIX}ncol": np.array(self.ncol),
-                                      f"{PREFIX}segments": np.array(self.segment_names)}
+        out: dict[str, np.ndarray] = {
+            f"{PREFIX}ncol": np.array(self.ncol),
+            f"{PREFIX}segments": np.array(self.segment_names),
+        }
         for i, s in enumerate(self.segments):
             out[f"{PREFIX}{i}_states"] = np.array(s.states)
             out[f"{PREFIX}{i}_mesh"] = s.mesh
@@ -115,9 +116,15 @@ def profile_of(coll, u: np.ndarray, mesh: np.ndarray, params: dict[str, float]) 
         ell = seg.length(params) if callable(seg.length) else seg.length
         xm, Xs = coll.unpack(u, si)
         coeffs = np.concatenate([xm[:-1, None, :], Xs], axis=1)
-        segs.append(SegmentProfile(seg.name, list(seg.states),
-                                   np.array(coll.segment_mesh(mesh, si), float),
-                                   np.array(coeffs, float), float(ell)))
+        segs.append(
+            SegmentProfile(
+                seg.name,
+                list(seg.states),
+                np.array(coll.segment_mesh(mesh, si), float),
+                np.array(coeffs, float),
+                float(ell),
+            )
+        )
     return Profile(segs, coll.ncol, dict(params))
 
 
@@ -131,12 +138,21 @@ def load_profile(path: str | os.PathLike) -> Profile:
     """
     with np.load(path, allow_pickle=False) as z:
         if f"{PREFIX}ncol" not in z.files:
-            raise ValueError(f"{path}: no state profile in this file (written by an older "
-                             "rodcont; rerun to get one)")
+            raise ValueError(
+                f"{path}: no state profile in this file (written by an older "
+                "rodcont; rerun to get one)"
+            )
         names = z[f"{PREFIX}segments"].tolist()
-        segs = [SegmentProfile(nm, z[f"{PREFIX}{i}_states"].tolist(), z[f"{PREFIX}{i}_mesh"],
-                               z[f"{PREFIX}{i}_coeffs"], float(z[f"{PREFIX}{i}_length"]))
-                for i, nm in enumerate(names)]
+        segs = [
+            SegmentProfile(
+                nm,
+                z[f"{PREFIX}{i}_states"].tolist(),
+                z[f"{PREFIX}{i}_mesh"],
+                z[f"{PREFIX}{i}_coeffs"],
+                float(z[f"{PREFIX}{i}_length"]),
+            )
+            for i, nm in enumerate(names)
+        ]
         params = dict(zip(z["param_names"].tolist(), z["param_values"].tolist(), strict=True))
         return Profile(segs, int(z[f"{PREFIX}ncol"]), params)
 
@@ -164,8 +180,13 @@ def plot_profile(path: str | os.PathLike, out: str | os.PathLike | None = None) 
         ax.legend(fontsize=8)
     fig.suptitle(f"{label}: " + ", ".join(f"{k} = {v:.6g}" for k, v in prof.params.items()))
     fig.tight_layout()
-    out = os.fspath(out) if out is not None else os.path.join(
-        os.path.dirname(os.path.dirname(os.path.abspath(path))), f"profile_{label}.png")
+    out = (
+        os.fspath(out)
+        if out is not None
+        else os.path.join(
+            os.path.dirname(os.path.dirname(os.path.abspath(path))), f"profile_{label}.png"
+        )
+    )
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out

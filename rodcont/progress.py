@@ -89,16 +89,23 @@ class RunProgress:
         redrawn at most every 0.1 s).
     """
 
-    def __init__(self, live: LiveLine | None = None, monitor: str | None = None,
-                 interval: float = 5.0):
+    def __init__(
+        self, live: LiveLine | None = None, monitor: str | None = None, interval: float = 5.0
+    ):
         self.live, self.monitor, self.interval = live, monitor, interval
         self._state: dict[int, dict[str, Any]] = {}
 
     def __call__(self, event: str, br, pt=None) -> None:
         now = time.perf_counter()
         if event == "open":
-            self._state[br.id] = {"n": 0, "labels": [], "pt": None, "shown": now,
-                                  "t0": now, "first": None}
+            self._state[br.id] = {
+                "n": 0,
+                "labels": [],
+                "pt": None,
+                "shown": now,
+                "t0": now,
+                "first": None,
+            }
             return
         st = self._state.get(br.id)
         if st is None:
@@ -129,8 +136,11 @@ class RunProgress:
         where = ""
         if pt is not None:
             par = pt.params.get(br.parameter)
-            mon = self.monitor if self.monitor in {**pt.params, **pt.monitors} else \
-                next(iter(pt.monitors), None)
+            mon = (
+                self.monitor
+                if self.monitor in {**pt.params, **pt.monitors}
+                else next(iter(pt.monitors), None)
+            )
             if final and st["first"] is not None:
                 where = f", {br.parameter} {_fmt(st['first'])} → {_fmt(par)}"
             else:
@@ -159,8 +169,10 @@ class SweepProgress:
     def line(c: dict[str, int], elapsed: float) -> str:
         done = c["ok"] + c["failed"]
         extra = f", {c['interrupted']} interrupted" if c["interrupted"] else ""
-        return (f"sweep: {done}/{c['total']} done, {c['running']} running, {c['failed']} "
-                f"failed{extra}, {_clock(elapsed)} elapsed")
+        return (
+            f"sweep: {done}/{c['total']} done, {c['running']} running, {c['failed']} "
+            f"failed{extra}, {_clock(elapsed)} elapsed"
+        )
 
     def __call__(self, counts: dict[str, int], elapsed: float) -> None:
         key = tuple(sorted(counts.items()))

@@ -59,7 +59,8 @@ _loaded = False
 def register(kind: SceneKind) -> None:
     """Add a kind (a second registration under the same name replaces the first)."""
     clash = {n for k in _KINDS.values() if k.name != kind.name for n in k.factories} & set(
-        kind.factories)
+        kind.factories
+    )
     if clash:
         raise ValueError(f"scene kind {kind.name!r}: problem names {sorted(clash)} are taken")
     _KINDS[kind.name] = kind

@@ -81,8 +81,13 @@ class Stop:
     event: Any = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "label": self.label, "name": self.name, "value": self.value,
-                "message": self.message}
+        return {
+            "kind": self.kind,
+            "label": self.label,
+            "name": self.name,
+            "value": self.value,
+            "message": self.message,
+        }
 
 
 @dataclass
@@ -108,8 +113,12 @@ class ResultWriter:
     ``"open"``, ``"point"`` (as each row is written), ``"special"`` or ``"close"`` (point
     None for open/close): progress displays (:class:`rodcont.progress.RunProgress`)."""
 
-    def __init__(self, out: str | os.PathLike | None, metadata: dict[str, Any],
-                 listener: Callable[[str, Branch, Point | None], None] | None = None):
+    def __init__(
+        self,
+        out: str | os.PathLike | None,
+        metadata: dict[str, Any],
+        listener: Callable[[str, Branch, Point | None], None] | None = None,
+    ):
         self.out = Path(out) if out is not None else None
         self.meta = metadata
         self.listener = listener
@@ -143,8 +152,15 @@ class ResultWriter:
         return len(self.branches) + 1
 
     def open_branch(self, br: Branch, columns: list[str]) -> None:
-        info: dict[str, Any] = {"id": br.id, "file": f"branch_{br.id}.csv", "parent": br.parent,
-                "parameter": br.parameter, "free": br.free, "points": 0, "stop_reason": ""}
+        info: dict[str, Any] = {
+            "id": br.id,
+            "file": f"branch_{br.id}.csv",
+            "parent": br.parent,
+            "parameter": br.parameter,
+            "free": br.free,
+            "points": 0,
+            "stop_reason": "",
+        }
         self.branches.append(info)
         if self.listener:
             self.listener("open", br, None)
@@ -165,25 +181,45 @@ class ResultWriter:
         if self.out is None:
             return
         fh, w, cols = self._csv[br.id]
-        row = {"step": pt.step, "label": pt.label, "type": pt.type, "ds": pt.ds,
-               "newton_iterations": pt.iterations, "error_estimate": pt.error,
-               "arclength": pt.s, **pt.params, **pt.monitors,
-               **{f"test_{k}": v for k, v in pt.tests.items()}}
+        row = {
+            "step": pt.step,
+            "label": pt.label,
+            "type": pt.type,
+            "ds": pt.ds,
+            "newton_iterations": pt.iterations,
+            "error_estimate": pt.error,
+            "arclength": pt.s,
+            **pt.params,
+            **pt.monitors,
+            **{f"test_{k}": v for k, v in pt.tests.items()},
+        }
         w.writerow([_fmt(row.get(c, "")) for c in cols])
         fh.flush()
 
     def add_special(self, br: Branch, pt: Point, arrays: dict[str, Any] | None = None) -> None:
         """Record a labelled point; its solution file gets ``arrays`` too (the profile)."""
-        rec = {"label": pt.label, "type": pt.type, "branch": br.id, "step": pt.step,
-               "parameters": dict(pt.params), "monitors": dict(pt.monitors),
-               "error_estimate": pt.error, "multiplicity": pt.multiplicity}
+        rec = {
+            "label": pt.label,
+            "type": pt.type,
+            "branch": br.id,
+            "step": pt.step,
+            "parameters": dict(pt.params),
+            "monitors": dict(pt.monitors),
+            "error_estimate": pt.error,
+            "multiplicity": pt.multiplicity,
+        }
         self.special.append(rec)
         if self.listener:
             self.listener("special", br, pt)
         if self.out is not None:
-            np.savez(self.out / "solutions" / f"{pt.label}.npz", **_point_arrays(pt),
-                     branch=br.id, free=np.array(br.free), parameter=br.parameter,
-                     **(arrays or {}))
+            np.savez(
+                self.out / "solutions" / f"{pt.label}.npz",
+                **_point_arrays(pt),
+                branch=br.id,
+                free=np.array(br.free),
+                parameter=br.parameter,
+                **(arrays or {}),
+            )
         self.write_summary()
 
     def close_branch(self, br: Branch) -> None:
@@ -197,37 +233,51 @@ class ResultWriter:
         fh, _, _ = self._csv.pop(br.id)
         fh.close()
         if br.points:
-            np.savez(self.out / f"branch_{br.id}.npz",
-                     u=np.array([p.u for p in br.points]),
-                     tangent=np.array([p.tangent for p in br.points]),
-                     mesh=np.array([p.mesh for p in br.points]),
-                     step=np.array([p.step for p in br.points]),
-                     label=np.array([p.label for p in br.points]))
+            np.savez(
+                self.out / f"branch_{br.id}.npz",
+                u=np.array([p.u for p in br.points]),
+                tangent=np.array([p.tangent for p in br.points]),
+                mesh=np.array([p.mesh for p in br.points]),
+                step=np.array([p.step for p in br.points]),
+                label=np.array([p.label for p in br.points]),
+            )
         self.write_summary()
 
     def write_summary(self) -> None:
         if self.out is None:
             return
-        doc = {**self.meta, "timing": self.timing, "branches": self.branches,
-               "special_points": self.special, "transitions": self.transitions}
+        doc = {
+            **self.meta,
+            "timing": self.timing,
+            "branches": self.branches,
+            "special_points": self.special,
+            "transitions": self.transitions,
+        }
         tmp = self.out / "summary.json.tmp"
         tmp.write_text(json.dumps(doc, indent=2, default=_json_default))
         tmp.replace(self.out / "summary.json")
 
 
 def _point_arrays(pt: Point) -> dict[str, Any]:
-    return {"u": pt.u, "tangent": pt.tangent, "mesh": pt.mesh,
-            "param_names": np.array(list(pt.params)),
-            "param_values": np.array(list(pt.params.values())),
-            "step": pt.step, "label": pt.label, "type": pt.type}
+    return {
+        "u": pt.u,
+        "tangent": pt.tangent,
+        "mesh": pt.mesh,
+        "param_names": np.array(list(pt.params)),
+        "param_values": np.array(list(pt.params.values())),
+        "step": pt.step,
+        "label": pt.label,
+        "type": pt.type,
+    }
 
 
 def load_point(path: str | os.PathLike) -> dict[str, Any]:
     """Read a labelled solution written by :class:`ResultWriter` (for restarts)."""
     with np.load(path, allow_pickle=False) as z:
         d = {k: z[k] for k in z.files}
-    d["params"] = dict(zip(d.pop("param_names").tolist(), d.pop("param_values").tolist(),
-                           strict=True))
+    d["params"] = dict(
+        zip(d.pop("param_names").tolist(), d.pop("param_values").tolist(), strict=True)
+    )
     return d
 
 
@@ -250,6 +300,12 @@ def versions() -> dict[str, str]:
     import scipy
 
     from . import __version__
+
     casadi_version = casadi.__version__  # type: ignore[attr-defined]  # missing from CasADi's stubs
-    return {"rodcont": __version__, "casadi": casadi_version, "numpy": np.__version__,
-            "scipy": scipy.__version__, "python": platform.python_version()}
+    return {
+        "rodcont": __version__,
+        "casadi": casadi_version,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "python": platform.python_version(),
+    }

@@ -72,16 +72,16 @@ class Rebuilt:
 
     problem: BVP
     pieces: Mapping[str, Piece] = field(default_factory=dict)
-    defaults: Mapping[str, float | Callable[[np.ndarray], np.ndarray]] = field(
-        default_factory=dict)
+    defaults: Mapping[str, float | Callable[[np.ndarray], np.ndarray]] = field(default_factory=dict)
     params: Mapping[str, float] = field(default_factory=dict)
     guess: Callable[[str, np.ndarray, Profile], np.ndarray] | None = None
     structure: Mapping[str, Any] | None = None
     seeded: bool = False  # the problem's own segment guesses start it (set by the hook)
 
 
-def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
-          rb: Rebuilt) -> np.ndarray:
+def carry(
+    profile: Profile, params: Mapping[str, float], cont: Continuer, rb: Rebuilt
+) -> np.ndarray:
     """The unknown vector of ``cont``'s discretisation from an old solution's profile, as
     :class:`Rebuilt` says (states by name from the old segments, new ones from ``defaults``,
     free parameters from ``rb.params``, else the old point's, else the problem's)."""
@@ -91,8 +91,9 @@ def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
     for seg in coll.bvp.segments:
         if rb.seeded:
             if seg.guess is None:
-                raise ProblemError(f"rebuild: seeded, but segment {seg.name!r} of the new "
-                                   "problem has no guess")
+                raise ProblemError(
+                    f"rebuild: seeded, but segment {seg.name!r} of the new problem has no guess"
+                )
             fns.append(lambda sig, g=seg.guess: g(np.asarray(sig), coll.bvp.parameters))
             continue
         if hook is not None:
@@ -100,14 +101,18 @@ def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
             continue
         old, a, b = rb.pieces.get(seg.name, (seg.name, 0.0, 1.0))
         if old not in profile.segment_names:
-            raise ProblemError(f"rebuild: new segment {seg.name!r} is taken from {old!r}, "
-                               f"which the old solution does not have "
-                               f"({profile.segment_names})")
+            raise ProblemError(
+                f"rebuild: new segment {seg.name!r} is taken from {old!r}, "
+                f"which the old solution does not have "
+                f"({profile.segment_names})"
+            )
         old_states = profile.states(old)
         for st in seg.states:
             if st not in old_states and st not in rb.defaults:
-                raise ProblemError(f"rebuild: state {st!r} of new segment {seg.name!r} is not "
-                                   f"in old segment {old!r} ({old_states}): give it in defaults")
+                raise ProblemError(
+                    f"rebuild: state {st!r} of new segment {seg.name!r} is not "
+                    f"in old segment {old!r} ({old_states}): give it in defaults"
+                )
 
         def fn(sig, seg=seg, old=old, a=a, b=b, old_states=old_states):
             sig = np.asarray(sig, float)
@@ -118,8 +123,9 @@ def carry(profile: Profile, params: Mapping[str, float], cont: Continuer,
                     cols.append(X[old_states.index(st)])
                 else:
                     v = rb.defaults[st]
-                    cols.append(np.asarray(v(sig), float) if callable(v)
-                                else np.full(sig.shape, float(v)))
+                    cols.append(
+                        np.asarray(v(sig), float) if callable(v) else np.full(sig.shape, float(v))
+                    )
             return np.column_stack(cols)
 
         fns.append(fn)
@@ -142,8 +148,12 @@ class Run:
         Structure changes allowed in one run (a guard against two events undoing each other).
     """
 
-    def __init__(self, make_continuer: MakeContinuer, writer: ResultWriter | None = None,
-                 max_rebuilds: int = 50):
+    def __init__(
+        self,
+        make_continuer: MakeContinuer,
+        writer: ResultWriter | None = None,
+        max_rebuilds: int = 50,
+    ):
         self.make = make_continuer
         self.writer = writer or ResultWriter(None, {})
         self.stats = Stats()
@@ -163,8 +173,9 @@ class Run:
             raise ValueError("make_continuer must pass the run's writer and stats on")
         return cont
 
-    def follow(self, cont: Continuer, start: Point, parent: str | None = None,
-               label_start: bool = True) -> list[Branch]:
+    def follow(
+        self, cont: Continuer, start: Point, parent: str | None = None, label_start: bool = True
+    ) -> list[Branch]:
         """Follow a branch and, through rebuild events, the branches it leads to (in order)."""
         out = []
         while True:
@@ -176,8 +187,12 @@ class Run:
             if stop is None or stop.kind != "event" or stop.event.action != "rebuild":
                 return out
             if len(self.transitions) >= self.max_rebuilds:
-                log.warning("%s: %d structure changes in this run, max_rebuilds reached: the "
-                            "branch ends here", stop.label, len(self.transitions))
+                log.warning(
+                    "%s: %d structure changes in this run, max_rebuilds reached: the "
+                    "branch ends here",
+                    stop.label,
+                    len(self.transitions),
+                )
                 return out
             nxt = self._rebuild(cont, br, stop)
             if nxt is None:
@@ -185,8 +200,9 @@ class Run:
             cont, start = nxt
             parent, label_start = stop.label, False
 
-    def switch(self, cont: Continuer, bp: Point, settings: SwitchSettings | None = None
-               ) -> list[Branch]:
+    def switch(
+        self, cont: Continuer, bp: Point, settings: SwitchSettings | None = None
+    ) -> list[Branch]:
         """Branch switching at ``bp`` (:meth:`Continuer.switch`), through rebuilds."""
         out: list[Branch] = []
 
@@ -198,13 +214,15 @@ class Run:
         cont.switch(bp, settings=settings, follow=follow)
         return out
 
-    def _rebuild(self, cont: Continuer, br: Branch, stop: Stop
-                 ) -> tuple[Continuer, Point] | None:
+    def _rebuild(self, cont: Continuer, br: Branch, stop: Stop) -> tuple[Continuer, Point] | None:
         pt = next(p for p in br.special if p.label == stop.label)
         hook = cont.coll.bvp.rebuild
         if hook is None:
-            log.warning("%s asks for a rebuild but problem %r has no rebuild hook: the branch "
-                        "ends here", stop.label, cont.coll.bvp.name)
+            log.warning(
+                "%s asks for a rebuild but problem %r has no rebuild hook: the branch ends here",
+                stop.label,
+                cont.coll.bvp.name,
+            )
             return None
         sol = cont.solution(pt)
         rb = hook(sol, stop)
@@ -219,24 +237,41 @@ class Run:
                 prob.parameters[name] = pt.params[name]
         if rb.structure is not None:
             prob.structure = dict(rb.structure)
-        new = self.continuer(prob, replace(cont.set, events=[
-            e for e in cont.set.events if e not in cont.coll.bvp.events]))
+        new = self.continuer(
+            prob,
+            replace(cont.set, events=[e for e in cont.set.events if e not in cont.coll.bvp.events]),
+        )
         u = carry(sol.profile(), pt.params, new, rb)
         direction = float(np.sign(pt.tangent[cont.ipar])) or 1.0
         start = new.start(u, direction=direction)
-        moved = max([abs(start.params[k] - pt.params[k]) for k in start.params
-                     if k in pt.params and k != cont.set.parameter], default=0.0)
-        record = {"at": stop.label, "type": pt.type, "from_branch": br.id,
-                  "to_branch": self.writer.next_branch_id(),
-                  "parameter": cont.set.parameter,
-                  "value": pt.params[cont.set.parameter],
-                  "from_structure": dict(cont.coll.bvp.structure),
-                  "to_structure": dict(prob.structure),
-                  "start_newton_iterations": start.iterations}
+        moved = max(
+            [
+                abs(start.params[k] - pt.params[k])
+                for k in start.params
+                if k in pt.params and k != cont.set.parameter
+            ],
+            default=0.0,
+        )
+        record = {
+            "at": stop.label,
+            "type": pt.type,
+            "from_branch": br.id,
+            "to_branch": self.writer.next_branch_id(),
+            "parameter": cont.set.parameter,
+            "value": pt.params[cont.set.parameter],
+            "from_structure": dict(cont.coll.bvp.structure),
+            "to_structure": dict(prob.structure),
+            "start_newton_iterations": start.iterations,
+        }
         self.transitions.append(record)
         self.writer.add_transition(record)
-        log.info("%s: structure %s -> %s at %s = %.10g (parameters moved by %.2g in the "
-                 "re-convergence)", stop.label, record["from_structure"],
-                 record["to_structure"], cont.set.parameter, record["value"], moved)
+        log.info(
+            "%s: structure %s -> %s at %s = %.10g (parameters moved by %.2g in the re-convergence)",
+            stop.label,
+            record["from_structure"],
+            record["to_structure"],
+            cont.set.parameter,
+            record["value"],
+            moved,
+        )
         return new, start
-

@@ -57,8 +57,11 @@ def build_problem(cfg: dict) -> BVP:
 
 def _given(values: dict | None, schema: dict) -> bool:
     """Whether a config section holds anything besides its defaults."""
-    return any(v is not None and v != schema[k][1] for k, v in (values or {}).items()
-               if k in schema and not isinstance(schema[k], dict))
+    return any(
+        v is not None and v != schema[k][1]
+        for k, v in (values or {}).items()
+        if k in schema and not isinstance(schema[k], dict)
+    )
 
 
 def _make_problem(cfg: dict) -> tuple[BVP, bool]:
@@ -84,9 +87,11 @@ def _make_problem(cfg: dict) -> tuple[BVP, bool]:
             continue
         given = [k for k in other.sections if _given(cfg.get(k), other.sections[k])]
         if given:
-            raise ConfigError(f"section(s) {given} given but problem {spec!r} is not a "
-                              f"{other.name} scene ({other.name} scenes: "
-                              f"{sorted(other.factories)})")
+            raise ConfigError(
+                f"section(s) {given} given but problem {spec!r} is not a "
+                f"{other.name} scene ({other.name} scenes: "
+                f"{sorted(other.factories)})"
+            )
     is_scene = kind is not None
     try:  # the options must fit the factory's signature; what it raises itself is its own
         inspect.signature(factory).bind(**kwargs)
@@ -103,13 +108,17 @@ def _make_problem(cfg: dict) -> tuple[BVP, bool]:
     except Exception as e:
         raise UserCodeError(f"problem factory {spec!r}", e) from e
     if not isinstance(prob, BVP):
-        raise ConfigError(f"problem: the factory {spec!r} returned {type(prob).__name__} "
-                          f"{prob!r:.60}, not a rodcont.bvp.BVP")
+        raise ConfigError(
+            f"problem: the factory {spec!r} returned {type(prob).__name__} "
+            f"{prob!r:.60}, not a rodcont.bvp.BVP"
+        )
     guard(prob)
     for k, v in cfg["parameters"].items():
         if k not in prob.parameters:
-            raise ConfigError(f"parameters.{k}: not a parameter of problem {prob.name!r} "
-                              f"(has {list(prob.parameters)})")
+            raise ConfigError(
+                f"parameters.{k}: not a parameter of problem {prob.name!r} "
+                f"(has {list(prob.parameters)})"
+            )
         prob.parameters[k] = float(v)
     return prob, is_scene
 
@@ -118,12 +127,16 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
     c, d = cfg["continuation"], cfg["discretization"]
     par = c["parameter"]
     if par not in prob.parameters:
-        raise ConfigError(f"continuation.parameter: {par!r} is not a parameter of "
-                          f"{prob.name!r} (has {list(prob.parameters)})")
+        raise ConfigError(
+            f"continuation.parameter: {par!r} is not a parameter of "
+            f"{prob.name!r} (has {list(prob.parameters)})"
+        )
     bounds = {k: (float(v[0]), float(v[1])) for k, v in c["bounds"].items()}
-    keys = [(f"continuation.bounds.{k}", k) for k in bounds] + [
-        (f"continuation.switch.bounds.{k}", k) for k in c["switch"]["bounds"]] + [
-        (f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
+    keys = (
+        [(f"continuation.bounds.{k}", k) for k in bounds]
+        + [(f"continuation.switch.bounds.{k}", k) for k in c["switch"]["bounds"]]
+        + [(f"continuation.events[{i}].monitor", e["monitor"]) for i, e in enumerate(c["events"])]
+    )
     for key, name in keys:
         why = not_observable(name, prob.parameters, prob.monitors)
         if why:
@@ -143,14 +156,23 @@ def settings_from(cfg: dict, prob: BVP) -> Settings:
     adapt = d["adapt"]
     adapt_every = (3 if adapt else 0) if isinstance(adapt, bool) else int(adapt)
     return Settings(
-        parameter=par, ds=float(c["ds"]) * direction, ds_min=float(c["ds_min"]),
-        ds_max=float(c["ds_max"]), max_steps=c["max_steps"], bounds=bounds,
-        events=[Event(e["monitor"], float(e["value"]), bool(e.get("stop", False)))
-                for e in c["events"]],
-        detect_folds=c["detect_folds"], detect_branch_points=c["detect_branch_points"],
-        theta=float(c["theta"]), adapt_every=adapt_every,
-        error_tolerance=float(d["error_tolerance"]), locate_tolerance=float(c["locate_tolerance"]),
-        bp_test=c["bp_test"], nullspace_dimension=c["nullspace_dimension"],
+        parameter=par,
+        ds=float(c["ds"]) * direction,
+        ds_min=float(c["ds_min"]),
+        ds_max=float(c["ds_max"]),
+        max_steps=c["max_steps"],
+        bounds=bounds,
+        events=[
+            Event(e["monitor"], float(e["value"]), bool(e.get("stop", False))) for e in c["events"]
+        ],
+        detect_folds=c["detect_folds"],
+        detect_branch_points=c["detect_branch_points"],
+        theta=float(c["theta"]),
+        adapt_every=adapt_every,
+        error_tolerance=float(d["error_tolerance"]),
+        locate_tolerance=float(c["locate_tolerance"]),
+        bp_test=c["bp_test"],
+        nullspace_dimension=c["nullspace_dimension"],
         chord=cfg["solver"]["chord"],
     )
 
@@ -159,14 +181,19 @@ def initial_guess(coll: Collocation, prob: BVP, mesh: np.ndarray) -> np.ndarray:
     fns = []
     for seg in prob.segments:
         if seg.guess is None:
-            raise ConfigError(f"problem {prob.name!r}: segment {seg.name!r} has no starting "
-                              "guess; give one or start from a saved solution (restart)")
+            raise ConfigError(
+                f"problem {prob.name!r}: segment {seg.name!r} has no starting "
+                "guess; give one or start from a saved solution (restart)"
+            )
         fns.append(lambda s, g=seg.guess: g(s, prob.parameters))
     return coll.from_function(mesh, fns, [prob.parameters[f] for f in coll.free])
 
 
-def run(cfg: dict, out: str | Path | None = None,
-        progress: Callable[[str, Any, Any], None] | None = None) -> dict[str, Any]:
+def run(
+    cfg: dict,
+    out: str | Path | None = None,
+    progress: Callable[[str, Any, Any], None] | None = None,
+) -> dict[str, Any]:
     """Run a validated config; results are written to ``out`` while the run goes.
 
     ``progress`` is the results writer's listener (:class:`rodcont.progress.RunProgress`)."""
@@ -190,13 +217,23 @@ def run(cfg: dict, out: str | Path | None = None,
     d, s = cfg["discretization"], cfg["solver"]
     kind = registry.kind_of(cfg["problem"])
     foreign = set(registry.sections()) - set(kind.sections if kind else ())
-    stored = {k: v for k, v in cfg.items()  # a kind's sections only for its own scenes
-              if k != "_source" and k not in foreign}
-    meta = {"problem": prob.name, "config": stored, "scene_kind": kind.name if kind else None,
-            "source": cfg.get("_source"), "versions": versions(),
-            "parameters": list(prob.parameters), "monitors": [m.name for m in prob.monitors],
-            "continuation_parameter": st.parameter, "problem_metadata": prob.metadata,
-            "finished": False}  # true once every branch has ended normally (sweeps resume)
+    stored = {
+        k: v
+        for k, v in cfg.items()  # a kind's sections only for its own scenes
+        if k != "_source" and k not in foreign
+    }
+    meta = {
+        "problem": prob.name,
+        "config": stored,
+        "scene_kind": kind.name if kind else None,
+        "source": cfg.get("_source"),
+        "versions": versions(),
+        "parameters": list(prob.parameters),
+        "monitors": [m.name for m in prob.monitors],
+        "continuation_parameter": st.parameter,
+        "problem_metadata": prob.metadata,
+        "finished": False,
+    }  # true once every branch has ended normally (sweeps resume)
     writer = ResultWriter(out, meta, listener=progress)
     extra_free = [f for f in free if f != st.parameter and f not in prob.free]
 
@@ -214,8 +251,10 @@ def run(cfg: dict, out: str | Path | None = None,
     columns = cont._columns()
     for k in ("plot_x", "plot_y"):  # checked now, not after the run
         if cfg["output"][k] not in (None, *columns):
-            raise ConfigError(f"output.{k}: {cfg['output'][k]!r} is not a column of the branch "
-                              f"files (columns: {columns})")
+            raise ConfigError(
+                f"output.{k}: {cfg['output'][k]!r} is not a column of the branch "
+                f"files (columns: {columns})"
+            )
     if cfg["continuation"]["switch"]["at"]:
         coll.second_derivative()  # a model derivative the branch switching needs: build it now
     build_s = time.perf_counter() - t0
@@ -224,8 +263,7 @@ def run(cfg: dict, out: str | Path | None = None,
         if saved is not None:
             start = _restart_point(cont, saved, restart)
         else:
-            start = cont.start(initial_guess(coll, prob, cont.mesh),
-                               direction=np.sign(st.ds))
+            start = cont.start(initial_guess(coll, prob, cont.mesh), direction=np.sign(st.ds))
         probe_monitors(cont, start)
         try:
             branches = run_.follow(cont, start, label_start=True)
@@ -240,14 +278,24 @@ def run(cfg: dict, out: str | Path | None = None,
         writer.meta["finished"] = True
     finally:
         stats = run_.stats
-        writer.timing.update({"continuation_s": stats.continuation_s, "steps": stats.steps,
-                              "newton_iterations": stats.newton_iterations,
-                              "failed_steps": stats.failed_steps})
+        writer.timing.update(
+            {
+                "continuation_s": stats.continuation_s,
+                "steps": stats.steps,
+                "newton_iterations": stats.newton_iterations,
+                "failed_steps": stats.failed_steps,
+            }
+        )
         writer.write_summary()
-    summary = {"out": str(out), "special_points": writer.special, "timing": writer.timing,
-               "branches": writer.branches}
+    summary = {
+        "out": str(out),
+        "special_points": writer.special,
+        "timing": writer.timing,
+        "branches": writer.branches,
+    }
     if cfg["output"]["plot"]:
         from .plotting import plot_all
+
         plot_all(out, x=cfg["output"]["plot_x"], y=cfg["output"]["plot_y"])
     return summary
 
@@ -275,17 +323,18 @@ def _switch(cfg: dict, run_: Run, branches) -> None:
         ds_max=None if sw["ds_max"] is None else float(sw["ds_max"]),
         max_steps=sw["max_steps"],
         bounds={k: (float(v[0]), float(v[1])) for k, v in sw["bounds"].items()} or None,
-        side="both" if sw["both_directions"] else sw["side"])
+        side="both" if sw["both_directions"] else sw["side"],
+    )
     special = {p.label: (p, b) for b in branches for p in b.special}
     owner = {id(b): c for b, c in run_.continuers}  # the Continuer of each branch
     for label in sw["at"]:
         if label not in special:
-            raise ConfigError(f"continuation.switch.at: no point labelled {label!r} "
-                              f"(found {sorted(special)})")
+            raise ConfigError(
+                f"continuation.switch.at: no point labelled {label!r} (found {sorted(special)})"
+            )
         bp, br = special[label]
         if bp.type != "BP":
-            raise ConfigError(f"continuation.switch.at: {label} is a {bp.type}, "
-                              "not a branch point")
+            raise ConfigError(f"continuation.switch.at: {label} is a {bp.type}, not a branch point")
         run_.switch(owner[id(br)], bp, settings=switch)
 
 
@@ -299,34 +348,45 @@ def _two_parameter(cfg: dict, run_: Run) -> None:
     for i, e in enumerate(cfg["continuation"]["two_parameter"]):
         key = f"continuation.two_parameter[{i}]"
         if e["at"] not in special:
-            raise ConfigError(f"{key}.at: no point labelled {e['at']!r} (found "
-                              f"{sorted(special)})")
+            raise ConfigError(f"{key}.at: no point labelled {e['at']!r} (found {sorted(special)})")
         pt, br = special[e["at"]]
         if pt.type not in ("LP", "BP"):
-            raise ConfigError(f"{key}.at: {e['at']} is a {pt.type}; a fold (LP) or a branch "
-                              "point (BP) can be continued")
+            raise ConfigError(
+                f"{key}.at: {e['at']} is a {pt.type}; a fold (LP) or a branch "
+                "point (BP) can be continued"
+            )
         cont = owner[id(br)]
         first = cont.set.parameter
         if e["parameter"] not in cont.coll.param_names or e["parameter"] in cont.coll.free:
-            raise ConfigError(f"{key}.parameter: {e['parameter']!r} must be a fixed parameter "
-                              f"of the problem (fixed: "
-                              f"{[n for n in cont.coll.param_names if n not in cont.coll.free]})")
+            raise ConfigError(
+                f"{key}.parameter: {e['parameter']!r} must be a fixed parameter "
+                f"of the problem (fixed: "
+                f"{[n for n in cont.coll.param_names if n not in cont.coll.free]})"
+            )
         ext = twopar.singular_point_bvp(cont.coll.bvp, first, cont.coll.free[1:])
         twopar.start_guess(cont, pt, ext)
-        st = Settings(e["parameter"], ds=float(e.get("ds", cont.set.ds)) * float(
-            e.get("direction", 1)), ds_min=cont.set.ds_min,
+        st = Settings(
+            e["parameter"],
+            ds=float(e.get("ds", cont.set.ds)) * float(e.get("direction", 1)),
+            ds_min=cont.set.ds_min,
             ds_max=float(e.get("ds_max", cont.set.ds_max)),
             max_steps=int(e.get("max_steps", cont.set.max_steps)),
             bounds={k: (float(v[0]), float(v[1])) for k, v in (e.get("bounds") or {}).items()},
-            theta=cont.set.theta, adapt_every=cont.set.adapt_every,
+            theta=cont.set.theta,
+            adapt_every=cont.set.adapt_every,
             error_tolerance=cont.set.error_tolerance,
-            locate_tolerance=cont.set.locate_tolerance, chord=cont.set.chord)
+            locate_tolerance=cont.set.locate_tolerance,
+            chord=cont.set.chord,
+        )
         c2 = run_.continuer(ext, st)
-        start = c2.start(initial_guess(c2.coll, ext, cont.mesh if len(cont.mesh) == len(
-            c2.mesh) else c2.mesh), direction=np.sign(st.ds))
+        start = c2.start(
+            initial_guess(c2.coll, ext, cont.mesh if len(cont.mesh) == len(c2.mesh) else c2.mesh),
+            direction=np.sign(st.ds),
+        )
         branches = run_.follow(c2, start, parent=e["at"], label_start=False)
-        run_.writer.set_branch_info(branches[0], continues=e["at"],
-                                    parameters=[e["parameter"], first])
+        run_.writer.set_branch_info(
+            branches[0], continues=e["at"], parameters=[e["parameter"], first]
+        )
 
 
 def _read_restart(path: str) -> dict:
@@ -351,7 +411,9 @@ def _restart_point(cont: Continuer, d: dict, path: str):
         cont.use_mesh(d["mesh"])
         return cont.start(u, direction=np.sign(cont.set.ds))
     if len(d["u"]) != cont.coll.size:
-        raise ConfigError(f"continuation.restart: {path} has {len(d['u'])} unknowns, this "
-                          f"discretisation {cont.coll.size} (same ntst/ncol/free needed)")
+        raise ConfigError(
+            f"continuation.restart: {path} has {len(d['u'])} unknowns, this "
+            f"discretisation {cont.coll.size} (same ntst/ncol/free needed)"
+        )
     t = np.array(d["tangent"]) * (1 if cont.set.ds > 0 else -1)
     return cont.point(np.array(d["u"]), d["mesh"], t)

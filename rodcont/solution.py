@@ -31,8 +31,14 @@ class Solution:
         All parameter values, if already known (else taken from ``u`` and ``p_fixed``).
     """
 
-    def __init__(self, coll: Collocation, u: np.ndarray, p_fixed: np.ndarray, mesh: np.ndarray,
-                 params: dict[str, float] | None = None):
+    def __init__(
+        self,
+        coll: Collocation,
+        u: np.ndarray,
+        p_fixed: np.ndarray,
+        mesh: np.ndarray,
+        params: dict[str, float] | None = None,
+    ):
         self.coll, self.u, self.mesh = coll, np.asarray(u), np.asarray(mesh)
         self.p_fixed = np.asarray(p_fixed)
         self.params = coll.all_params(self.u, self.p_fixed) if params is None else params
@@ -54,16 +60,20 @@ class Solution:
                 known = sorted({x for s in self.coll.bvp.segments for x in s.states})
                 raise KeyError(f"no state {state!r}; states: {known}")
             if len(hits) > 1:
-                raise KeyError(f"state {state!r} is in segments "
-                               f"{[self._segnames[i] for i in hits]}; name the segment")
+                raise KeyError(
+                    f"state {state!r} is in segments "
+                    f"{[self._segnames[i] for i in hits]}; name the segment"
+                )
             si = hits[0]
         else:
             if segment not in self._segnames:
                 raise KeyError(f"no segment {segment!r}; segments: {self._segnames}")
             si = self._segnames.index(segment)
             if state not in self.coll.bvp.segments[si].states:
-                raise KeyError(f"segment {segment!r} has no state {state!r} (has "
-                               f"{self.coll.bvp.segments[si].states})")
+                raise KeyError(
+                    f"segment {segment!r} has no state {state!r} (has "
+                    f"{self.coll.bvp.segments[si].states})"
+                )
         return si, self.coll.bvp.segments[si].states.index(state)
 
     def length(self, segment: str | None = None) -> float:
@@ -113,8 +123,9 @@ class Solution:
         and at σ = 1: the points sit at the same τ in every interval, so one basis matrix
         (cached per discretisation) serves all and no interval search is needed."""
         xm, Xs = self.coll.unpack(self.u, si)
-        return self.sample_coefficients(np.concatenate([xm[:-1, None, :], Xs], axis=1),
-                                        per_interval)
+        return self.sample_coefficients(
+            np.concatenate([xm[:-1, None, :], Xs], axis=1), per_interval
+        )
 
     def sample_coefficients(self, P: np.ndarray, per_interval: int) -> np.ndarray:
         """Values at ``per_interval`` equispaced points of every interval and at σ = 1 of the

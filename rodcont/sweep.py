@@ -121,8 +121,12 @@ def run_name(settings: dict[str, str]) -> str:
     return re.sub(r"[^A-Za-z0-9._+=,-]", "_", ",".join(parts))
 
 
-def plan(path: str | Path, grid_texts: list[str], overrides: list[str] | None = None,
-         out: str | Path = "out/sweep") -> list[Job]:
+def plan(
+    path: str | Path,
+    grid_texts: list[str],
+    overrides: list[str] | None = None,
+    out: str | Path = "out/sweep",
+) -> list[Job]:
     """Every combination of the grids as a :class:`Job`, all validated before any runs.
 
     Raises
@@ -217,10 +221,19 @@ def run_job(cfg: dict, out: str) -> dict[str, Any]:
     if stopped:  # the run's files are closed; the worker must not take a queued run next
         os._exit(1)
     summary = _read_summary(out_dir) or {}
-    timing = {**summary.get("timing", {}), "wall_s": time.perf_counter() - t0,
-              "started": started, "host": socket.gethostname(), "pid": os.getpid()}
-    return {"status": status, "error": error, "timing": timing,
-            "special_points": summary.get("special_points", [])}
+    timing = {
+        **summary.get("timing", {}),
+        "wall_s": time.perf_counter() - t0,
+        "started": started,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
+    return {
+        "status": status,
+        "error": error,
+        "timing": timing,
+        "special_points": summary.get("special_points", []),
+    }
 
 
 def _read_summary(out: Path) -> dict | None:
@@ -253,8 +266,9 @@ class LocalBackend:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(self.slots, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker)
+        return ProcessPoolExecutor(
+            self.slots, mp_context=multiprocessing.get_context("spawn"), initializer=_init_worker
+        )
 
     def submit(self, job: Job):
         return self.pool.submit(run_job, job.cfg, str(job.out))
@@ -288,9 +302,13 @@ class LocalBackend:
         for job in futures.values():
             log_file = job.out / "run.log"
             if log_file.is_file() and log_file.stat().st_mtime >= started:
-                job.result = {"status": "failed", "timing": {}, "special_points": [],
-                              "error": "the worker process died during the run (a crash, or "
-                                       "killed); its files hold what it computed"}
+                job.result = {
+                    "status": "failed",
+                    "timing": {},
+                    "special_points": [],
+                    "error": "the worker process died during the run (a crash, or "
+                    "killed); its files hold what it computed",
+                }
                 _report(job)
             else:
                 new[self.submit(job)] = job
@@ -319,7 +337,7 @@ class DaskBackend:
         try:
             from distributed import Client
         except ImportError:
-            raise ConfigError("--scheduler needs Dask: pip install \"rodcont[dask]\"") from None
+            raise ConfigError('--scheduler needs Dask: pip install "rodcont[dask]"') from None
         try:
             self.client = Client(address, timeout=10, set_as_default=False)
         except OSError as e:
@@ -327,8 +345,9 @@ class DaskBackend:
         self.slots = max(1, sum(self.client.nthreads().values()))
 
     def submit(self, job: Job):
-        return self.client.submit(run_job, job.cfg, str(job.out), pure=False, key=job.name
-                                  + "-" + os.urandom(4).hex())
+        return self.client.submit(
+            run_job, job.cfg, str(job.out), pure=False, key=job.name + "-" + os.urandom(4).hex()
+        )
 
     @staticmethod
     def outcome(fut) -> dict[str, Any] | None:
@@ -348,9 +367,14 @@ class DaskBackend:
 
 
 # -- the sweep ------------------------------------------------------------------------------
-def run_sweep(jobs: list[Job], out: str | Path, workers: int | None = None,
-              scheduler: str | None = None, progress=None, meta: dict | None = None
-              ) -> list[Job]:
+def run_sweep(
+    jobs: list[Job],
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress=None,
+    meta: dict | None = None,
+) -> list[Job]:
     """Run the jobs (skipping finished ones), record them in ``out/sweep.json`` as they end,
     then write ``sweep.csv`` and the overlay figure.
 
@@ -376,23 +400,30 @@ def run_sweep(jobs: list[Job], out: str | Path, workers: int | None = None,
     for job in jobs:
         done = finished(job.out)
         if done is not None:
-            job.result = {"status": "ok", "error": None, "resumed": True,
-                          "timing": done.get("timing", {}),
-                          "special_points": done.get("special_points", [])}
+            job.result = {
+                "status": "ok",
+                "error": None,
+                "resumed": True,
+                "timing": done.get("timing", {}),
+                "special_points": done.get("special_points", []),
+            }
         else:
-            job.result = {"status": "pending", "error": None, "timing": {},
-                          "special_points": []}
+            job.result = {"status": "pending", "error": None, "timing": {}, "special_points": []}
             todo.append(job)
-    log.info("sweep: %d runs, %d finished before, %d to run", len(jobs), len(jobs) - len(todo),
-             len(todo))
+    log.info(
+        "sweep: %d runs, %d finished before, %d to run", len(jobs), len(jobs) - len(todo), len(todo)
+    )
     t0, started = time.perf_counter(), time.time()
     meta.update(backend=f"dask {scheduler}" if scheduler else "local", runs=len(jobs))
     write_json(out, jobs, meta)
     backend = None
     try:
         if todo:
-            backend = (DaskBackend(scheduler) if scheduler
-                       else LocalBackend(workers or os.cpu_count() or 1))
+            backend = (
+                DaskBackend(scheduler)
+                if scheduler
+                else LocalBackend(workers or os.cpu_count() or 1)
+            )
             meta["slots"] = backend.slots
             futures = {backend.submit(j): j for j in todo}
             while futures:
@@ -406,8 +437,7 @@ def run_sweep(jobs: list[Job], out: str | Path, workers: int | None = None,
                 if isinstance(backend, LocalBackend):
                     futures = backend.recover(futures, started)
                 if progress:
-                    progress(_counts(jobs, len(futures), backend.slots),
-                             time.perf_counter() - t0)
+                    progress(_counts(jobs, len(futures), backend.slots), time.perf_counter() - t0)
                 if futures:
                     time.sleep(0.1)
             backend.stop(now=False)
@@ -417,13 +447,15 @@ def run_sweep(jobs: list[Job], out: str | Path, workers: int | None = None,
             backend.stop(now=True)
         for job in todo:  # started by this sweep, result not collected
             f = job.out / "summary.json"
-            if job.result["status"] != "pending" or not f.is_file() or \
-                    f.stat().st_mtime < started:
+            if job.result["status"] != "pending" or not f.is_file() or f.stat().st_mtime < started:
                 continue
             done = finished(job.out)
             if done is not None:  # it ended just before the stop
-                job.result.update(status="ok", timing=done.get("timing", {}),
-                                  special_points=done.get("special_points", []))
+                job.result.update(
+                    status="ok",
+                    timing=done.get("timing", {}),
+                    special_points=done.get("special_points", []),
+                )
             else:
                 job.result.update(status="interrupted", error="sweep stopped")
         raise
@@ -450,17 +482,19 @@ def _counts(jobs: list[Job], unfinished: int, slots: int) -> dict[str, int]:
 def _report(job: Job) -> None:
     r = job.result
     if r["status"] == "ok":
-        log.info("%s: ok in %.1f s (%s)", job.name, r["timing"].get("wall_s", float("nan")),
-                 " ".join(p["label"] for p in r["special_points"]))
+        log.info(
+            "%s: ok in %.1f s (%s)",
+            job.name,
+            r["timing"].get("wall_s", float("nan")),
+            " ".join(p["label"] for p in r["special_points"]),
+        )
     else:
-        log.warning("%s: %s: %s (log: %s)", job.name, r["status"], r["error"],
-                    job.out / "run.log")
+        log.warning("%s: %s: %s (log: %s)", job.name, r["status"], r["error"], job.out / "run.log")
 
 
 # -- outputs --------------------------------------------------------------------------------
 def write_json(out: Path, jobs: list[Job], meta: dict) -> None:
-    doc = {**meta, "runs": [{"settings": j.settings, "dir": str(j.out), **j.result}
-                            for j in jobs]}
+    doc = {**meta, "runs": [{"settings": j.settings, "dir": str(j.out), **j.result} for j in jobs]}
     tmp = out / "sweep.json.tmp"
     tmp.write_text(json.dumps(doc, indent=2, default=str))
     tmp.replace(out / "sweep.json")
@@ -476,13 +510,25 @@ def write_csv(out: Path, jobs: list[Job]) -> Path:
         for sp in j.result.get("special_points", []):
             params.update(dict.fromkeys(sp["parameters"]))
             monitors.update(dict.fromkeys(sp["monitors"]))
-            rows.append({**{k: _cell(v) for k, v in j.settings.items()}, "run": j.name,
-                         "status": j.result["status"], "label": sp["label"],
-                         "type": sp["type"], "branch": sp["branch"], "step": sp["step"],
-                         **{k: repr(float(v)) for k, v in sp["parameters"].items()},
-                         **{k: _num(v) for k, v in sp["monitors"].items()}})
-    cols = keys + ["run", "status", "label", "type", "branch", "step"] + \
-        [p for p in params if p not in keys] + [m for m in monitors if m not in params]
+            rows.append(
+                {
+                    **{k: _cell(v) for k, v in j.settings.items()},
+                    "run": j.name,
+                    "status": j.result["status"],
+                    "label": sp["label"],
+                    "type": sp["type"],
+                    "branch": sp["branch"],
+                    "step": sp["step"],
+                    **{k: repr(float(v)) for k, v in sp["parameters"].items()},
+                    **{k: _num(v) for k, v in sp["monitors"].items()},
+                }
+            )
+    cols = (
+        keys
+        + ["run", "status", "label", "type", "branch", "step"]
+        + [p for p in params if p not in keys]
+        + [m for m in monitors if m not in params]
+    )
     path = out / "sweep.csv"
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, cols, extrasaction="ignore")
@@ -499,15 +545,15 @@ def _num(v: Any) -> Any:
     return repr(float(v)) if isinstance(v, int | float) else v
 
 
-def plot_sweep(out: Path, jobs: list[Job], x: str | None = None,
-               y: str | None = None) -> Path | None:
+def plot_sweep(
+    out: Path, jobs: list[Job], x: str | None = None, y: str | None = None
+) -> Path | None:
     """Every run's branches, ``y`` against ``x`` (default: the config's ``plot_x``/``plot_y``,
     else the continuation parameter and first monitor), coloured by the grid value (a colour
     bar) for one numeric grid key, else by run in grid order."""
     from .plotting import MARKERS, plt, read_branch
 
-    runs = [(j, s) for j in jobs if j.result["status"] != "pending"
-            and (s := _read_summary(j.out))]
+    runs = [(j, s) for j in jobs if j.result["status"] != "pending" and (s := _read_summary(j.out))]
     if not runs:
         return None
     first = runs[0][1]
@@ -518,8 +564,11 @@ def plot_sweep(out: Path, jobs: list[Job], x: str | None = None,
     cmap = plt.get_cmap("viridis")
     keys = list(jobs[0].settings)
     values = [j.settings[keys[0]] for j, _ in runs]
-    by_value = len(keys) == 1 and all(isinstance(v, int | float) and not isinstance(v, bool)
-                                      for v in values) and len(set(values)) > 1
+    by_value = (
+        len(keys) == 1
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+        and len(set(values)) > 1
+    )
     if by_value:  # one numeric grid key: colour by its value (log scale over decades)
         import matplotlib.colors as mcolors
 
@@ -541,8 +590,7 @@ def plot_sweep(out: Path, jobs: list[Job], x: str | None = None,
                 ax.plot(vals[x], vals[y], MARKERS[sp["type"]][0], color=colour, mfc="none")
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    ax.set_title(f"sweep over {', '.join(jobs[0].settings)} ({len(runs)} runs; "
-                 "○ LP, □ BP)")
+    ax.set_title(f"sweep over {', '.join(jobs[0].settings)} ({len(runs)} runs; ○ LP, □ BP)")
     ax.grid(alpha=0.3)
     if len(runs) <= 16:
         ax.legend(fontsize=8)

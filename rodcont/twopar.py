@@ -53,18 +53,21 @@ def singular_point_bvp(bvp: BVP, parameter: str, free: Sequence[str]) -> BVP:
     original monitors, evaluated on the original problem.
     """
     if any(seg.algebraic for seg in bvp.segments):
-        raise ProblemError("two-parameter continuation: segments with algebraic unknowns "
-                           "are not supported yet")
+        raise ProblemError(
+            "two-parameter continuation: segments with algebraic unknowns are not supported yet"
+        )
     free = [q for q in free if q != parameter]
     names = list(bvp.parameters)
     dq = [_dname(q) for q in free]
     for d in dq:
         if d in bvp.parameters:
             raise ProblemError(f"two-parameter continuation: parameter name {d!r} is taken")
-    ext = BVP(f"{bvp.name}_singular", parameters={**bvp.parameters, **dict.fromkeys(dq, 0.0)},
-              free=[parameter, *free, *dq],
-              metadata={**bvp.metadata, "singular_point_of": bvp.name,
-                        "point_types": {"LP": "CP"}})  # a fold of a fold curve: a cusp
+    ext = BVP(
+        f"{bvp.name}_singular",
+        parameters={**bvp.parameters, **dict.fromkeys(dq, 0.0)},
+        free=[parameter, *free, *dq],
+        metadata={**bvp.metadata, "singular_point_of": bvp.name, "point_types": {"LP": "CP"}},
+    )  # a fold of a fold curve: a cusp
     psym = ca.SX.sym("p", len(names))
     pd = {n: psym[i] for i, n in enumerate(names)}
     qidx = [names.index(q) for q in free]
@@ -97,31 +100,44 @@ def singular_point_bvp(bvp: BVP, parameter: str, free: Sequence[str]) -> BVP:
             return [f_[i] for i in range(seg.n)] + [dv[i] for i in range(seg.n)]
 
         def guess(sigma, p, seg=seg):
-            raise ProblemError(f"segment {seg.name!r} of the singular-point problem needs a "
-                               "guess from a located point (start_guess)")
+            raise ProblemError(
+                f"segment {seg.name!r} of the singular-point problem needs a "
+                "guess from a located point (start_guess)"
+            )
 
-        ext.add_segment(seg.name, seg.states + [PREFIX + x for x in seg.states], rhs,
-                        length=seg.length, guess=guess)
+        ext.add_segment(
+            seg.name,
+            seg.states + [PREFIX + x for x in seg.states],
+            rhs,
+            length=seg.length,
+            guess=guess,
+        )
 
     # conditions: the originals and their linearisations in (end values, q)
     segs = [(s.name, s.states) for s in bvp.segments]
     a_sym = {nm: {x: ca.SX.sym(f"a_{nm}_{x}") for x in st} for nm, st in segs}
     b_sym = {nm: {x: ca.SX.sym(f"b_{nm}_{x}") for x in st} for nm, st in segs}
     ends = [a_sym[nm][x] for nm, st in segs for x in st] + [
-        b_sym[nm][x] for nm, st in segs for x in st]
+        b_sym[nm][x] for nm, st in segs for x in st
+    ]
     endv = ca.vertcat(*ends)
     qs = ca.vertcat(*[psym[i] for i in qidx]) if qidx else ca.SX(0, 1)
     for c in bvp.conditions:
         rows = c.fn(EndValues(a_sym), EndValues(b_sym), pd)
         g = ca.vertcat(*(rows if isinstance(rows, list | tuple) else [rows]))
-        lin = ca.Function(f"lin_{c.name}", [endv, psym],
-                          [g, ca.jacobian(g, endv), ca.jacobian(g, qs)])
+        lin = ca.Function(
+            f"lin_{c.name}", [endv, psym], [g, ca.jacobian(g, endv), ca.jacobian(g, qs)]
+        )
 
         def cond(a, b, p, lin=lin):
-            E = ca.vertcat(*[a[nm, x] for nm, st in segs for x in st]
-                           + [b[nm, x] for nm, st in segs for x in st])
-            dE = ca.vertcat(*[a[nm, PREFIX + x] for nm, st in segs for x in st]
-                            + [b[nm, PREFIX + x] for nm, st in segs for x in st])
+            E = ca.vertcat(
+                *[a[nm, x] for nm, st in segs for x in st]
+                + [b[nm, x] for nm, st in segs for x in st]
+            )
+            dE = ca.vertcat(
+                *[a[nm, PREFIX + x] for nm, st in segs for x in st]
+                + [b[nm, PREFIX + x] for nm, st in segs for x in st]
+            )
             g_, gE, gq = lin(E, pvec(p))
             dg = ca.mtimes(gE, dE) + (ca.mtimes(gq, qvec(p)) if dq else 0)
             return [g_[i] for i in range(g_.numel())] + [dg[i] for i in range(dg.numel())]
@@ -141,12 +157,13 @@ def _norm_integrand(bvp: BVP, dq: list[str]):
     """``h`` with ``Σ_seg ∫ h ds = Σ_seg ∫ |v|² ds + |dq|² − 1`` (physical arc length, so that
     the integrand needs no segment of its own; ``L``, the total length, may depend on the
     parameters)."""
+
     def h(s, x, p):
-        total = sum(seg.length(p) if callable(seg.length) else seg.length
-                    for seg in bvp.segments)
-        vv = sum(v ** 2 for k, v in x.items() if k.startswith(PREFIX))
+        total = sum(seg.length(p) if callable(seg.length) else seg.length for seg in bvp.segments)
+        vv = sum(v**2 for k, v in x.items() if k.startswith(PREFIX))
         d2 = sum(p[d] ** 2 for d in dq) if dq else 0
         return vv + (d2 - 1.0) / total
+
     return h
 
 
@@ -157,23 +174,32 @@ def _add_linear_integral(ext, bvp, itg, pd, psym, names, qidx, dq, qvec, pvec) -
     for seg in bvp.segments:
         if itg.segments is not None and seg.name not in itg.segments:
             continue
-        if tuple(seg.states) in lins and (callable(seg.length) or callable(
-                lins[tuple(seg.states)][0].length)):
+        if tuple(seg.states) in lins and (
+            callable(seg.length) or callable(lins[tuple(seg.states)][0].length)
+        ):
             # the integrand cannot tell these segments apart, and their lengths differ
-            raise ProblemError(f"two-parameter continuation: integral {itg.name!r} over "
-                               f"segments with the same states and variable lengths "
-                               f"({seg.name!r}) is not supported yet")
+            raise ProblemError(
+                f"two-parameter continuation: integral {itg.name!r} over "
+                f"segments with the same states and variable lengths "
+                f"({seg.name!r}) is not supported yet"
+            )
         xs, s_sym = ca.SX.sym("x", seg.n), ca.SX.sym("s")
         hx = itg.fn(s_sym, {nm: xs[i] for i, nm in enumerate(seg.states)}, pd)
         ell = seg.length(pd) if callable(seg.length) else ca.SX(seg.length)
         qs = ca.vertcat(*[psym[i] for i in qidx]) if qidx else ca.SX(0, 1)
-        lins[tuple(seg.states)] = (seg, ca.Function(
-            f"lin_{itg.name}_{seg.name}", [s_sym, xs, psym],
-            [hx, ca.jacobian(hx, xs), ca.jacobian(hx, qs), ell, ca.jacobian(ell, qs)]))
+        lins[tuple(seg.states)] = (
+            seg,
+            ca.Function(
+                f"lin_{itg.name}_{seg.name}",
+                [s_sym, xs, psym],
+                [hx, ca.jacobian(hx, xs), ca.jacobian(hx, qs), ell, ca.jacobian(ell, qs)],
+            ),
+        )
 
     def dh(s, x, p):
-        seg, lin = next(v for k, v in lins.items() if all(PREFIX + st in x for st in k)
-                        and len(x) == 2 * len(k))
+        seg, lin = next(
+            v for k, v in lins.items() if all(PREFIX + st in x for st in k) and len(x) == 2 * len(k)
+        )
         X = ca.vertcat(*[x[nm] for nm in seg.states])
         V = ca.vertcat(*[x[PREFIX + nm] for nm in seg.states])
         h_, hx_, hq_, ell_, lq_ = lin(s, X, pvec(p))
@@ -194,8 +220,7 @@ def _wrap_monitors(ext: BVP, bvp: BVP, parameter: str, free: list[str]) -> None:
         key = id(sol.coll)
         if key not in cache:
             cache.clear()
-            cache[key] = Collocation(bvp, list(sol.coll.ntsts), sol.coll.ncol,
-                                     [parameter, *free])
+            cache[key] = Collocation(bvp, list(sol.coll.ntsts), sol.coll.ncol, [parameter, *free])
         oc = cache[key]
         parts = []
         for si in range(len(bvp.segments)):
@@ -206,8 +231,10 @@ def _wrap_monitors(ext: BVP, bvp: BVP, parameter: str, free: list[str]) -> None:
         return Solution(oc, u, oc.param_vector(sol.params), sol.mesh, dict(sol.params))
 
     for m in bvp.monitors:
+
         def on_original(sol, fn=m.fn) -> float:
             return fn(original(sol))
+
         ext.add_monitor(m.name, on_original, m.at_labels_only)
 
 
@@ -239,16 +266,19 @@ def start_guess(cont, pt: Point, ext: BVP) -> BVP:
     prof_v = profile_of(coll, v, pt.mesh, pt.params)
     nstate = coll.n_states_total
     vv = Solution(coll, v, cont.p_fixed, pt.mesh, pt.params).integral(
-        lambda s, x, p: sum(a ** 2 for a in x.values()))  # ∫ |v|² ds, as the extended norm
+        lambda s, x, p: sum(a**2 for a in x.values())
+    )  # ∫ |v|² ds, as the extended norm
     scale = float(np.sqrt(vv + sum(v[nstate + k] ** 2 for k in range(1, len(coll.free)))))
     for k, f in enumerate(coll.free[1:], start=1):
         ext.parameters[_dname(f)] = float(v[nstate + k] / scale)
     for name, value in pt.params.items():
         ext.parameters[name] = value
     for seg in ext.segments:
+
         def guess(sigma, p, name=seg.name):
             X = prof_x.at_sigma(sigma, name)
             V = prof_v.at_sigma(sigma, name) / scale
             return np.vstack([X, V]).T
+
         seg.guess = guess
     return ext

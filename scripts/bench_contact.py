@@ -42,12 +42,17 @@ def one_run(config: str, overrides: list[str]) -> dict:
         wall = time.perf_counter() - t0
         summary = json.loads((Path(out) / "summary.json").read_text())
     t = res["timing"]
-    return {"build_s": t["build_s"], "continuation_s": t["continuation_s"],
-            "total_s": t["build_s"] + t["continuation_s"], "wall_s": wall,
-            "points": t["steps"], "newton_iterations": t["newton_iterations"],
-            "ms_per_point": 1e3 * t["continuation_s"] / max(t["steps"], 1),
-            "transitions": [(x["type"], x["value"]) for x in summary.get("transitions", [])],
-            "labels": [p["label"] for p in res["special_points"]]}
+    return {
+        "build_s": t["build_s"],
+        "continuation_s": t["continuation_s"],
+        "total_s": t["build_s"] + t["continuation_s"],
+        "wall_s": wall,
+        "points": t["steps"],
+        "newton_iterations": t["newton_iterations"],
+        "ms_per_point": 1e3 * t["continuation_s"] / max(t["steps"], 1),
+        "transitions": [(x["type"], x["value"]) for x in summary.get("transitions", [])],
+        "labels": [p["label"] for p in res["special_points"]],
+    }
 
 
 def main() -> None:
@@ -60,29 +65,40 @@ def main() -> None:
     for name, (config, over) in CASES.items():
         runs = [one_run(config, over) for _ in range(args.repeat + 1)]
         cold, warm = runs[0], runs[1:]
-        row = {k: statistics.median(r[k] for r in warm)
-               for k in ("build_s", "continuation_s", "total_s", "wall_s", "ms_per_point")}
-        row.update({k: warm[0][k] for k in ("points", "newton_iterations", "transitions",
-                                            "labels")})
+        row = {
+            k: statistics.median(r[k] for r in warm)
+            for k in ("build_s", "continuation_s", "total_s", "wall_s", "ms_per_point")
+        }
+        row.update(
+            {k: warm[0][k] for k in ("points", "newton_iterations", "transitions", "labels")}
+        )
         row["cold_total_s"] = cold["total_s"]
         out["cases"][name] = row
     free = out["cases"]["contact-free (f=100)"]["ms_per_point"]
-    lines = ["| case | build s | continuation s | total s | cold total s | points | Newton its "
-             "| ms/point | vs contact-free |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | build s | continuation s | total s | cold total s | points | Newton its "
+        "| ms/point | vs contact-free |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in out["cases"].items():
-        lines.append(f"| {name} | {r['build_s']:.2f} | {r['continuation_s']:.2f} | "
-                     f"{r['total_s']:.2f} | {r['cold_total_s']:.2f} | {r['points']} | "
-                     f"{r['newton_iterations']} | {r['ms_per_point']:.1f} | "
-                     f"{r['ms_per_point'] / free:.2f}x |")
+        lines.append(
+            f"| {name} | {r['build_s']:.2f} | {r['continuation_s']:.2f} | "
+            f"{r['total_s']:.2f} | {r['cold_total_s']:.2f} | {r['points']} | "
+            f"{r['newton_iterations']} | {r['ms_per_point']:.1f} | "
+            f"{r['ms_per_point'] / free:.2f}x |"
+        )
     c = out["cases"]["contact (f=100, rho=0.02)"]
     lines.append("")
-    lines.append(f"Route of the contact scene: labels {' '.join(c['labels'])}; transitions "
-                 + ", ".join(f"{k} at n = {v:.10g}" for k, v in c["transitions"]))
+    lines.append(
+        f"Route of the contact scene: labels {' '.join(c['labels'])}; transitions "
+        + ", ".join(f"{k} at n = {v:.10g}" for k, v in c["transitions"])
+    )
     table = "\n".join(lines)
     print(table)
     Path(args.json).write_text(json.dumps(out, indent=1))
-    Path(args.table).write_text(f"# Self-contact benchmark (medians of {args.repeat}, "
-                                f"this machine)\n\n{table}\n")
+    Path(args.table).write_text(
+        f"# Self-contact benchmark (medians of {args.repeat}, this machine)\n\n{table}\n"
+    )
 
 
 if __name__ == "__main__":

@@ -36,8 +36,9 @@ DEFAULT_STEPS = {"straight": 0.5, "buckled": 0.5}  # ds_max of the two branches
 AUTO_COUNT_STEPS = {"straight": 0.145, "buckled": 0.299}
 
 
-def one_run(case: str, monitors: bool, compiled: bool = False, steps=None,
-            chord: bool = True) -> dict:
+def one_run(
+    case: str, monitors: bool, compiled: bool = False, steps=None, chord: bool = True
+) -> dict:
     steps = steps or DEFAULT_STEPS
     rod = {"twist_stiffness": K3}
     if case == "anisotropic":
@@ -51,8 +52,15 @@ def one_run(case: str, monitors: bool, compiled: bool = False, steps=None,
     coll = Collocation(prob, 20, 4, ["turns"] + prob.free, compiled=compiled)
     bp_test = "subspace" if case == "anisotropic" else "determinant"
     ds = steps["straight"]
-    st = Settings("turns", ds=ds, ds_max=ds, max_steps=200, bounds={"turns": (-1, nc + 0.1)},
-                  bp_test=bp_test, chord=chord)
+    st = Settings(
+        "turns",
+        ds=ds,
+        ds_max=ds,
+        max_steps=200,
+        bounds={"turns": (-1, nc + 0.1)},
+        bp_test=bp_test,
+        chord=chord,
+    )
     cont = Continuer(coll, make_corrector("newton", 1e-8, 8), st, prob.parameters)
     coll.second_derivative()  # built with the model, as `rodcont run` does when it switches
     build = time.perf_counter() - t0
@@ -66,45 +74,78 @@ def one_run(case: str, monitors: bool, compiled: bool = False, steps=None,
     cont.set.events = [Event("mirror_distance", 0.0, stop=True)]
     buckled = cont.switch(bp)[0]
     t3 = time.perf_counter()
-    return {"build_s": build, "straight_s": t2 - t1, "buckled_s": t3 - t2,
-            "straight_points": len(straight.points), "buckled_points": len(buckled.points),
-            "bps": sum(p.type == "BP" for p in straight.special),
-            "folds": sum(p.type == "LP" for p in buckled.special),
-            "stop": buckled.stop_reason, "compiled": coll.compiled, "chord": chord,
-            "newton_iterations": cont.stats.newton_iterations}
+    return {
+        "build_s": build,
+        "straight_s": t2 - t1,
+        "buckled_s": t3 - t2,
+        "straight_points": len(straight.points),
+        "buckled_points": len(buckled.points),
+        "bps": sum(p.type == "BP" for p in straight.special),
+        "folds": sum(p.type == "LP" for p in buckled.special),
+        "stop": buckled.stop_reason,
+        "compiled": coll.compiled,
+        "chord": chord,
+        "newton_iterations": cont.stats.newton_iterations,
+    }
 
 
-def row_of(case: str, monitors: bool, compiled: bool, repeat: int, steps=None,
-           label: str = "", chord: bool = True) -> dict:
+def row_of(
+    case: str,
+    monitors: bool,
+    compiled: bool,
+    repeat: int,
+    steps=None,
+    label: str = "",
+    chord: bool = True,
+) -> dict:
     runs = [one_run(case, monitors, compiled, steps, chord) for _ in range(repeat)]
-    med = {k: statistics.median(r[k] for r in runs) for k in
-           ("build_s", "straight_s", "buckled_s")}
+    med = {k: statistics.median(r[k] for r in runs) for k in ("build_s", "straight_s", "buckled_s")}
     r0 = runs[0]
-    row = {"case": case, "monitors": monitors, "compiled": r0["compiled"], "chord": chord,
-           "steps": label
-           or "default", **med,
-           **{k: r0[k] for k in ("straight_points", "buckled_points", "bps", "folds", "stop",
-                                 "newton_iterations")}}
+    row = {
+        "case": case,
+        "monitors": monitors,
+        "compiled": r0["compiled"],
+        "chord": chord,
+        "steps": label or "default",
+        **med,
+        **{
+            k: r0[k]
+            for k in (
+                "straight_points",
+                "buckled_points",
+                "bps",
+                "folds",
+                "stop",
+                "newton_iterations",
+            )
+        },
+    }
     n = r0["straight_points"] + r0["buckled_points"]
     run_ms = (med["straight_s"] + med["buckled_s"]) * 1e3
     auto_ms = AUTO["straight_ms"] + AUTO["buckled_ms"]
     row["straight_ms_per_point"] = 1e3 * med["straight_s"] / r0["straight_points"]
     row["buckled_ms_per_point"] = 1e3 * med["buckled_s"] / r0["buckled_points"]
-    row["ratio_per_point_vs_auto"] = run_ms / n / (
-        auto_ms / (AUTO["straight_steps"] + AUTO["buckled_steps"]))
+    row["ratio_per_point_vs_auto"] = (
+        run_ms / n / (auto_ms / (AUTO["straight_steps"] + AUTO["buckled_steps"]))
+    )
     row["ratio_whole_run_vs_auto"] = run_ms / auto_ms
     return row
 
 
 def table(rows: list[dict]) -> str:
-    auto_pp = (AUTO["straight_ms"] / AUTO["straight_steps"],
-               AUTO["buckled_ms"] / AUTO["buckled_steps"])
-    out = [f"AUTO-07p 20x4: straight {auto_pp[0]:.2f} ms/step, buckled {auto_pp[1]:.2f} ms/step, "
-           f"whole run {AUTO['straight_ms'] + AUTO['buckled_ms']:.0f} ms for "
-           f"{AUTO['straight_steps'] + AUTO['buckled_steps']} steps", "",
-           "| case | monitors | evaluation | corrector | steps | points | BP | LP | "
-           "straight ms/pt | buckled ms/pt | x AUTO per point | x AUTO whole run |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    auto_pp = (
+        AUTO["straight_ms"] / AUTO["straight_steps"],
+        AUTO["buckled_ms"] / AUTO["buckled_steps"],
+    )
+    out = [
+        f"AUTO-07p 20x4: straight {auto_pp[0]:.2f} ms/step, buckled {auto_pp[1]:.2f} ms/step, "
+        f"whole run {AUTO['straight_ms'] + AUTO['buckled_ms']:.0f} ms for "
+        f"{AUTO['straight_steps'] + AUTO['buckled_steps']} steps",
+        "",
+        "| case | monitors | evaluation | corrector | steps | points | BP | LP | "
+        "straight ms/pt | buckled ms/pt | x AUTO per point | x AUTO whole run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         out.append(
             f"| {r['case']} | {'all' if r['monitors'] else 'stop event only'} | "
@@ -112,7 +153,8 @@ def table(rows: list[dict]) -> str:
             f"{'chord' if r['chord'] else 'Newton'} | {r['steps']} | "
             f"{r['straight_points']}+{r['buckled_points']} | {r['bps']} | {r['folds']} | "
             f"{r['straight_ms_per_point']:.2f} | {r['buckled_ms_per_point']:.2f} | "
-            f"{r['ratio_per_point_vs_auto']:.2f} | {r['ratio_whole_run_vs_auto']:.2f} |")
+            f"{r['ratio_per_point_vs_auto']:.2f} | {r['ratio_whole_run_vs_auto']:.2f} |"
+        )
     return "\n".join(out) + "\n"
 
 
@@ -122,20 +164,45 @@ def main() -> None:
     ap.add_argument("--json", default="benchmarks/bench_rod.json")
     ap.add_argument("--table", default="benchmarks/bench_rod.md")
     args = ap.parse_args()
-    rows = [row_of(case, mon, comp, args.repeat)
-            for case in ("anisotropic", "isotropic_half") for mon in (True, False)
-            for comp in (True, False)]
+    rows = [
+        row_of(case, mon, comp, args.repeat)
+        for case in ("anisotropic", "isotropic_half")
+        for mon in (True, False)
+        for comp in (True, False)
+    ]
     for mon in (False, True):
-        rows.append(row_of("anisotropic", mon, True, args.repeat, AUTO_COUNT_STEPS,
-                           "AUTO's point count"))
-    rows.append(row_of("anisotropic", False, True, args.repeat, AUTO_COUNT_STEPS,
-                       "AUTO's point count", chord=False))
+        rows.append(
+            row_of("anisotropic", mon, True, args.repeat, AUTO_COUNT_STEPS, "AUTO's point count")
+        )
+    rows.append(
+        row_of(
+            "anisotropic",
+            False,
+            True,
+            args.repeat,
+            AUTO_COUNT_STEPS,
+            "AUTO's point count",
+            chord=False,
+        )
+    )
     text = table(rows)
     print(text)
-    for path, content in ((args.json, json.dumps(
-            {"auto07p": AUTO, "rows": rows, "versions": versions(), "repeat": args.repeat,
-             "steps": {"default": DEFAULT_STEPS, "auto_count": AUTO_COUNT_STEPS}}, indent=2)),
-                          (args.table, text)):
+    for path, content in (
+        (
+            args.json,
+            json.dumps(
+                {
+                    "auto07p": AUTO,
+                    "rows": rows,
+                    "versions": versions(),
+                    "repeat": args.repeat,
+                    "steps": {"default": DEFAULT_STEPS, "auto_count": AUTO_COUNT_STEPS},
+                },
+                indent=2,
+            ),
+        ),
+        (args.table, text),
+    ):
         if path:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             Path(path).write_text(content)

@@ -44,9 +44,13 @@ from rodcont.runner import initial_guess
 def bratu_two(cut: float = 0.5) -> BVP:
     prob = BVP("bratu2", parameters={"lambda": 0.0})
     for name, ell in (("left", cut), ("right", 1.0 - cut)):
-        prob.add_segment(name, ["u", "v"],
-                         lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])], length=ell,
-                         guess=lambda s, p: np.zeros((len(s), 2)))
+        prob.add_segment(
+            name,
+            ["u", "v"],
+            lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])],
+            length=ell,
+            guess=lambda s, p: np.zeros((len(s), 2)),
+        )
     prob.add_conditions("dirichlet", lambda a, b, p: [a["left", "u"], b["right", "u"]])
     prob.glue("left", "right")
     return prob
@@ -65,8 +69,9 @@ def chain(n_a: int, n_b: int) -> BVP:
     n_glue, n_left = min(n_a, n_b), n_a // 2
     prob.add_conditions("left", lambda x0, x1, p: [x0["a", k] for k in a[:n_left]])
     prob.glue("a", "b", b[:n_glue])
-    prob.add_conditions("right", lambda x0, x1, p: [
-        x1["b", k] for k in b[: n_a + n_b - n_left - n_glue]])
+    prob.add_conditions(
+        "right", lambda x0, x1, p: [x1["b", k] for k in b[: n_a + n_b - n_left - n_glue]]
+    )
     return prob
 
 
@@ -85,8 +90,9 @@ def one_run(name: str) -> dict:
     prob = build()
     coll = Collocation(prob, ntst, 4, ["lambda"])
     st = {"ds": 0.1, "ds_max": 0.5, "max_steps": 60, "adapt_every": 3, **extra}
-    cont = Continuer(coll, make_corrector("newton", 1e-8, 8), Settings("lambda", **st),
-                     prob.parameters)
+    cont = Continuer(
+        coll, make_corrector("newton", 1e-8, 8), Settings("lambda", **st), prob.parameters
+    )
     if generic:  # the fallback mixed block sizes took before condensation grouped them
         cont.bm = BorderedMatrix(coll.jac_sparsity)
         cont.corr.setup(coll, cont.ev, cont.bm)
@@ -104,11 +110,18 @@ def one_run(name: str) -> dict:
         t1 = time.perf_counter()
         cont.bm.factor(jnz, border, rhs)
         times.append(time.perf_counter() - t1)
-    out = {"factor_us": 1e6 * min(times), "case": name, "ntst": list(coll.ntsts),
-           "states": [s.n for s in prob.segments],
-           "unknowns": coll.size, "solver": type(cont.bm).__name__, "points": len(br.points),
-           "wall_s": wall, "ms_per_point": 1e3 * wall / len(br.points),
-           "newton_iterations": cont.stats.newton_iterations}
+    out = {
+        "factor_us": 1e6 * min(times),
+        "case": name,
+        "ntst": list(coll.ntsts),
+        "states": [s.n for s in prob.segments],
+        "unknowns": coll.size,
+        "solver": type(cont.bm).__name__,
+        "points": len(br.points),
+        "wall_s": wall,
+        "ms_per_point": 1e3 * wall / len(br.points),
+        "newton_iterations": cont.stats.newton_iterations,
+    }
     if prob.name.startswith("bratu"):
         out["fold_error"] = lp[0].params["lambda"] - bratu.fold_lambda() if lp else None
     return out
@@ -117,8 +130,11 @@ def one_run(name: str) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out", default="benchmarks/bench_segments.json",
-                    help="JSON results; the Markdown table goes beside it (.md)")
+    ap.add_argument(
+        "--out",
+        default="benchmarks/bench_segments.json",
+        help="JSON results; the Markdown table goes beside it (.md)",
+    )
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
     load_before = os.getloadavg()[0]
@@ -132,15 +148,22 @@ def main(argv=None) -> int:
         row["wall_s"] = statistics.median(r["wall_s"] for r in runs)
         row["factor_us"] = min(r["factor_us"] for r in runs)
         rows.append(row)
-        print(f"{name:34s} {row['solver']:18s} {row['points']:3d} points "
-              f"{row['ms_per_point']:7.3f} ms/point {row['factor_us']:8.1f} µs/factorisation",
-              flush=True)
+        print(
+            f"{name:34s} {row['solver']:18s} {row['points']:3d} points "
+            f"{row['ms_per_point']:7.3f} ms/point {row['factor_us']:8.1f} µs/factorisation",
+            flush=True,
+        )
     load_after = os.getloadavg()[0]
     from rodcont.results import versions
 
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    meta = {"repeats": args.repeats, "load_1min_before": load_before,
-            "load_1min_after": load_after, "cpus": os.cpu_count(), "versions": versions()}
+    meta = {
+        "repeats": args.repeats,
+        "load_1min_before": load_before,
+        "load_1min_after": load_after,
+        "cpus": os.cpu_count(),
+        "versions": versions(),
+    }
     with open(args.out, "w") as fh:
         json.dump({"rows": rows, **meta}, fh, indent=2)
     text = table(rows, meta)
@@ -152,19 +175,24 @@ def main(argv=None) -> int:
 
 
 def table(rows, meta) -> str:
-    out = [f"Medians of {meta['repeats']} runs, NCOL = 4; load average "
-           f"{meta['load_1min_before']:.1f} before, {meta['load_1min_after']:.1f} after "
-           f"({meta['cpus']} CPUs).", "",
-           "| case | states | NTST | unknowns | solver | points | Newton its | ms / point | "
-           "µs / factorisation | fold error |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"Medians of {meta['repeats']} runs, NCOL = 4; load average "
+        f"{meta['load_1min_before']:.1f} before, {meta['load_1min_after']:.1f} after "
+        f"({meta['cpus']} CPUs).",
+        "",
+        "| case | states | NTST | unknowns | solver | points | Newton its | ms / point | "
+        "µs / factorisation | fold error |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         fe = r.get("fold_error")
-        out.append(f"| {r['case']} | {'+'.join(map(str, r['states']))} | "
-                   f"{'+'.join(map(str, r['ntst']))} | {r['unknowns']} | {r['solver']} | "
-                   f"{r['points']} | {r['newton_iterations']} | {r['ms_per_point']:.3f} | "
-                   f"{r['factor_us']:.0f} | "
-                   f"{'' if fe is None else f'{fe:+.1e}'} |")
+        out.append(
+            f"| {r['case']} | {'+'.join(map(str, r['states']))} | "
+            f"{'+'.join(map(str, r['ntst']))} | {r['unknowns']} | {r['solver']} | "
+            f"{r['points']} | {r['newton_iterations']} | {r['ms_per_point']:.3f} | "
+            f"{r['factor_us']:.0f} | "
+            f"{'' if fe is None else f'{fe:+.1e}'} |"
+        )
     return "\n".join(out) + "\n"
 
 

@@ -88,8 +88,12 @@ def ceiling() -> float:
 def _timed(name: str, fn, results: dict) -> None:
     before, cpu = _load(), _cpu()
     wall = fn()
-    results[name] = {"wall_s": wall, "cpu_s": _cpu() - cpu, "load_before": before,
-                     "load_after": _load()}
+    results[name] = {
+        "wall_s": wall,
+        "cpu_s": _cpu() - cpu,
+        "load_before": before,
+        "load_after": _load(),
+    }
     print(f"{name}: {wall:.1f} s (load {before} -> {results[name]['load_after']})", flush=True)
 
 
@@ -98,8 +102,10 @@ def _special(folder: Path) -> dict[str, list]:
     out = {}
     for s in sorted(folder.glob("*/summary.json")):
         d = json.loads(s.read_text())
-        out[s.parent.name] = [(p["label"], p["parameters"]["turns"],
-                               p["monitors"].get("extension")) for p in d["special_points"]]
+        out[s.parent.name] = [
+            (p["label"], p["parameters"]["turns"], p["monitors"].get("extension"))
+            for p in d["special_points"]
+        ]
     return out
 
 
@@ -120,8 +126,12 @@ def main() -> None:
     ap.add_argument("--forces", default=",".join(map(str, TABLE1_PN)))
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "bench_sweep.json"))
     ap.add_argument("--table", default=str(ROOT / "benchmarks" / "bench_sweep.md"))
-    ap.add_argument("--samples", type=int, default=2,
-                    help="rounds of the four ways (interleaved: the load drifts)")
+    ap.add_argument(
+        "--samples",
+        type=int,
+        default=2,
+        help="rounds of the four ways (interleaved: the load drifts)",
+    )
     args = ap.parse_args()
     forces = args.forces.split(",")
     work = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
@@ -134,46 +144,70 @@ def main() -> None:
     summary = {}
     for w in ways:
         speed = [s["single"]["wall_s"] / s[w]["wall_s"] for s in samples]
-        summary[w] = {"wall_s": [s[w]["wall_s"] for s in samples],
-                      "speedup_vs_single": speed,
-                      "median_speedup": statistics.median(speed)}
+        summary[w] = {
+            "wall_s": [s[w]["wall_s"] for s in samples],
+            "speedup_vs_single": speed,
+            "median_speedup": statistics.median(speed),
+        }
     if "dask_2" in ways:
         summary["dask_2"]["overhead_vs_local_2"] = [
-            s["dask_2"]["wall_s"] / s["local_2"]["wall_s"] - 1 for s in samples]
+            s["dask_2"]["wall_s"] / s["local_2"]["wall_s"] - 1 for s in samples
+        ]
     per_run = {}
     for f in forces:
         sm = json.loads((work / "s0" / "single" / f"tension={f}" / "summary.json").read_text())
         per_run[f] = {k: sm["timing"][k] for k in ("build_s", "continuation_s", "steps")}
-    doc = {"config": str(CONFIG.relative_to(ROOT)), "forces_pN": forces, "sets": SETS,
-           "cores": os.cpu_count(), "uptime": subprocess.run(["uptime"], capture_output=True,
-                                                             text=True).stdout.strip(),
-           "summary": summary, "samples": samples, "single_runs": per_run,
-           "versions": {"python": sys.version.split()[0]}}
+    doc = {
+        "config": str(CONFIG.relative_to(ROOT)),
+        "forces_pN": forces,
+        "sets": SETS,
+        "cores": os.cpu_count(),
+        "uptime": subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip(),
+        "summary": summary,
+        "samples": samples,
+        "single_runs": per_run,
+        "versions": {"python": sys.version.split()[0]},
+    }
     Path(args.json).write_text(json.dumps(doc, indent=2))
-    rows = ["| way | sample | wall time (s) | CPU (s) | speed-up vs the single runs | load "
-            "before → after | special points vs single |", "|---|---|---|---|---|---|---|"]
+    rows = [
+        "| way | sample | wall time (s) | CPU (s) | speed-up vs the single runs | load "
+        "before → after | special points vs single |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for w in ways:
         for i, s in enumerate(samples):
             r = s[w]
             diff = r.get("max_special_point_difference")
             cpu = "—" if w.startswith("dask") else f"{r['cpu_s']:.1f}"
-            rows.append(f"| {w} | {i + 1} | {r['wall_s']:.1f} | {cpu} | "
-                        f"{summary[w]['speedup_vs_single'][i]:.2f}× | {r['load_before']} → "
-                        f"{r['load_after']} | " + ("—" if diff is None else f"{diff:.1e}")
-                        + " |")
-    rows += ["", "| sample | two busy processes at once, throughput over one (before → after) |",
-             "|---|---|"] + [f"| {i + 1} | {s['machine']['two_process_ratio_before']:.2f}× → "
-                             f"{s['machine']['two_process_ratio_after']:.2f}× |"
-                             for i, s in enumerate(samples)]
-    text = (f"Force sweep, {CONFIG.name}, {len(forces)} forces ({', '.join(forces)} pN), "
-            f"{os.cpu_count()} cores, {len(samples)} interleaved samples; `{doc['uptime']}` at "
-            "the end.\n\n" + "\n".join(rows) + "\n\nMedian speed-up vs the single runs: "
-            + ", ".join(f"{w} {summary[w]['median_speedup']:.2f}×" for w in ways if w != "single"))
+            rows.append(
+                f"| {w} | {i + 1} | {r['wall_s']:.1f} | {cpu} | "
+                f"{summary[w]['speedup_vs_single'][i]:.2f}× | {r['load_before']} → "
+                f"{r['load_after']} | " + ("—" if diff is None else f"{diff:.1e}") + " |"
+            )
+    rows += [
+        "",
+        "| sample | two busy processes at once, throughput over one (before → after) |",
+        "|---|---|",
+    ] + [
+        f"| {i + 1} | {s['machine']['two_process_ratio_before']:.2f}× → "
+        f"{s['machine']['two_process_ratio_after']:.2f}× |"
+        for i, s in enumerate(samples)
+    ]
+    text = (
+        f"Force sweep, {CONFIG.name}, {len(forces)} forces ({', '.join(forces)} pN), "
+        f"{os.cpu_count()} cores, {len(samples)} interleaved samples; `{doc['uptime']}` at "
+        "the end.\n\n"
+        + "\n".join(rows)
+        + "\n\nMedian speed-up vs the single runs: "
+        + ", ".join(f"{w} {summary[w]['median_speedup']:.2f}×" for w in ways if w != "single")
+    )
     if "dask_2" in ways:
-        text += ("; Dask cluster over local_2: "
-                 + ", ".join(f"{100 * o:+.0f} %" for o in summary["dask_2"]["overhead_vs_local_2"])
-                 + "; cluster start-up (not in its rows): "
-                 + ", ".join(f"{s['dask_2']['cluster_startup_s']:.1f} s" for s in samples))
+        text += (
+            "; Dask cluster over local_2: "
+            + ", ".join(f"{100 * o:+.0f} %" for o in summary["dask_2"]["overhead_vs_local_2"])
+            + "; cluster start-up (not in its rows): "
+            + ", ".join(f"{s['dask_2']['cluster_startup_s']:.1f} s" for s in samples)
+        )
     Path(args.table).write_text(text + ".\n")
     print(text)
     shutil.rmtree(work, ignore_errors=True)
@@ -184,30 +218,70 @@ def _sample(work: Path, forces: list[str], grid: list[str], sets: list[str]) -> 
     results: dict = {"machine": {"two_process_ratio_before": ceiling()}}
 
     def single() -> float:
-        return sum(_cli("run", str(CONFIG), "--out", str(work / "single" / f"tension={f}"),
-                        "--set", f"load.tension={f}", *sets) for f in forces)
+        return sum(
+            _cli(
+                "run",
+                str(CONFIG),
+                "--out",
+                str(work / "single" / f"tension={f}"),
+                "--set",
+                f"load.tension={f}",
+                *sets,
+            )
+            for f in forces
+        )
 
     _timed("single", single, results)
     for n in (1, 2):
-        _timed(f"local_{n}", lambda n=n: _cli("sweep", str(CONFIG), *grid, *sets, "--out",
-                                               str(work / f"local_{n}"), "--workers", str(n)),
-               results)
+        _timed(
+            f"local_{n}",
+            lambda n=n: _cli(
+                "sweep",
+                str(CONFIG),
+                *grid,
+                *sets,
+                "--out",
+                str(work / f"local_{n}"),
+                "--workers",
+                str(n),
+            ),
+            results,
+        )
     try:
         from distributed import LocalCluster
     except ImportError:
-        print("dask not installed: pip install \"rodcont[dask]\"; no cluster row")
+        print('dask not installed: pip install "rodcont[dask]"; no cluster row')
     else:
         t0 = time.perf_counter()
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          dashboard_address=None) as cluster:
+        with LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster:
             startup = time.perf_counter() - t0
-            _timed("dask_2", lambda: _cli("sweep", str(CONFIG), *grid, *sets, "--out",
-                                          str(work / "dask_2"), "--scheduler",
-                                          cluster.scheduler_address), results)
+            _timed(
+                "dask_2",
+                lambda: _cli(
+                    "sweep",
+                    str(CONFIG),
+                    *grid,
+                    *sets,
+                    "--out",
+                    str(work / "dask_2"),
+                    "--scheduler",
+                    cluster.scheduler_address,
+                ),
+                results,
+            )
             results["dask_2"]["cluster_startup_s"] = startup
     results["machine"]["two_process_ratio_after"] = ceiling()
-    print(f"two busy processes at once: {results['machine']['two_process_ratio_before']:.2f}x "
-          f"-> {results['machine']['two_process_ratio_after']:.2f}x of one", flush=True)
+    print(
+        f"two busy processes at once: {results['machine']['two_process_ratio_before']:.2f}x "
+        f"-> {results['machine']['two_process_ratio_after']:.2f}x of one",
+        flush=True,
+    )
     ref = _special(work / "single")
     for name in results:
         if name not in ("single", "machine"):

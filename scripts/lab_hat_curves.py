@@ -36,14 +36,13 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-KB_PN_NM = 1.380649e-2          # k_B in pN nm / K
-PHI3_COEFF = 1.65805            # the paper's fit of phi3(theta)
+KB_PN_NM = 1.380649e-2  # k_B in pN nm / K
+PHI3_COEFF = 1.65805  # the paper's fit of phi3(theta)
 RISE_NM = 0.34
 HELICAL_REPEAT_BP = 10.5
 
 #: lambda-DNA rows of the paper's Table 1 (force pN, theta rad, K3/K0)
-LAMBDA_ROWS = ((0.25, 0.427, 1.88), (0.44, 0.467, 1.92), (1.1, 0.488, 1.86),
-               (2.95, 0.507, 1.62))
+LAMBDA_ROWS = ((0.25, 0.427, 1.88), (0.44, 0.467, 1.92), (1.1, 0.488, 1.86), (2.95, 0.507, 1.62))
 
 
 @dataclass
@@ -54,14 +53,14 @@ class LabCurve:
     theta: float
     rho_nm: float
     k3k0: float
-    z0: float                 # true relative extension at the hat centre
+    z0: float  # true relative extension at the hat centre
     slope_nm_per_turn: float  # true plectonemic slope dZ/dn
-    buckling_turns: float     # true crossing of top and line (relative to the centre)
-    centre_turns: float       # hat centre in recorded turns (= encoder offset)
+    buckling_turns: float  # true crossing of top and line (relative to the centre)
+    centre_turns: float  # hat centre in recorded turns (= encoder offset)
     turns: np.ndarray = field(repr=False)
     extension_nm: np.ndarray = field(repr=False)
     force_rows: np.ndarray = field(repr=False)
-    sweep: np.ndarray = field(repr=False)       # "up" / "down"
+    sweep: np.ndarray = field(repr=False)  # "up" / "down"
     time_s: np.ndarray = field(repr=False)
 
 
@@ -85,15 +84,33 @@ def _softmin(a, b, width):
     return m - width * np.log1p(np.exp(-np.abs(a - b) / width))
 
 
-def make_curve(force: float, theta: float, k3k0: float, *, basepairs: float = 48502,
-               A: float = 51.0, kT: float = 4.173, rng=None, noise_nm: float = 15.0,
-               drift_nm: float = 0.0, offset_nm: float = 0.0, encoder_offset: float = 0.0,
-               step: float = 1.0, n_min: float | None = None, n_max: float | None = None,
-               end_fraction: float = 0.25, c2: float | None = None, c4: float = 0.005,
-               corner_nm: float = 15.0, hysteresis_turns: float = 2.0,
-               symmetric_below_pN: float = 0.5, force_jitter: float = 0.0,
-               surface_nm: float | None = None,
-               sweeps: str = "updown", dwell_s: float = 1.0) -> LabCurve:
+def make_curve(
+    force: float,
+    theta: float,
+    k3k0: float,
+    *,
+    basepairs: float = 48502,
+    A: float = 51.0,
+    kT: float = 4.173,
+    rng=None,
+    noise_nm: float = 15.0,
+    drift_nm: float = 0.0,
+    offset_nm: float = 0.0,
+    encoder_offset: float = 0.0,
+    step: float = 1.0,
+    n_min: float | None = None,
+    n_max: float | None = None,
+    end_fraction: float = 0.25,
+    c2: float | None = None,
+    c4: float = 0.005,
+    corner_nm: float = 15.0,
+    hysteresis_turns: float = 2.0,
+    symmetric_below_pN: float = 0.5,
+    force_jitter: float = 0.0,
+    surface_nm: float | None = None,
+    sweeps: str = "updown",
+    dwell_s: float = 1.0,
+) -> LabCurve:
     """One force's hat curve as recorded (see the module docstring)."""
     rng = np.random.default_rng() if rng is None else rng
     L = basepairs * RISE_NM
@@ -109,8 +126,7 @@ def make_curve(force: float, theta: float, k3k0: float, *, basepairs: float = 48
         return Z0 * (1 - c2 * u**2 - c4 * u**4)
 
     n_cross = brentq(lambda n: top(n) - plectonemic_Z(n, Z0, L, rho, theta, k3k0), 0, 2 * nb)
-    n_end = brentq(lambda n: plectonemic_Z(n, Z0, L, rho, theta, k3k0) - end_fraction * Z0,
-                   0, 1e6)
+    n_end = brentq(lambda n: plectonemic_Z(n, Z0, L, rho, theta, k3k0) - end_fraction * Z0, 0, 1e6)
     lo = -min(n_end, 1.2 * nb) if n_min is None else n_min
     hi = n_end if n_max is None else n_max
     grid = np.arange(math.ceil(lo / step) * step, hi + 1e-9, step)
@@ -123,31 +139,47 @@ def make_curve(force: float, theta: float, k3k0: float, *, basepairs: float = 48
 
     def branch(n, up: bool):
         a = np.abs(n) if force < symmetric_below_pN else n
-        tp = top(np.minimum(a, n_cross))   # the top is not continued past the crossing
+        tp = top(np.minimum(a, n_cross))  # the top is not continued past the crossing
         pl = plectonemic_Z(a, Z0, L, rho, theta, k3k0)
         z = _softmin(tp, pl, corner_nm)
-        if up:      # metastable top beyond the crossing, then a jump
+        if up:  # metastable top beyond the crossing, then a jump
             z = np.where((a > n_cross) & (a < n_cross + hysteresis_turns), tp, z)
-        if force >= symmetric_below_pN:   # denaturing negative side: top, then nearly flat
+        if force >= symmetric_below_pN:  # denaturing negative side: top, then nearly flat
             neg = n < 0
-            flat = top(-nb) - 0.05 * abs(plectonemic_Z(1, Z0, L, rho, theta, k3k0)
-                                         - plectonemic_Z(0, Z0, L, rho, theta, k3k0)) \
-                * np.maximum(0, -n - nb)
+            flat = top(-nb) - 0.05 * abs(
+                plectonemic_Z(1, Z0, L, rho, theta, k3k0)
+                - plectonemic_Z(0, Z0, L, rho, theta, k3k0)
+            ) * np.maximum(0, -n - nb)
             z = np.where(neg, np.where(-n < nb, top(n), flat), z)
         return z
 
     Z = np.where(sweep == "up", branch(n_true, True), branch(n_true, False))
-    if surface_nm is not None:      # the bead meets the surface: an end plateau
+    if surface_nm is not None:  # the bead meets the surface: an end plateau
         Z = -_softmin(-Z, -np.full(Z.shape, surface_nm), corner_nm)
     Z = Z + offset_nm + drift_nm * t / max(t[-1], 1.0)
     if noise_nm > 0:
         Z = Z + rng.normal(0, noise_nm, Z.size)
-    f_rows = force * (1 + force_jitter * rng.standard_normal(Z.size)) if force_jitter else \
-        np.full(Z.size, force)
-    slope = (plectonemic_Z(1, Z0, L, rho, theta, k3k0) - plectonemic_Z(0, Z0, L, rho, theta,
-                                                                        k3k0))
-    return LabCurve(force, theta, rho, k3k0, z0, float(slope), float(n_cross),
-                    float(encoder_offset), n_true + encoder_offset, Z, f_rows, sweep, t)
+    f_rows = (
+        force * (1 + force_jitter * rng.standard_normal(Z.size))
+        if force_jitter
+        else np.full(Z.size, force)
+    )
+    slope = plectonemic_Z(1, Z0, L, rho, theta, k3k0) - plectonemic_Z(0, Z0, L, rho, theta, k3k0)
+    return LabCurve(
+        force,
+        theta,
+        rho,
+        k3k0,
+        z0,
+        float(slope),
+        float(n_cross),
+        float(encoder_offset),
+        n_true + encoder_offset,
+        Z,
+        f_rows,
+        sweep,
+        t,
+    )
 
 
 def make_dataset(rows=LAMBDA_ROWS, *, seed: int | None = 0, **kw) -> list[LabCurve]:
@@ -156,9 +188,16 @@ def make_dataset(rows=LAMBDA_ROWS, *, seed: int | None = 0, **kw) -> list[LabCur
     return [make_curve(f, th, k, rng=rng, **kw) for f, th, k in rows]
 
 
-def write_csv(curves, path, *, columns=("force_pN", "turns", "extension_nm"),
-              delimiter: str = ",", extension_scale: float = 1.0, extra_sweep: bool = False,
-              blank_every: int = 0) -> Path:
+def write_csv(
+    curves,
+    path,
+    *,
+    columns=("force_pN", "turns", "extension_nm"),
+    delimiter: str = ",",
+    extension_scale: float = 1.0,
+    extra_sweep: bool = False,
+    blank_every: int = 0,
+) -> Path:
     """Write curves as one table; ``columns`` renames (force, turns, extension).
 
     ``extension_scale`` multiplies the extension (1e-3 writes micrometres);
@@ -174,8 +213,9 @@ def write_csv(curves, path, *, columns=("force_pN", "turns", "extension_nm"),
         for c in curves:
             for f, n, z, s in zip(c.force_rows, c.turns, c.extension_nm, c.sweep, strict=True):
                 k += 1
-                cell = "" if blank_every and k % blank_every == 0 else repr(float(z) *
-                                                                             extension_scale)
+                cell = (
+                    "" if blank_every and k % blank_every == 0 else repr(float(z) * extension_scale)
+                )
                 row = [repr(float(f)), repr(float(n)), cell] + ([s] if extra_sweep else [])
                 w.writerow(row)
     return path
@@ -192,8 +232,10 @@ def write_per_force(curves, directory, *, with_force_column: bool = False) -> li
             w = csv.writer(fh)
             w.writerow((["force_pN"] if with_force_column else []) + ["turns", "extension_nm"])
             for f, n, z in zip(c.force_rows, c.turns, c.extension_nm, strict=True):
-                w.writerow(([repr(float(f))] if with_force_column else [])
-                           + [repr(float(n)), repr(float(z))])
+                w.writerow(
+                    ([repr(float(f))] if with_force_column else [])
+                    + [repr(float(n)), repr(float(z))]
+                )
         out.append(p)
     return out
 
@@ -208,14 +250,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--encoder-offset", type=float, default=0.0)
     p.add_argument("--step", type=float, default=1.0)
     args = p.parse_args(argv)
-    curves = make_dataset(seed=args.seed, noise_nm=args.noise_nm, drift_nm=args.drift_nm,
-                          offset_nm=args.offset_nm, encoder_offset=args.encoder_offset,
-                          step=args.step)
+    curves = make_dataset(
+        seed=args.seed,
+        noise_nm=args.noise_nm,
+        drift_nm=args.drift_nm,
+        offset_nm=args.offset_nm,
+        encoder_offset=args.encoder_offset,
+        step=args.step,
+    )
     write_csv(curves, args.out, extra_sweep=True)
     print(f"wrote {len(curves)} forces to {args.out}")
     for c in curves:
-        print(f"  f = {c.force_pN:g} pN: theta {c.theta:.4f}, rho {c.rho_nm:.4f} nm, "
-              f"K3/K0 {c.k3k0:.4f}, z0 {c.z0:.5f}, buckling {c.buckling_turns:.1f} turns")
+        print(
+            f"  f = {c.force_pN:g} pN: theta {c.theta:.4f}, rho {c.rho_nm:.4f} nm, "
+            f"K3/K0 {c.k3k0:.4f}, z0 {c.z0:.5f}, buckling {c.buckling_turns:.1f} turns"
+        )
     return 0
 
 

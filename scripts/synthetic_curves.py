@@ -41,8 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--curve", type=_curve, action="append", help="F:THETA:RHO:K3K0 (repeat)")
-    src.add_argument("--table", choices=("1", "2"), help="use the paper's Table 1 or 2 "
-                     "(with its A, length and self-consistent kT unless given)")
+    src.add_argument(
+        "--table",
+        choices=("1", "2"),
+        help="use the paper's Table 1 or 2 "
+        "(with its A, length and self-consistent kT unless given)",
+    )
     p.add_argument("--A", type=float, help="persistence length (nm)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--kT", type=float, help="thermal energy (pN nm)")
@@ -55,8 +59,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wlc", choices=("marko-siggia", "asymptote"), default="marko-siggia")
     p.add_argument("--n-points", type=int, default=61, help="points at n >= 0 per force")
     p.add_argument("--turn-step", type=float, help="fixed turn spacing instead of --n-points")
-    p.add_argument("--transition-fraction", type=float, default=0.3,
-                   help="transition half-width / buckling sigma")
+    p.add_argument(
+        "--transition-fraction",
+        type=float,
+        default=0.3,
+        help="transition half-width / buckling sigma",
+    )
     p.add_argument("--negative-side", choices=("mirror", "plateau", "none"), default="mirror")
     p.add_argument("--noise-nm", type=float, default=0.0)
     p.add_argument("--seed", type=int)
@@ -66,8 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.table:
             tab = TABLE1 if args.table == "1" else TABLE2
-            specs = [CurveSpec(f, th, k, rho) for f, th, rho, k in
-                     zip(tab.force, tab.theta, tab.rho, tab.k3k0, strict=True)]
+            specs = [
+                CurveSpec(f, th, k, rho)
+                for f, th, rho, k in zip(tab.force, tab.theta, tab.rho, tab.k3k0, strict=True)
+            ]
             A = args.A if args.A is not None else tab.A_nm
             bp = args.basepairs if (args.basepairs or args.contour_length_nm) else tab.basepairs
             default_kT = self_consistent_kT(tab).adopted
@@ -83,21 +93,33 @@ def main(argv: list[str] | None = None) -> int:
             kT = default_kT
         else:
             p.error("--kT or --temperature-K is required with --curve")
-        L = contour_length_nm(length_nm=args.contour_length_nm,
-                              basepairs=None if args.contour_length_nm else bp,
-                              rise_nm=args.rise_nm)
+        L = contour_length_nm(
+            length_nm=args.contour_length_nm,
+            basepairs=None if args.contour_length_nm else bp,
+            rise_nm=args.rise_nm,
+        )
         curves = generate_curves(
-            specs, A_nm=A, kT=kT, length_nm=L,
+            specs,
+            A_nm=A,
+            kT=kT,
+            length_nm=L,
             pitch_nm=helical_pitch_nm(args.helical_repeat_bp, args.rise_nm),
-            wlc_model=args.wlc, n_points=args.n_points, turn_step=args.turn_step,
-            transition_fraction=args.transition_fraction, negative_side=args.negative_side,
-            noise_nm=args.noise_nm, seed=args.seed)
+            wlc_model=args.wlc,
+            n_points=args.n_points,
+            turn_step=args.turn_step,
+            transition_fraction=args.transition_fraction,
+            negative_side=args.negative_side,
+            noise_nm=args.noise_nm,
+            seed=args.seed,
+        )
         write_response_csv(curves, args.out)
     except DNAError as exc:
         print(f"synthetic_curves: error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {len(curves)} curves to {args.out} (A = {A:g} nm, kT = {kT:.4g} pN nm, "
-          f"L = {L:g} nm)")
+    print(
+        f"wrote {len(curves)} curves to {args.out} (A = {A:g} nm, kT = {kT:.4g} pN nm, "
+        f"L = {L:g} nm)"
+    )
     return 0
 
 

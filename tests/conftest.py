@@ -9,10 +9,12 @@ from rodcont.runner import initial_guess
 
 def make_continuer(prob, ntst, ncol, free, corrector="newton", **settings):
     coll = Collocation(prob, ntst, ncol, free)
-    cont = Continuer(coll, make_corrector(corrector, 1e-8, 8), Settings(free[0], **settings),
-                     prob.parameters)
-    return cont, cont.start(initial_guess(coll, prob, cont.mesh),
-                            direction=np.sign(settings.get("ds", 1.0)))
+    cont = Continuer(
+        coll, make_corrector(corrector, 1e-8, 8), Settings(free[0], **settings), prob.parameters
+    )
+    return cont, cont.start(
+        initial_guess(coll, prob, cont.mesh), direction=np.sign(settings.get("ds", 1.0))
+    )
 
 
 @pytest.fixture

@@ -31,6 +31,7 @@ def _rhs(K3: float, F: np.ndarray):
         c3 = (M[0] * d3[0] + M[1] * d3[1] + M[2] * d3[2]) / K3
         om = [c1 * d1[k] + c2 * d2[k] + c3 * d3[k] for k in range(3)]
         return d3 + _cross(om, d1) + _cross(om, d2) + _cross(om, d3) + _cross(Fl, d3)
+
     return f
 
 
@@ -59,8 +60,9 @@ def perp(R: np.ndarray, cz: float, n: float) -> np.ndarray:
     return d - (d @ a) * a
 
 
-def one_contact(x: np.ndarray, n: float | None, f: float, K3: float, rho: float,
-                dF_zero: bool = False):
+def one_contact(
+    x: np.ndarray, n: float | None, f: float, K3: float, rho: float, dF_zero: bool = False
+):
     """Residual and pieces of the one-contact half rod.
 
     ``x = [M0 (3), Fx, Fy, s1, dF or n, Cz]``: with ``dF_zero`` (the contact onset) the fifth
@@ -80,11 +82,13 @@ def one_contact(x: np.ndarray, n: float | None, f: float, K3: float, rho: float,
     return np.array(res), dict(n=n, dF=dF, F0=F0, F1=F1, y1=y1, y2=y2, s1=s1)
 
 
-def solve_one_contact(guess: np.ndarray, n: float | None, f: float, K3: float, rho: float,
-                      dF_zero: bool = False) -> dict:
+def solve_one_contact(
+    guess: np.ndarray, n: float | None, f: float, K3: float, rho: float, dF_zero: bool = False
+) -> dict:
     """Solve :func:`one_contact` from ``guess``; returns n, z, torque, ΔF, s1, F0, F1, H."""
-    x, info, ier, msg = fsolve(lambda x: one_contact(x, n, f, K3, rho, dF_zero)[0], guess,
-                               xtol=1e-13, full_output=True)
+    x, info, ier, msg = fsolve(
+        lambda x: one_contact(x, n, f, K3, rho, dF_zero)[0], guess, xtol=1e-13, full_output=True
+    )
     res, d = one_contact(x, n, f, K3, rho, dF_zero)
     if ier != 1 and np.max(np.abs(res)) > 1e-9:
         raise RuntimeError(f"shooting did not converge: {msg} (residual {res})")
@@ -92,16 +96,24 @@ def solve_one_contact(guess: np.ndarray, n: float | None, f: float, K3: float, r
     t1, M1, d1, d2 = y1[9:12], y1[12:15], y1[3:6], y1[6:9]
     m = np.array([M1 @ d1, M1 @ d2, M1 @ t1])
     e = 0.5 * (m[0] ** 2 + m[1] ** 2 + m[2] ** 2 / K3)
-    return dict(n=d["n"], z=2 * y2[2], torque=float(x[2]), dF=d["dF"], s1=x[5],
-                residual=float(np.max(np.abs(res))), x=x,
-                H_left=e + d["F0"] @ t1, H_right=e + d["F1"] @ t1)
+    return dict(
+        n=d["n"],
+        z=2 * y2[2],
+        torque=float(x[2]),
+        dF=d["dF"],
+        s1=x[5],
+        residual=float(np.max(np.abs(res))),
+        x=x,
+        H_left=e + d["F0"] @ t1,
+        H_right=e + d["F1"] @ t1,
+    )
 
 
 def k_contacts(x: np.ndarray, n: float, f: float, K3: float, rho: float, k: int):
     """Residual of the half rod with ``k`` contacts, ``x = [M0 (3), Fx, Fy, s_1..s_k,
     ΔF_1..ΔF_k, Cz]``; also the forces on the pieces and the states at the contacts."""
     M0, Fx, Fy = x[:3], x[3], x[4]
-    s, dF, cz = x[5:5 + k], x[5 + k:5 + 2 * k], x[5 + 2 * k]
+    s, dF, cz = x[5 : 5 + k], x[5 + k : 5 + 2 * k], x[5 + 2 * k]
     F = np.array([Fx, Fy, f])
     y, s_prev, res, forces, at = start(M0), 0.0, [], [F], []
     for i in range(k):
@@ -116,8 +128,7 @@ def k_contacts(x: np.ndarray, n: float, f: float, K3: float, rho: float, k: int)
     return np.array(midpoint(y, F, n) + res + [cz - y[2]]), forces, at, y
 
 
-def solve_k_contacts(guess: np.ndarray, n: float, f: float, K3: float, rho: float, k: int
-                     ) -> dict:
+def solve_k_contacts(guess: np.ndarray, n: float, f: float, K3: float, rho: float, k: int) -> dict:
     """Solve :func:`k_contacts` from ``guess``: z, torque, s, ΔF, H on both sides of each
     contact."""
     x = fsolve(lambda x: k_contacts(x, n, f, K3, rho, k)[0], guess, xtol=1e-13)
@@ -129,5 +140,11 @@ def solve_k_contacts(guess: np.ndarray, n: float, f: float, K3: float, rho: floa
         d1, d2, t, M = yi[3:6], yi[6:9], yi[9:12], yi[12:15]
         e = 0.5 * ((M @ d1) ** 2 + (M @ d2) ** 2 + (M @ t) ** 2 / K3)
         H.append((e + forces[i] @ t, e + forces[i + 1] @ t))
-    return dict(z=2 * y[2], torque=float(x[2]), s=x[5:5 + k], dF=x[5 + k:5 + 2 * k], H=H,
-                residual=float(np.max(np.abs(res))))
+    return dict(
+        z=2 * y[2],
+        torque=float(x[2]),
+        s=x[5 : 5 + k],
+        dF=x[5 + k : 5 + 2 * k],
+        H=H,
+        residual=float(np.max(np.abs(res))),
+    )

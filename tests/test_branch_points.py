@@ -18,18 +18,34 @@ from rodcont.bvp import BVP
 def two_mode(delta: float) -> BVP:
     p = BVP("two_mode", parameters={"lam": 8.0})
     p.add_segment(
-        "s", ["u", "up", "w", "wp"],
-        lambda s, x, q: [x["up"], -q["lam"] * x["u"] + x["u"] ** 3, x["wp"],
-                         -(1 + delta) * q["lam"] * x["w"] + x["w"] ** 3 + 0.1 * x["u"] * x["w"]],
-        guess=lambda s, q: np.zeros((len(s), 4)))
+        "s",
+        ["u", "up", "w", "wp"],
+        lambda s, x, q: [
+            x["up"],
+            -q["lam"] * x["u"] + x["u"] ** 3,
+            x["wp"],
+            -(1 + delta) * q["lam"] * x["w"] + x["w"] ** 3 + 0.1 * x["u"] * x["w"],
+        ],
+        guess=lambda s, q: np.zeros((len(s), 4)),
+    )
     p.add_conditions("dirichlet", lambda a, b, q: [a["u"], b["u"], a["w"], b["w"]])
     p.add_monitor("up0", lambda sol: sol.start("up"))
     return p
 
 
 def _bps(continuer, delta, test, ds):
-    cont, start = continuer(two_mode(delta), 10, 4, ["lam"], ds=ds, ds_max=ds, max_steps=40,
-                            bounds={"lam": (7.0, 12.0)}, adapt_every=0, bp_test=test)
+    cont, start = continuer(
+        two_mode(delta),
+        10,
+        4,
+        ["lam"],
+        ds=ds,
+        ds_max=ds,
+        max_steps=40,
+        bounds={"lam": (7.0, 12.0)},
+        adapt_every=0,
+        bp_test=test,
+    )
     br = cont.follow(start)
     return [p for p in br.special if p.type == "BP"]
 
@@ -48,8 +64,18 @@ def test_close_pair_found_and_told_apart(continuer, delta):
 
 
 def test_switching_at_each_of_a_close_pair_follows_its_own_mode(continuer):
-    cont, start = continuer(two_mode(0.01), 10, 4, ["lam"], ds=0.5, ds_max=0.5, max_steps=40,
-                            bounds={"lam": (7.0, 12.0)}, adapt_every=0, bp_test="subspace")
+    cont, start = continuer(
+        two_mode(0.01),
+        10,
+        4,
+        ["lam"],
+        ds=0.5,
+        ds_max=0.5,
+        max_steps=40,
+        bounds={"lam": (7.0, 12.0)},
+        adapt_every=0,
+        bp_test="subspace",
+    )
     br = cont.follow(start)
     bp1, bp2 = [p for p in br.special if p.type == "BP"]
     cont.set.max_steps = 5
@@ -80,8 +106,6 @@ def test_subspace_test_agrees_with_determinant_on_simple_points(continuer):
     np.testing.assert_allclose(a, b, rtol=0, atol=2e-13)
 
 
-
-
 def test_subspace_bases_are_paired():
     """The bases of the subspace test span the smallest singular directions and are paired:
     Vᵀ M⁻¹ U is diagonal (else two close reduced eigenvalues can form a complex pair across a
@@ -99,8 +123,9 @@ def test_subspace_bases_are_paired():
     # measured: off-diagonal 1.5e-16 of the diagonal, the singular values to 2.2e-12 (three
     # rounds of inverse iteration), the σ returned equal to that diagonal bit for bit
     assert np.max(np.abs(H - np.diag(np.diag(H)))) <= 2e-15 * np.max(np.abs(H))
-    np.testing.assert_allclose(sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=2e-11,
-                               atol=0)
+    np.testing.assert_allclose(
+        sorted(np.abs(np.diag(H))), [1 / 1.1e-4, 1 / 1e-4], rtol=2e-11, atol=0
+    )
     # the σ returned are that diagonal: the point's reduced matrix diag(1/σ) without a solve
     np.testing.assert_allclose(np.diag(H), sigma, rtol=1e-14, atol=0)
 
@@ -112,8 +137,11 @@ def test_small_eigensolver_and_the_warm_reduced_matrix():
     from rodcont.linalg import DenseLU
 
     rng = np.random.default_rng(8)
-    for H in (np.array([[1.0, 0.3], [0.2, -0.5]]), np.array([[0.0, -2.0], [1.0, 0.1]]),
-              rng.standard_normal((4, 4))):
+    for H in (
+        np.array([[1.0, 0.3], [0.2, -0.5]]),
+        np.array([[0.0, -2.0], [1.0, 0.1]]),
+        rng.standard_normal((4, 4)),
+    ):
         w, Y = _eig(H)
         ref = np.linalg.eigvals(H)
         # both LAPACK dgeev: measured 0; unit vectors 1.1e-16, residual 4.6e-16 of |H|

@@ -28,8 +28,17 @@ def test_closed_form_fold():
 
 
 def _fold(continuer, ntst, ncol, corrector="newton", adapt=3, segments=1):
-    cont, start = continuer(bratu.build(segments), ntst, ncol, ["lambda"], corrector=corrector,
-                            ds=0.1, ds_max=0.5, max_steps=60, adapt_every=adapt)
+    cont, start = continuer(
+        bratu.build(segments),
+        ntst,
+        ncol,
+        ["lambda"],
+        corrector=corrector,
+        ds=0.1,
+        ds_max=0.5,
+        max_steps=60,
+        adapt_every=adapt,
+    )
     br = cont.follow(start)
     folds = [p for p in br.special if p.type == "LP"]
     assert len(folds) == 1, [p.label for p in br.special]

@@ -120,11 +120,14 @@ def test_branch_point_hidden_by_an_approximate_test_is_found_behind_the_point(tm
     assert abs(bp.params["turns"] - found[False][1].params["turns"]) <= 1e-13  # measured 8e-15
 
 
-@pytest.mark.parametrize("case, settings", [
-    ("a stop in the same step", {"bounds": {"turns": (0.0, NC_LONG + 5e-5)}}),
-    ("the branch ending at the hider", {"max_steps": 10}),
-    ("the subspace test, the hider adapted", {"bp_test": "subspace", "adapt_every": 10}),
-])
+@pytest.mark.parametrize(
+    "case, settings",
+    [
+        ("a stop in the same step", {"bounds": {"turns": (0.0, NC_LONG + 5e-5)}}),
+        ("the branch ending at the hider", {"max_steps": 10}),
+        ("the subspace test, the hider adapted", {"bp_test": "subspace", "adapt_every": 10}),
+    ],
+)
 def test_hidden_branch_point_found_where_no_next_step_would_re_test(case, settings):
     """Three ways the next step's look back would never come (found by review): a bound
     crossed in the step that reaches the hider (both ends are then re-tested before the stop

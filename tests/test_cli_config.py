@@ -46,8 +46,16 @@ def test_run_writes_results(tmp_path):
     assert abs(sps["UZ1"]["monitors"]["u_max"] - 1.0) < 1e-9
     with open(out / summary["branches"][0]["file"]) as fh:
         rows = list(csv.DictReader(fh))
-    assert {"step", "lambda", "u_max", "ds", "newton_iterations", "error_estimate",
-            "test_fold", "test_bp_sign"} <= set(rows[0])
+    assert {
+        "step",
+        "lambda",
+        "u_max",
+        "ds",
+        "newton_iterations",
+        "error_estimate",
+        "test_fold",
+        "test_bp_sign",
+    } <= set(rows[0])
     # full double precision in the CSV
     lam = [float(r["lambda"]) for r in rows if r["label"] == "LP1"][0]
     assert lam == lp["parameters"]["lambda"]
@@ -60,8 +68,21 @@ def test_run_writes_results(tmp_path):
 def test_set_override_and_ipopt(tmp_path):
     cfg = _write(tmp_path, BRATU)
     out = tmp_path / "o2"
-    assert main(["run", str(cfg), "--out", str(out), "--set", "solver.corrector=ipopt",
-                 "--set", "continuation.max_steps=40"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(cfg),
+                "--out",
+                str(out),
+                "--set",
+                "solver.corrector=ipopt",
+                "--set",
+                "continuation.max_steps=40",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["config"]["solver"]["corrector"] == "ipopt"
     lp = [p for p in summary["special_points"] if p["type"] == "LP"][0]
@@ -73,9 +94,23 @@ def test_restart_from_label(tmp_path):
     out = tmp_path / "o3"
     assert main(["run", str(cfg), "--out", str(out)]) == 0
     out2 = tmp_path / "o4"
-    assert main(["run", str(cfg), "--out", str(out2), "--set",
-                 f"continuation.restart={out}/solutions/UZ1.npz", "--set",
-                 "continuation.max_steps=5", "--set", "continuation.events=[]"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(cfg),
+                "--out",
+                str(out2),
+                "--set",
+                f"continuation.restart={out}/solutions/UZ1.npz",
+                "--set",
+                "continuation.max_steps=5",
+                "--set",
+                "continuation.events=[]",
+            ]
+        )
+        == 0
+    )
     rows = list(csv.DictReader(open(out2 / "branch_1.csv")))
     first = json.loads((out / "summary.json").read_text())
     uz = [p for p in first["special_points"] if p["label"] == "UZ1"][0]
@@ -85,7 +120,8 @@ def test_restart_from_label(tmp_path):
 
 def test_user_problem_file(tmp_path):
     user = tmp_path / "myprob.py"
-    user.write_text(textwrap.dedent("""
+    user.write_text(
+        textwrap.dedent("""
         import casadi as ca
         import numpy as np
         from rodcont.bvp import BVP
@@ -99,12 +135,16 @@ def test_user_problem_file(tmp_path):
             p.add_conditions("mixed", lambda a, b, q: [a["u"] + b["u"], mu * (a["u"] - b["u"])])
             p.add_monitor("v0", lambda sol: sol.start("v"))
             return p
-    """))
-    cfg = _write(tmp_path, textwrap.dedent(f"""
+    """)
+    )
+    cfg = _write(
+        tmp_path,
+        textwrap.dedent(f"""
         problem: {user}:make
         continuation: {{parameter: lam, ds: 0.1, ds_max: 0.5, max_steps: 50}}
         output: {{plot: false}}
-    """))
+    """),
+    )
     out = tmp_path / "o5"
     assert main(["run", str(cfg), "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -112,20 +152,23 @@ def test_user_problem_file(tmp_path):
     assert abs(lp["parameters"]["lam"] - bratu.fold_lambda()) < 1e-9
 
 
-@pytest.mark.parametrize("override,needle", [
-    ("continuation.bogus=1", "continuation.bogus"),
-    ("discretization.ntst=0", "discretization.ntst"),
-    ("discretization.ncol=9", "discretization.ncol"),
-    ("discretization.ntst=ten", "discretization.ntst"),
-    ("continuation.ds_min=1.0", "ds_min"),
-    ("solver.corrector=magic", "solver.corrector"),
-    ("solver.chord=sometimes", "solver.chord"),
-    ("continuation.parameter=mu", "continuation.parameter"),
-    ("problem=nosuch", "nosuch"),
-    ("problem=missing.py:f", "missing.py"),
-    ("parameters.zeta=1", "parameters.zeta"),
-    ("continuation.events=[{monitor: nosuch, value: 1}]", "nosuch"),
-])
+@pytest.mark.parametrize(
+    "override,needle",
+    [
+        ("continuation.bogus=1", "continuation.bogus"),
+        ("discretization.ntst=0", "discretization.ntst"),
+        ("discretization.ncol=9", "discretization.ncol"),
+        ("discretization.ntst=ten", "discretization.ntst"),
+        ("continuation.ds_min=1.0", "ds_min"),
+        ("solver.corrector=magic", "solver.corrector"),
+        ("solver.chord=sometimes", "solver.chord"),
+        ("continuation.parameter=mu", "continuation.parameter"),
+        ("problem=nosuch", "nosuch"),
+        ("problem=missing.py:f", "missing.py"),
+        ("parameters.zeta=1", "parameters.zeta"),
+        ("continuation.events=[{monitor: nosuch, value: 1}]", "nosuch"),
+    ],
+)
 def test_bad_config_gives_one_clear_message(tmp_path, capsys, override, needle):
     cfg = _write(tmp_path, BRATU)
     rc = main(["run", str(cfg), "--out", str(tmp_path / "x"), "--set", override])
@@ -135,8 +178,11 @@ def test_bad_config_gives_one_clear_message(tmp_path, capsys, override, needle):
 
 
 def test_missing_config_file_subprocess(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "rodcont.cli", "run", str(tmp_path / "no.yaml")],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "rodcont.cli", "run", str(tmp_path / "no.yaml")],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2
     assert "config file not found" in r.stderr and "Traceback" not in r.stderr
 
@@ -145,8 +191,20 @@ def test_step_failure_keeps_results(tmp_path):
     # ds_min half of ds: one Newton iteration cannot follow the fold with such steps
     cfg = _write(tmp_path, BRATU)
     out = tmp_path / "o6"
-    rc = main(["run", str(cfg), "--out", str(out), "--set", "solver.max_iterations=1",
-               "--set", "continuation.ds_min=0.05", "--set", "continuation.ds=0.1"])
+    rc = main(
+        [
+            "run",
+            str(cfg),
+            "--out",
+            str(out),
+            "--set",
+            "solver.max_iterations=1",
+            "--set",
+            "continuation.ds_min=0.05",
+            "--set",
+            "continuation.ds=0.1",
+        ]
+    )
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert "ds_min" in summary["branches"][0]["stop_reason"]
@@ -169,22 +227,38 @@ def test_every_shipped_config_is_valid():
 def test_extract_through_the_main_cli(tmp_path, capsys):
     from rodcont.dna.synthetic import CurveSpec, generate_curves, write_response_csv
 
-    specs = [CurveSpec(force_pN=f, theta_rad=th, K3_over_K0=k)
-             for f, th, k in [(0.5, 0.44, 1.8), (1.0, 0.47, 1.7)]]
+    specs = [
+        CurveSpec(force_pN=f, theta_rad=th, K3_over_K0=k)
+        for f, th, k in [(0.5, 0.44, 1.8), (1.0, 0.47, 1.7)]
+    ]
     data = generate_curves(specs, A_nm=50.0, kT=4.1, length_nm=16000.0)
     csv_path = tmp_path / "d.csv"
     write_response_csv(data, csv_path)
-    rc = main(["extract", str(csv_path), "--contour-length-nm", "16000",
-               "--persistence-length", "50", "--kT", "4.1", "--out", str(tmp_path / "x"),
-               "--no-plot"])
+    rc = main(
+        [
+            "extract",
+            str(csv_path),
+            "--contour-length-nm",
+            "16000",
+            "--persistence-length",
+            "50",
+            "--kT",
+            "4.1",
+            "--out",
+            str(tmp_path / "x"),
+            "--no-plot",
+        ]
+    )
     assert rc == 0
     rows = list(csv.DictReader(open(tmp_path / "x" / "extraction.csv")))
     assert [round(float(r["theta_rad"]), 6) for r in rows] == [0.44, 0.47]
     assert [round(float(r["K3_over_K0"]), 6) for r in rows] == [1.8, 1.7]
 
 
-@pytest.mark.parametrize("name,message", [("writhe_gauss", "labelled points only"),
-                                          ("no_such_monitor", "neither a parameter")])
+@pytest.mark.parametrize(
+    "name,message",
+    [("writhe_gauss", "labelled points only"), ("no_such_monitor", "neither a parameter")],
+)
 def test_event_on_a_label_only_or_unknown_monitor_refused(tmp_path, capsys, name, message):
     # a labels-only monitor is never evaluated at ordinary points: refused before any step
     text = textwrap.dedent(f"""

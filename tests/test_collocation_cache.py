@@ -24,8 +24,16 @@ def _sizes_2_1_2() -> BVP:
     p.add_segment("a", ["u", "v"], bratu, length=0.4)
     p.add_segment("b", ["w"], lambda s, x, q: [x["w"] * 0 + 1.0], length=0.5)
     p.add_segment("c", ["u", "v"], bratu, length=0.6)
-    p.add_conditions("bc", lambda a, b, q: [a["a", "u"], b["c", "u"], a["b", "w"],
-                                            b["a", "u"] - a["c", "u"], b["a", "v"] - a["c", "v"]])
+    p.add_conditions(
+        "bc",
+        lambda a, b, q: [
+            a["a", "u"],
+            b["c", "u"],
+            a["b", "w"],
+            b["a", "u"] - a["c", "u"],
+            b["a", "v"] - a["c", "v"],
+        ],
+    )
     return p
 
 
@@ -53,8 +61,9 @@ def _higher_derivative(coll, u, mesh, si):
 
 
 def _mesh(rng, ntst, nseg):
-    return np.concatenate([np.r_[0.0, np.sort(rng.uniform(size=ntst - 1)), 1.0]
-                           for _ in range(nseg)])
+    return np.concatenate(
+        [np.r_[0.0, np.sort(rng.uniform(size=ntst - 1)), 1.0] for _ in range(nseg)]
+    )
 
 
 def test_results_do_not_depend_on_the_call_history(prob):
@@ -75,8 +84,7 @@ def _bratu_exact(lam: float):
     """States (u, u') of the lower Bratu solution on [0, 1] (closed form, independent of the
     collocation): u = 2 ln(cosh(θ/4) / cosh(θ(x − 1/2)/2)), θ = √(2λ) cosh(θ/4)."""
     th = brentq(lambda t: t - math.sqrt(2 * lam) * math.cosh(t / 4), 1e-12, bratu.fold_theta())
-    return lambda x: np.stack([bratu.exact_solution(th, x), -th * np.tanh(th * (x - 0.5) / 2)],
-                              -1)
+    return lambda x: np.stack([bratu.exact_solution(th, x), -th * np.tanh(th * (x - 0.5) / 2)], -1)
 
 
 def _solved(prob, ncol, meshes):
@@ -89,8 +97,9 @@ def _solved(prob, ncol, meshes):
     ev = Evaluator(coll, coll.param_vector(prob.parameters), mesh)
     rows, colind, (nr, nc) = coll.jac_sparsity
     fix = csc_array(([1.0], ([0], [nc - 1])), shape=(1, nc))  # λ fixed
-    u = coll.from_function(mesh, [lambda sg, n=lay.n: np.zeros((len(sg), n))
-                                  for lay in coll.layout], [lam])
+    u = coll.from_function(
+        mesh, [lambda sg, n=lay.n: np.zeros((len(sg), n)) for lay in coll.layout], [lam]
+    )
     for _ in range(20):
         r, jnz = ev(u)
         J = csc_array((np.ravel(jnz), np.asarray(rows), np.asarray(colind)), shape=(nr, nc))
@@ -99,8 +108,10 @@ def _solved(prob, ncol, meshes):
         if np.max(np.abs(du)) < 1e-14:
             break
     exact, sig = _bratu_exact(lam), np.linspace(0.0, 1.0, 2001)
-    true = max(np.abs(coll.evaluate(u, mesh, si, sig) - exact(x0 + ln * sig)).max()
-               for si, x0, ln in ((0, 0.0, 0.4), (2, 0.4, 0.6)))
+    true = max(
+        np.abs(coll.evaluate(u, mesh, si, sig) - exact(x0 + ln * sig)).max()
+        for si, x0, ln in ((0, 0.0, 0.4), (2, 0.4, 0.6))
+    )
     true = max(true, np.abs(coll.evaluate(u, mesh, 1, sig)[:, 0] - 0.5 * sig).max())
     return coll.error_estimate(u, mesh), true
 
@@ -135,8 +146,9 @@ def test_mesh_density_matches_the_numpy_jumps(coll):
         d, _ = _higher_derivative(coll, u, mesh, si)
         # the Euclidean norm over the states (rotation invariant), to the power 1/(m+1):
         # measured <= 2.2e-16 relative (three random points and meshes)
-        np.testing.assert_allclose(dens[si], np.linalg.norm(d, axis=1) ** (1 / (coll.ncol + 1)),
-                                   rtol=2e-15, atol=0)
+        np.testing.assert_allclose(
+            dens[si], np.linalg.norm(d, axis=1) ** (1 / (coll.ncol + 1)), rtol=2e-15, atol=0
+        )
 
 
 def test_weights_and_remesh(coll):

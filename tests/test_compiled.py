@@ -16,17 +16,24 @@ from rodcont.problems import bratu, elastica
 from rodcont.rod import scenes
 from rodcont.runner import initial_guess
 
-needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                              reason="no C compiler")
+needs_cc = pytest.mark.skipif(
+    shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"
+)
 
 PROBLEMS = {  # one segment; conditions + free parameter; integrals + free parameters; two
     # segments with an integral on one of them
     "bratu": (lambda: bratu.build(), ["lambda"]),
     "elastica": (lambda: elastica.build(), ["P", "Q"]),
-    "rod_half": (lambda: scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0}),
-                 None),
-    "rod_full2": (lambda: scenes.twisted_rod(rod={"twist_stiffness": 1.5, "formulation": "full"},
-                                             load={"tension": 10.0}), None),
+    "rod_half": (
+        lambda: scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0}),
+        None,
+    ),
+    "rod_full2": (
+        lambda: scenes.twisted_rod(
+            rod={"twist_stiffness": 1.5, "formulation": "full"}, load={"tension": 10.0}
+        ),
+        None,
+    ),
 }
 
 
@@ -42,8 +49,7 @@ def test_compiled_equals_the_virtual_machine(name):
     u = rng.standard_normal(coll.size)
     p = coll.param_vector(prob.parameters) + 0.1
     mesh = np.tile(np.sort(np.concatenate([[0.0, 1.0], rng.random(11)])), len(prob.segments))
-    F0, J0 = (np.array(a) for a in Evaluator(
-        Collocation(prob, 12, 4, free), p, mesh)(u))
+    F0, J0 = (np.array(a) for a in Evaluator(Collocation(prob, 12, 4, free), p, mesh)(u))
     F1, J1 = Evaluator(coll, p, mesh)(u)
     # the same operations per entry but in other orders (integral rows: per-interval partials
     # summed): measured <= 5e-20 relative to the largest entry. Not tightened to that: another
@@ -63,9 +69,12 @@ def test_compiled_branch_equals_the_virtual_machines():
     for compiled in (False, True):
         prob = elastica.build()
         coll = Collocation(prob, 12, 4, ["P", "Q"], compiled=compiled)
-        cont = Continuer(coll, make_corrector("newton", 1e-8, 8),
-                         Settings("P", ds=1.0, ds_max=5.0, max_steps=60, bounds={"P": (-1, 90)}),
-                         prob.parameters)
+        cont = Continuer(
+            coll,
+            make_corrector("newton", 1e-8, 8),
+            Settings("P", ds=1.0, ds_max=5.0, max_steps=60, bounds={"P": (-1, 90)}),
+            prob.parameters,
+        )
         br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
         out.append([p.params["P"] for p in br.special if p.type == "BP"])
     assert len(out[0]) >= 2 and len(out[0]) == len(out[1])
@@ -85,16 +94,18 @@ def test_without_a_compiler_the_virtual_machine_is_used(monkeypatch, tmp_path, c
 def test_compiled_rod_monitors_equal_the_virtual_machines():
     from rodcont.rod.kernel import kernel
 
-    prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5, "bending_stiffness_2": 1.02},
-                              load={"tension": 10.0})
+    prob = scenes.twisted_rod(
+        rod={"twist_stiffness": 1.5, "bending_stiffness_2": 1.02}, load={"tension": 10.0}
+    )
     free = ["turns"] + prob.free
     kc, kv = (kernel(Collocation(prob, 12, 4, free, compiled=c)) for c in (True, False))
     assert kc.compiled and not kv.compiled
     rng = np.random.default_rng(5)
     u = rng.standard_normal(kc.coll.size)
     mesh = np.sort(np.concatenate([[0.0, 1.0], rng.random(11)]))
-    a, b = (k(u, mesh, 1.0, np.array([1.0, 1.02, 1.5]), np.array([0.1, -0.2, 10.0]))
-            for k in (kc, kv))
+    a, b = (
+        k(u, mesh, 1.0, np.array([1.0, 1.02, 1.5]), np.array([0.1, -0.2, 10.0])) for k in (kc, kv)
+    )
     # the same expressions, evaluated by generated C and by the virtual machine: measured
     # equal to the last bit (the tolerance allows another compiler's ulp-level differences)
     for name in ("R", "t", "q", "M", "fuller_den", "hamiltonian"):
@@ -112,10 +123,11 @@ def test_a_damaged_cached_library_is_rebuilt(monkeypatch, tmp_path):
     lib.unlink()  # a new file (the loaded one stays mapped): as another process would leave it
     lib.write_bytes(b"not a shared library")
     # another process (this one has the library loaded under that name already)
-    code = ("from rodcont.collocation import Collocation; from rodcont.problems import bratu; "
-            "print(Collocation(bratu.build(), 8, 3, ['lambda'], compiled=True).compiled)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    code = (
+        "from rodcont.collocation import Collocation; from rodcont.problems import bratu; "
+        "print(Collocation(bratu.build(), 8, 3, ['lambda'], compiled=True).compiled)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "True" and "compiling it again" in out.stderr
     assert lib.stat().st_size > 100
 
@@ -139,26 +151,46 @@ def _multi():
     b = BVP("multi")
     for n, v in [("lam", 1.0), ("L", 2.0), ("c", 0.3), ("k", 0.7), ("unused", 0.1)]:
         b.add_parameter(n, v)
-    b.add_segment("A", ["x", "y"],
-                  lambda s, x, p: [x["y"], -p["lam"] * ca.sin(x["x"]) + s * p["k"]],
-                  length=lambda p: p["L"])
-    b.add_segment("B", ["u", "v", "w"],
-                  lambda s, x, p: [x["v"], x["w"] * p["c"], -x["u"] + p["lam"]], length=1.5)
-    b.add_segment("C", ["z"], lambda s, x, p: [p["k"] * x["z"] ** 2],
-                  length=lambda p: p["L"] * p["c"])
-    b.add_conditions("bc", lambda a, e, p: [a["x"], e["A", "x"] - a["B", "u"] * p["k"],
-                                            a["B", "v"] - e["y"], e["B", "w"] ** 2 - p["c"],
-                                            a["z"] - e["u"], a["w"] * p["L"]])
-    b.add_integral("i1", lambda s, x, p: x["y"] ** 2 * p["k"] if "y" in x else x["u"] * p["L"],
-                   segments=["A", "B"])
+    b.add_segment(
+        "A",
+        ["x", "y"],
+        lambda s, x, p: [x["y"], -p["lam"] * ca.sin(x["x"]) + s * p["k"]],
+        length=lambda p: p["L"],
+    )
+    b.add_segment(
+        "B",
+        ["u", "v", "w"],
+        lambda s, x, p: [x["v"], x["w"] * p["c"], -x["u"] + p["lam"]],
+        length=1.5,
+    )
+    b.add_segment(
+        "C", ["z"], lambda s, x, p: [p["k"] * x["z"] ** 2], length=lambda p: p["L"] * p["c"]
+    )
+    b.add_conditions(
+        "bc",
+        lambda a, e, p: [
+            a["x"],
+            e["A", "x"] - a["B", "u"] * p["k"],
+            a["B", "v"] - e["y"],
+            e["B", "w"] ** 2 - p["c"],
+            a["z"] - e["u"],
+            a["w"] * p["L"],
+        ],
+    )
+    b.add_integral(
+        "i1",
+        lambda s, x, p: x["y"] ** 2 * p["k"] if "y" in x else x["u"] * p["L"],
+        segments=["A", "B"],
+    )
     b.add_integral("i2", lambda s, x, p: x["z"] * p["c"] + s if "z" in x else p["L"] * 0.1)
     b.add_integral("i3", lambda s, x, p: x["v"] * p["lam"] * s, segments=["B"])
     return b
 
 
 @needs_cc
-@pytest.mark.parametrize("free", [["lam", "L", "c", "k"], ["c", "unused", "lam", "k"],
-                                  ["L", "k", "lam", "c"]])
+@pytest.mark.parametrize(
+    "free", [["lam", "L", "c", "k"], ["c", "unused", "lam", "k"], ["L", "k", "lam", "c"]]
+)
 def test_compiled_multi_segment_problem(free):
     cc, cv = Collocation(_multi(), 7, 3, free, compiled=True), Collocation(_multi(), 7, 3, free)
     assert cc.compiled
@@ -200,8 +232,9 @@ def test_rod_kernel_falls_back_when_it_cannot_compile(monkeypatch, caplog):
     monkeypatch.setattr(rk, "compile_function", fail)
     prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0})
     with caplog.at_level(logging.WARNING):
-        coll = Collocation(prob, 8, 3, ["turns"] + prob.free, compiled=shutil.which("cc")
-                           is not None)
+        coll = Collocation(
+            prob, 8, 3, ["turns"] + prob.free, compiled=shutil.which("cc") is not None
+        )
     k = rk.kernel(coll)
     assert not k.compiled and k.fn is not None
     if coll.compiled:

@@ -26,19 +26,25 @@ def test_linear_part_formula_matches_link_balance():
     K0, K3, rho, th, L, z0 = 210.0, 380.0, 4.0, 0.45, 1e4, 0.8
     Z0 = z0 * L
     for sigma in (0.02, 0.04):
-        z = z0 * (1 + K0 / K3 * (1 / math.cos(2 * th) - 1) - 4 * math.pi * rho * sigma
-                  / (H * math.sin(2 * th)))
+        z = z0 * (
+            1
+            + K0 / K3 * (1 / math.cos(2 * th) - 1)
+            - 4 * math.pi * rho * sigma / (H * math.sin(2 * th))
+        )
         Z = z * L
-        eps = -1.0                                                   # positive supercoiling
-        tau = -eps * K0 / (2 * rho * K3) * (math.tan(2 * th) - math.sin(2 * th))   # (9)
+        eps = -1.0  # positive supercoiling
+        tau = -eps * K0 / (2 * rho * K3) * (math.tan(2 * th) - math.sin(2 * th))  # (9)
         d_tw = tau * L / (2 * math.pi)
-        l_tails = Z * L / Z0                                          # (13)
-        l_ply = L - l_tails                                           # (12), no loop
-        wr = -eps * l_ply / (4 * math.pi * rho) * math.sin(2 * th)    # (11), (10)
-        dlk14 = L / (4 * math.pi * rho) * (K0 / K3 * (math.tan(2 * th) - math.sin(2 * th))
-                                           + math.sin(2 * th) * (1 - Z / Z0))
-        assert d_tw + wr == pytest.approx(dlk14, rel=1e-12)          # (8) -> (14)
-        assert dlk14 / (L / H) == pytest.approx(sigma, rel=1e-12)    # (15) inverts (14)
+        l_tails = Z * L / Z0  # (13)
+        l_ply = L - l_tails  # (12), no loop
+        wr = -eps * l_ply / (4 * math.pi * rho) * math.sin(2 * th)  # (11), (10)
+        dlk14 = (
+            L
+            / (4 * math.pi * rho)
+            * (K0 / K3 * (math.tan(2 * th) - math.sin(2 * th)) + math.sin(2 * th) * (1 - Z / Z0))
+        )
+        assert d_tw + wr == pytest.approx(dlk14, rel=1e-12)  # (8) -> (14)
+        assert dlk14 / (L / H) == pytest.approx(sigma, rel=1e-12)  # (15) inverts (14)
 
 
 def test_derive_parameters_inverts_the_forward_model():
@@ -47,7 +53,7 @@ def test_derive_parameters_inverts_the_forward_model():
     phi = load_phi3()
     rho = math.sqrt(K0 * phi(th) / f)
     z0 = 0.8
-    alpha = -4 * math.pi * rho * z0 / (H * math.sin(2 * th))   # eqs. (16) and (15)
+    alpha = -4 * math.pi * rho * z0 / (H * math.sin(2 * th))  # eqs. (16) and (15)
     zb = z0 * (1 + (1 / k) * (1 / math.cos(2 * th) - 1))
     t2, r2, k2 = ex.derive_parameters(z0, alpha, zb, K0, f, H, phi)
     assert (t2, r2, k2) == pytest.approx((th, rho, k), rel=1e-12)
@@ -63,7 +69,7 @@ def test_theta_root_errors():
         ex.solve_theta(-1.01 * amax, z0, K0, f, H)
     assert 0 < ex.solve_theta(-0.99 * amax, z0, K0, f, H) < math.pi / 4
     # a non-monotone phi3 gives two roots -> refused
-    bumpy = CallablePhi3(lambda t: 1.65805 * t**4 * (1 + 30 * np.exp(-((t - 0.35) / 0.03) ** 2)))
+    bumpy = CallablePhi3(lambda t: 1.65805 * t**4 * (1 + 30 * np.exp(-(((t - 0.35) / 0.03) ** 2))))
     t_probe = 0.30
     a = -4 * math.pi * z0 * math.sqrt(K0 * bumpy(t_probe) / f) / (H * math.sin(2 * t_probe))
     with pytest.raises(ExtractionError, match="roots"):
@@ -127,16 +133,18 @@ def test_noise_free_round_trip(wlc_model, fit_A):
 def test_manual_window_override():
     curves = generate_curves(SPECS, A_nm=51, kT=4.17, length_nm=L48)
     c = curves[1]
-    r = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
-                   windows={c.force_pN: (200.0, 300.0)})
+    r = ex.extract(
+        _data(curves), length_nm=L48, kT=4.17, A_nm=51, windows={c.force_pN: (200.0, 300.0)}
+    )
     x = r.forces[1]
     assert not x.window_auto and 200 <= x.window_turns_min and x.window_turns_max <= 300
     assert x.theta_rad == pytest.approx(c.theta_rad, rel=1e-9)
     # a window inside the transition is really used, and refused: it starts before the
     # buckling point and is curved (issue 16: it used to give a wrong theta silently)
     sb = c.sigma_buckle * L48 / H
-    r2 = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
-                    windows={c.force_pN: (0.75 * sb, 1.25 * sb)})
+    r2 = ex.extract(
+        _data(curves), length_nm=L48, kT=4.17, A_nm=51, windows={c.force_pN: (0.75 * sb, 1.25 * sb)}
+    )
     bad = r2.forces[1]
     assert bad.status == "failed" and "before the buckling point" in bad.status_reason
     assert "curved" in bad.status_reason and np.isnan(bad.theta_rad)
@@ -157,11 +165,13 @@ def test_linearised_uncertainty_matches_monte_carlo():
 
 def test_detection_options_are_used():
     curves = generate_curves(SPECS, A_nm=51, kT=4.17, length_nm=L48, n_points=61)
-    r = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51,
-                   options=DetectionOptions(guard_fraction=0.5))
+    r = ex.extract(
+        _data(curves), length_nm=L48, kT=4.17, A_nm=51, options=DetectionOptions(guard_fraction=0.5)
+    )
     r0 = ex.extract(_data(curves), length_nm=L48, kT=4.17, A_nm=51)
-    assert all(a.window_npoints < b.window_npoints for a, b in zip(r.forces, r0.forces,
-                                                                   strict=True))
+    assert all(
+        a.window_npoints < b.window_npoints for a, b in zip(r.forces, r0.forces, strict=True)
+    )
 
 
 def test_uniform_ply_closed_form_as_phi3():

@@ -39,7 +39,7 @@ def test_read_any_row_order(good_csv, tmp_path):
     body = lines[1:]
     rng = np.random.default_rng(0)
     shuffled = [body[i] for i in rng.permutation(len(body))]
-    hdr = "extension_nm, force_pN ,turns"   # other column order, spaces
+    hdr = "extension_nm, force_pN ,turns"  # other column order, spaces
     rows = [",".join([r.split(",")[2], r.split(",")[0], r.split(",")[1]]) for r in shuffled]
     p = _write(tmp_path / "shuffled.csv", "\n".join([hdr, *rows]) + "\n")
     a, b = read_response_csv(good_csv), read_response_csv(p)
@@ -49,20 +49,28 @@ def test_read_any_row_order(good_csv, tmp_path):
         np.testing.assert_array_equal(a.curves[f][1], b.curves[f][1])
 
 
-@pytest.mark.parametrize("mutate, match", [
-    (lambda ls: [], "empty file"),
-    (lambda ls: ["# only a comment"], "empty file"),
-    (lambda ls: ["force_pN,turns"] + [",".join(r.split(",")[:2]) for r in ls[1:]],
-     "missing column 'extension_nm'"),
-    (lambda ls: ls[:1] + [r for r in ls[1:] if r.startswith("0.25,")], "1 force"),
-    (lambda ls: ls[:5] + ["1.1,3.0,-12.5"] + ls[5:], r":6: negative extension_nm -12.5"),
-    (lambda ls: ls[:3] + ["1.1,nan,1000"] + ls[3:], r":4: NaN in column 'turns'"),
-    (lambda ls: ls[:3] + ["1.1,2,abc"] + ls[3:], r":4: non-numeric value 'abc' in column "
-                                                  r"'extension_nm'"),
-    (lambda ls: ls[:3] + ["1.1,,1000"] + ls[3:], r":4: empty cell in column 'turns'"),
-    (lambda ls: ls[:3] + ["0,2,1000"] + ls[3:], r":4: force_pN must be positive"),
-    (lambda ls: ls[:3] + ["1.1,2"] + ls[3:], r":4: expected 3 cells"),
-])
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda ls: [], "empty file"),
+        (lambda ls: ["# only a comment"], "empty file"),
+        (
+            lambda ls: ["force_pN,turns"] + [",".join(r.split(",")[:2]) for r in ls[1:]],
+            "missing column 'extension_nm'",
+        ),
+        (lambda ls: ls[:1] + [r for r in ls[1:] if r.startswith("0.25,")], "1 force"),
+        (lambda ls: ls[:5] + ["1.1,3.0,-12.5"] + ls[5:], r":6: negative extension_nm -12.5"),
+        (lambda ls: ls[:3] + ["1.1,nan,1000"] + ls[3:], r":4: NaN in column 'turns'"),
+        (
+            lambda ls: ls[:3] + ["1.1,2,abc"] + ls[3:],
+            r":4: non-numeric value 'abc' in column "
+            r"'extension_nm'",
+        ),
+        (lambda ls: ls[:3] + ["1.1,,1000"] + ls[3:], r":4: empty cell in column 'turns'"),
+        (lambda ls: ls[:3] + ["0,2,1000"] + ls[3:], r":4: force_pN must be positive"),
+        (lambda ls: ls[:3] + ["1.1,2"] + ls[3:], r":4: expected 3 cells"),
+    ],
+)
 def test_bad_inputs_are_reported(good_csv, tmp_path, mutate, match):
     p = _write(tmp_path / "bad.csv", "\n".join(mutate(_lines(good_csv))) + "\n")
     with pytest.raises(DataError, match=match):
@@ -86,15 +94,44 @@ def _run(argv, capsys):
 
 def test_cli_extract_writes_table_and_figure(good_csv, tmp_path, capsys):
     out = tmp_path / "out"
-    code, so, se = _run(["extract", str(good_csv), "--basepairs", "48000",
-                         "--fit-persistence", "--kT", "4.17", "--out", str(out),
-                         "--window", "1.1:150:300", "--monte-carlo", "300"], capsys)
+    code, so, se = _run(
+        [
+            "extract",
+            str(good_csv),
+            "--basepairs",
+            "48000",
+            "--fit-persistence",
+            "--kT",
+            "4.17",
+            "--out",
+            str(out),
+            "--window",
+            "1.1:150:300",
+            "--monte-carlo",
+            "300",
+        ],
+        capsys,
+    )
     assert code == 0, se
     with (out / "extraction.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    need = ["force_pN", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0",
-            "slope_err", "intercept_err", "theta_rad_err", "rho_nm_err", "K3_over_K0_err",
-            "window_turns_min", "window_turns_max", "theta_rad_err_mc"]
+    need = [
+        "force_pN",
+        "z0",
+        "slope",
+        "intercept",
+        "theta_rad",
+        "rho_nm",
+        "K3_over_K0",
+        "slope_err",
+        "intercept_err",
+        "theta_rad_err",
+        "rho_nm_err",
+        "K3_over_K0_err",
+        "window_turns_min",
+        "window_turns_max",
+        "theta_rad_err_mc",
+    ]
     assert all(k in rows[0] for k in need)
     assert [float(r["force_pN"]) for r in rows] == [0.25, 1.1, 2.95]
     assert rows[1]["window_auto"] == "0" and float(rows[1]["window_turns_min"]) >= 150
@@ -110,26 +147,63 @@ def test_cli_temperature_and_length_options(good_csv, tmp_path, capsys):
     a = tmp_path / "a"
     b = tmp_path / "b"
     T = 4.17 / 1.380649e-2
-    assert _run(["extract", str(good_csv), "--contour-length-nm", str(L),
-                 "--persistence-length", "51", "--temperature-K", repr(T), "--out", str(a),
-                 "--no-plot"], capsys)[0] == 0
-    assert _run(["extract", str(good_csv), "--basepairs", "48000", "--persistence-length",
-                 "51", "--kT", "4.17", "--out", str(b), "--no-plot"], capsys)[0] == 0
+    assert (
+        _run(
+            [
+                "extract",
+                str(good_csv),
+                "--contour-length-nm",
+                str(L),
+                "--persistence-length",
+                "51",
+                "--temperature-K",
+                repr(T),
+                "--out",
+                str(a),
+                "--no-plot",
+            ],
+            capsys,
+        )[0]
+        == 0
+    )
+    assert (
+        _run(
+            [
+                "extract",
+                str(good_csv),
+                "--basepairs",
+                "48000",
+                "--persistence-length",
+                "51",
+                "--kT",
+                "4.17",
+                "--out",
+                str(b),
+                "--no-plot",
+            ],
+            capsys,
+        )[0]
+        == 0
+    )
     keys = ["force_pN", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0"]
     with (a / "extraction.csv").open() as fa, (b / "extraction.csv").open() as fb:
         ra, rb = next(csv.DictReader(fa)), next(csv.DictReader(fb))
-    np.testing.assert_allclose([float(ra[k]) for k in keys], [float(rb[k]) for k in keys],
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        [float(ra[k]) for k in keys], [float(rb[k]) for k in keys], rtol=1e-9
+    )
 
 
-@pytest.mark.parametrize("case, match", [
-    ("missing", "no such file"),
-    ("onef", "need at least 2"),
-    ("negext", "negative extension_nm"),
-    ("badwin", "not in the data"),
-    ("badphi", "phi3 table file not found"),
-    ("badkT", "--kT must be positive"),
-])
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        ("missing", "no such file"),
+        ("onef", "need at least 2"),
+        ("negext", "negative extension_nm"),
+        ("badwin", "not in the data"),
+        ("badphi", "phi3 table file not found"),
+        ("badkT", "--kT must be positive"),
+    ],
+)
 def test_cli_bad_input_exit_2(good_csv, tmp_path, capsys, case, match):
     data = good_csv
     extra = []
@@ -137,8 +211,9 @@ def test_cli_bad_input_exit_2(good_csv, tmp_path, capsys, case, match):
     if case == "missing":
         data = tmp_path / "nope.csv"
     elif case == "onef":
-        data = _write(tmp_path / "x.csv", "\n".join(ls[:1] + [r for r in ls[1:]
-                                                              if r.startswith("0.25,")]))
+        data = _write(
+            tmp_path / "x.csv", "\n".join(ls[:1] + [r for r in ls[1:] if r.startswith("0.25,")])
+        )
     elif case == "negext":
         data = _write(tmp_path / "x.csv", "\n".join(ls[:2] + ["1.1,2,-1"] + ls[2:]))
     elif case == "badwin":
@@ -146,8 +221,22 @@ def test_cli_bad_input_exit_2(good_csv, tmp_path, capsys, case, match):
     elif case == "badphi":
         extra = ["--phi", str(tmp_path / "nophi.csv")]
     kT = "-1" if case == "badkT" else "4.17"
-    code, so, se = _run(["extract", str(data), "--basepairs", "48000", "--persistence-length",
-                         "51", "--kT", kT, "--out", str(tmp_path / "o"), *extra], capsys)
+    code, so, se = _run(
+        [
+            "extract",
+            str(data),
+            "--basepairs",
+            "48000",
+            "--persistence-length",
+            "51",
+            "--kT",
+            kT,
+            "--out",
+            str(tmp_path / "o"),
+            *extra,
+        ],
+        capsys,
+    )
     assert code == 2
     assert match in se and "Traceback" not in se
     assert len(se.strip().splitlines()) == 1
@@ -158,12 +247,29 @@ def test_cli_failed_forces_exit_1_with_rows(good_csv, tmp_path, capsys):
     # failed row with the reason, the good forces are still extracted, exit code 1
     ls = _lines(good_csv)
     flat = [f"0.5,{n},{0.8 * L}" for n in range(-20, 60)]
-    flipped = [f"0.7,{-float(r.split(',')[1])!r},{r.split(',')[2]}" for r in ls[1:]
-               if r.startswith("1.1,") and float(r.split(",")[1]) >= -20]
+    flipped = [
+        f"0.7,{-float(r.split(',')[1])!r},{r.split(',')[2]}"
+        for r in ls[1:]
+        if r.startswith("1.1,") and float(r.split(",")[1]) >= -20
+    ]
     data = _write(tmp_path / "x.csv", "\n".join(ls + flat + flipped) + "\n")
     out = tmp_path / "o"
-    code, so, se = _run(["extract", str(data), "--basepairs", "48000", "--persistence-length",
-                         "51", "--kT", "4.17", "--out", str(out), "--no-plot"], capsys)
+    code, so, se = _run(
+        [
+            "extract",
+            str(data),
+            "--basepairs",
+            "48000",
+            "--persistence-length",
+            "51",
+            "--kT",
+            "4.17",
+            "--out",
+            str(out),
+            "--no-plot",
+        ],
+        capsys,
+    )
     assert code == 1
     with (out / "extraction.csv").open() as fh:
         rows = {float(r["force_pN"]): r for r in csv.DictReader(fh)}
@@ -172,18 +278,48 @@ def test_cli_failed_forces_exit_1_with_rows(good_csv, tmp_path, capsys):
     assert rows[0.7]["status"] == "failed" and "flipped" in rows[0.7]["status_reason"]
     assert rows[0.5]["theta_rad"] == "nan"
     assert "f = 0.5 pN failed" in se and "Traceback" not in se
-    assert "status" in so and "K3/K0" in so          # the printed summary table
+    assert "status" in so and "K3/K0" in so  # the printed summary table
     # -q: nothing on stdout, same exit code
-    code, so, se = _run(["extract", str(data), "--basepairs", "48000", "--persistence-length",
-                         "51", "--kT", "4.17", "--out", str(out), "--no-plot", "-q"], capsys)
+    code, so, se = _run(
+        [
+            "extract",
+            str(data),
+            "--basepairs",
+            "48000",
+            "--persistence-length",
+            "51",
+            "--kT",
+            "4.17",
+            "--out",
+            str(out),
+            "--no-plot",
+            "-q",
+        ],
+        capsys,
+    )
     assert code == 1 and so == ""
 
 
 def test_cli_repeated_window_refused(good_csv, tmp_path, capsys):
-    code, so, se = _run(["extract", str(good_csv), "--basepairs", "48000",
-                         "--persistence-length", "51", "--kT", "4.17", "--out",
-                         str(tmp_path / "o"), "--window", "1.1:150:300", "--window",
-                         "1.1:160:280"], capsys)
+    code, so, se = _run(
+        [
+            "extract",
+            str(good_csv),
+            "--basepairs",
+            "48000",
+            "--persistence-length",
+            "51",
+            "--kT",
+            "4.17",
+            "--out",
+            str(tmp_path / "o"),
+            "--window",
+            "1.1:150:300",
+            "--window",
+            "1.1:160:280",
+        ],
+        capsys,
+    )
     assert code == 2 and "--window given twice for force 1.1 pN" in se
 
 
@@ -195,36 +331,100 @@ def test_cli_usage_error_is_exit_2(capsys):
 def test_cli_subprocess_and_generator_script(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     data = tmp_path / "t2.csv"
-    gen = subprocess.run([sys.executable, str(ROOT / "scripts" / "synthetic_curves.py"),
-                          "--table", "2", "--noise-nm", "5", "--seed", "7", "--out", str(data)],
-                         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60)
+    gen = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "synthetic_curves.py"),
+            "--table",
+            "2",
+            "--noise-nm",
+            "5",
+            "--seed",
+            "7",
+            "--out",
+            str(data),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert gen.returncode == 0, gen.stderr
-    ok = subprocess.run([sys.executable, "-m", "rodcont.dna.cli", "extract", str(data),
-                         "--basepairs", "11000", "--persistence-length", "57", "--kT", "4.1358",
-                         "--out", str(tmp_path / "o")],
-                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60)
+    ok = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rodcont.dna.cli",
+            "extract",
+            str(data),
+            "--basepairs",
+            "11000",
+            "--persistence-length",
+            "57",
+            "--kT",
+            "4.1358",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "o" / "extraction.csv").is_file()
     bad = _write(tmp_path / "bad.csv", "force_pN,turns,extension_nm\n1,0,10\n2,0,oops\n")
-    r = subprocess.run([sys.executable, "-m", "rodcont.dna.cli", "extract", str(bad),
-                        "--basepairs", "11000", "--persistence-length", "57", "--kT", "4.1",
-                        "--out", str(tmp_path / "o2")],
-                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rodcont.dna.cli",
+            "extract",
+            str(bad),
+            "--basepairs",
+            "11000",
+            "--persistence-length",
+            "57",
+            "--kT",
+            "4.1",
+            "--out",
+            str(tmp_path / "o2"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert r.returncode == 2
-    assert r.stderr.strip() == (f"rodcont extract: error: {bad}:3: non-numeric value 'oops' "
-                                f"in column 'extension_nm'")
+    assert r.stderr.strip() == (
+        f"rodcont extract: error: {bad}:3: non-numeric value 'oops' in column 'extension_nm'"
+    )
 
 
 def test_cli_verbosity(good_csv, tmp_path, capsys):
     import logging
 
-    argv = ["extract", str(good_csv), "--basepairs", "48000", "--persistence-length", "51",
-            "--kT", "4.17", "--out", str(tmp_path / "o"), "--no-plot"]
+    argv = [
+        "extract",
+        str(good_csv),
+        "--basepairs",
+        "48000",
+        "--persistence-length",
+        "51",
+        "--kT",
+        "4.17",
+        "--out",
+        str(tmp_path / "o"),
+        "--no-plot",
+    ]
     assert main(argv) == 0
     assert not logging.getLogger("rodcont.dna").isEnabledFor(logging.INFO)
     assert main([*argv, "-v"]) == 0
     assert logging.getLogger("rodcont.dna").isEnabledFor(logging.INFO)
     assert main([*argv, "-q"]) == 0
     assert not logging.getLogger("rodcont.dna").isEnabledFor(logging.WARNING)
-    assert capsys.readouterr().out.count("f (pN)") == 2     # the table, not with -q
+    assert capsys.readouterr().out.count("f (pN)") == 2  # the table, not with -q
     logging.getLogger("rodcont.dna").setLevel(logging.NOTSET)

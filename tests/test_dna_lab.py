@@ -44,10 +44,13 @@ def test_rotation_range_short_of_buckling_fails():
     assert ok.status == "ok" and abs(ok.theta_rad - good.theta) < 3 * ok.theta_rad_err
 
 
-@pytest.mark.parametrize("window, reason", [
-    ((60.0, 200.0), "before the buckling point"),     # takes in the top and the corner
-    ((100.0, 200.0), "curved"),                       # takes in the corner
-])
+@pytest.mark.parametrize(
+    "window, reason",
+    [
+        ((60.0, 200.0), "before the buckling point"),  # takes in the top and the corner
+        ((100.0, 200.0), "curved"),  # takes in the corner
+    ],
+)
 def test_manual_window_over_the_corner_fails(window, reason):
     c = lab.make_curve(1.1, 0.488, 1.86, rng=np.random.default_rng(2))
     res = _run([c], windows={1.1: window})
@@ -89,10 +92,9 @@ def test_extension_in_micrometres_fails_with_a_units_message():
     rng = np.random.default_rng(5)
     curves = lab.make_dataset(lab.LAMBDA_ROWS[1:3], seed=5)
     for c in curves:
-        c.extension_nm = c.extension_nm * 1e-3          # um written under an nm column
+        c.extension_nm = c.extension_nm * 1e-3  # um written under an nm column
     res = _run(curves)
-    assert all(x.status == "failed" and "um instead of nm" in x.status_reason
-               for x in res.forces)
+    assert all(x.status == "failed" and "um instead of nm" in x.status_reason for x in res.forces)
     del rng
 
 
@@ -104,11 +106,15 @@ def _spread(n, scale, seed):
     return scale * np.random.default_rng(seed).permutation(norm.ppf((np.arange(n) + 0.5) / n))
 
 
-@pytest.mark.parametrize("fit_A, n_sets", [
-    (False, 30), (True, 15),
-    pytest.param(False, 100, marks=pytest.mark.slow),
-    pytest.param(True, 50, marks=pytest.mark.slow),
-])
+@pytest.mark.parametrize(
+    "fit_A, n_sets",
+    [
+        (False, 30),
+        (True, 15),
+        pytest.param(False, 100, marks=pytest.mark.slow),
+        pytest.param(True, 50, marks=pytest.mark.slow),
+    ],
+)
 def test_pulls_and_coverage_with_drift_and_offsets(fit_A, n_sets):
     """Pulls within +-3 and 2-sigma coverage over seeds, drift and offsets included.
 
@@ -127,16 +133,26 @@ def test_pulls_and_coverage_with_drift_and_offsets(fit_A, n_sets):
     offs, drifts = _spread(n_sets, 40.0, 7), _spread(n_sets, 20.0, 8)
     pulls, corr_pred, first = [], [], []
     for k in range(n_sets):
-        curves = lab.make_dataset(rows, seed=100 + k, noise_nm=15, encoder_offset=0.13,
-                                  offset_nm=offs[k], drift_nm=drifts[k])
+        curves = lab.make_dataset(
+            rows,
+            seed=100 + k,
+            noise_nm=15,
+            encoder_offset=0.13,
+            offset_nm=offs[k],
+            drift_nm=drifts[k],
+        )
         kw = dict(fit_persistence=True, A_nm=None) if fit_A else {}
         res = _run(curves, extension_offset_err_nm=float(np.hypot(40, 10)), **kw)
         pp = []
         for c, x in zip(curves, res.forces, strict=True):
             assert x.status == "ok", x.status_reason
-            pp.append([(x.theta_rad - c.theta) / x.theta_rad_err,
-                       (x.rho_nm - c.rho_nm) / x.rho_nm_err,
-                       (x.K3_over_K0 - c.k3k0) / x.K3_over_K0_err])
+            pp.append(
+                [
+                    (x.theta_rad - c.theta) / x.theta_rad_err,
+                    (x.rho_nm - c.rho_nm) / x.rho_nm_err,
+                    (x.K3_over_K0 - c.k3k0) / x.K3_over_K0_err,
+                ]
+            )
         pulls += pp
         first.append([pp[0][0], pp[-1][0]])
         R = res.cov_results
@@ -157,8 +173,9 @@ def test_offset_without_its_systematic_is_a_bias():
     rows = (lab.LAMBDA_ROWS[2],)
     a = _run(lab.make_dataset(rows, seed=9, noise_nm=15)).forces[0]
     b = _run(lab.make_dataset(rows, seed=9, noise_nm=15, offset_nm=50.0)).forces[0]
-    c = _run(lab.make_dataset(rows, seed=9, noise_nm=15, offset_nm=50.0),
-             extension_offset_err_nm=50.0).forces[0]
+    c = _run(
+        lab.make_dataset(rows, seed=9, noise_nm=15, offset_nm=50.0), extension_offset_err_nm=50.0
+    ).forces[0]
     shift = abs(b.theta_rad - a.theta_rad)
     assert shift > 4 * b.theta_rad_err
     assert shift < 1.5 * c.theta_rad_err and c.theta_rad == b.theta_rad
@@ -177,12 +194,18 @@ def test_extension_offset_fitted_with_A():
         assert x.status == "ok"
         assert abs(x.theta_rad - c.theta) < 3 * x.theta_rad_err
         assert abs(x.K3_over_K0 - c.k3k0) < 3 * x.K3_over_K0_err
-        assert abs(x.z0 - c.z0) < 3 * x.z0_err             # z(0) reported without the offset
+        assert abs(x.z0 - c.z0) < 3 * x.z0_err  # z(0) reported without the offset
     # not fitted and not declared: the same data give theta several sigma off (via A)
     bad = _run(curves, fit_persistence=True, A_nm=None)
-    assert max(abs(x.theta_rad - c.theta) / x.theta_rad_err
-               for c, x in zip(curves, bad.forces, strict=True)) > 3.5   # measured 3.8
+    assert (
+        max(
+            abs(x.theta_rad - c.theta) / x.theta_rad_err
+            for c, x in zip(curves, bad.forces, strict=True)
+        )
+        > 3.5
+    )  # measured 3.8
     from rodcont.dna.errors import DNAError
+
     with pytest.raises(DNAError, match="needs fit_persistence"):
         _run(curves, fit_extension_offset=True)
 
@@ -192,8 +215,12 @@ def test_combined_k3k0_uses_the_shared_covariance():
     # A fitted and an offset uncertainty (forces positively correlated) its error exceeds
     # the naive independent-forces error
     rows = ((0.44, 0.467, 1.8), (1.1, 0.488, 1.8), (2.95, 0.507, 1.8))
-    res = _run(lab.make_dataset(rows, seed=11, noise_nm=15), fit_persistence=True,
-               A_nm=None, extension_offset_err_nm=40.0)
+    res = _run(
+        lab.make_dataset(rows, seed=11, noise_nm=15),
+        fit_persistence=True,
+        A_nm=None,
+        extension_offset_err_nm=40.0,
+    )
     R = res.cov_results
     assert R[2, 5] > 0 and R[5, 8] > 0
     comb = res.combined_K3_over_K0
@@ -202,7 +229,7 @@ def test_combined_k3k0_uses_the_shared_covariance():
     e = np.array([x.K3_over_K0_err for x in res.forces])
     naive = 1 / np.sqrt(np.sum(1 / e**2))
     assert comb.err > 1.2 * naive
-    assert comb.chi2 < 13.8           # chi2(2 dof) 99.9 % quantile
+    assert comb.chi2 < 13.8  # chi2(2 dof) 99.9 % quantile
     # the mean stays within the values (the GLS mean did not: 1.50 on Table 1's
     # 1.58-2.01 with A fitted, Peelle's pertinent puzzle)
     k = np.array([x.K3_over_K0 for x in res.forces])
@@ -213,16 +240,21 @@ def test_combined_k3k0_within_the_values_on_table1():
     from rodcont.dna.paper import TABLE1
     from rodcont.dna.synthetic import CurveSpec, generate_curves
 
-    specs = [CurveSpec(f, th, k) for f, th, k in zip(TABLE1.force, TABLE1.theta,
-                                                     TABLE1.k3k0, strict=True)]
-    cs = generate_curves(specs, A_nm=51, kT=4.173, length_nm=TABLE1.length_nm,
-                         noise_nm=20, seed=3)
-    res = extract({c.force_pN: (c.turns, c.extension_nm) for c in cs},
-                  length_nm=TABLE1.length_nm, kT=4.173, fit_persistence=True)
+    specs = [
+        CurveSpec(f, th, k)
+        for f, th, k in zip(TABLE1.force, TABLE1.theta, TABLE1.k3k0, strict=True)
+    ]
+    cs = generate_curves(specs, A_nm=51, kT=4.173, length_nm=TABLE1.length_nm, noise_nm=20, seed=3)
+    res = extract(
+        {c.force_pN: (c.turns, c.extension_nm) for c in cs},
+        length_nm=TABLE1.length_nm,
+        kT=4.173,
+        fit_persistence=True,
+    )
     k = np.array([x.K3_over_K0 for x in res.forces])
     comb = res.combined_K3_over_K0
     assert k.min() <= comb.value <= k.max()
-    assert comb.p_value < 1e-3 and comb.err_scaled > comb.err   # the rows differ
+    assert comb.p_value < 1e-3 and comb.err_scaled > comb.err  # the rows differ
 
 
 def test_global_fit_with_one_k3k0():
@@ -234,8 +266,7 @@ def test_global_fit_with_one_k3k0():
     offs = _spread(n, 20.0, 3)
     pulls, chi2 = [], []
     for k in range(n):
-        curves = lab.make_dataset(rows, seed=k, noise_nm=15, encoder_offset=0.13,
-                                  offset_nm=offs[k])
+        curves = lab.make_dataset(rows, seed=k, noise_nm=15, encoder_offset=0.13, offset_nm=offs[k])
         res = _run(curves, fit_persistence=True, A_nm=None, extension_offset_err_nm=20.0)
         sf, cb = res.shared_fit, res.combined_K3_over_K0
         assert sf.dof == 3 and sf.theta_rad.size == 4
@@ -243,8 +274,9 @@ def test_global_fit_with_one_k3k0():
         chi2.append(sf.chi2)
         # per-force angles of the global fit agree with the per-force extraction
         th = np.array([x.theta_rad for x in res.forces])
-        assert np.all(np.abs(sf.theta_rad - th) < 0.5 * np.array(
-            [x.theta_rad_err for x in res.forces]))
+        assert np.all(
+            np.abs(sf.theta_rad - th) < 0.5 * np.array([x.theta_rad_err for x in res.forces])
+        )
     p = np.abs(np.array(pulls))
     assert np.all(p < 3)
     assert 0.5 < np.std(np.array(pulls)[:, 0]) < 1.5

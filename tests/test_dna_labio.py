@@ -36,16 +36,25 @@ def _same(a, b):
 def test_names_units_delimiters_and_extra_columns(curves, tmp_path):
     ref = read_response_csv(lab.write_csv(curves, tmp_path / "ref.csv"))
     # 'Force (pN)', 'rotations', 'extension_um' in um, ';' delimiter, a sweep column
-    p = lab.write_csv(curves, tmp_path / "a.csv", columns=("Force (pN)", "rotations",
-                                                             "extension_um"),
-                      delimiter=";", extension_scale=1e-3, extra_sweep=True)
+    p = lab.write_csv(
+        curves,
+        tmp_path / "a.csv",
+        columns=("Force (pN)", "rotations", "extension_um"),
+        delimiter=";",
+        extension_scale=1e-3,
+        extra_sweep=True,
+    )
     d = read_response_files([p])
     _same(ref, d)
     assert set(np.unique(d.sweeps[d.forces[0]])) == {"up", "down"}
     # tab delimiter, names given on the command-line form, unit from the map
-    p = lab.write_csv(curves, tmp_path / "b.tsv", columns=("F", "magnet position turns",
-                                                             "height"),
-                      delimiter="\t", extension_scale=1e-3)
+    p = lab.write_csv(
+        curves,
+        tmp_path / "b.tsv",
+        columns=("F", "magnet position turns", "height"),
+        delimiter="\t",
+        extension_scale=1e-3,
+    )
     cmap = ColumnMap.parse("force=F,turns=magnet position turns,extension=height,unit=um")
     _same(ref, read_response_files([p], columns=cmap))
     with pytest.raises(DataError, match="missing column 'turns'"):
@@ -66,8 +75,8 @@ def test_empty_cells_are_nan_and_can_be_dropped(curves, tmp_path):
 
 def test_directory_of_per_force_files(curves, tmp_path):
     ref = read_response_csv(lab.write_csv(curves, tmp_path / "ref.csv"))
-    files = lab.write_per_force(curves, tmp_path / "dir")             # no force column
-    _same(ref, read_response_files([tmp_path / "dir"]))               # force from the name
+    files = lab.write_per_force(curves, tmp_path / "dir")  # no force column
+    _same(ref, read_response_files([tmp_path / "dir"]))  # force from the name
     renamed = [f.rename(f.with_name(f"bead3_{k}.csv")) for k, f in enumerate(files)]
     with pytest.raises(DataError, match="give the force of this file with --force"):
         read_response_files(renamed)
@@ -80,8 +89,8 @@ def test_force_jitter_is_grouped(tmp_path):
     jit = lab.make_dataset(ROWS, seed=22, noise_nm=15, force_jitter=0.003)
     p = lab.write_csv(jit, tmp_path / "j.csv")
     with pytest.raises(DataError, match="only 1 point"):
-        read_response_csv(p)                       # exact grouping: every row its own force
-    d = read_response_files([p])                   # default tolerance 2 %
+        read_response_csv(p)  # exact grouping: every row its own force
+    d = read_response_files([p])  # default tolerance 2 %
     assert len(d.forces) == 2
     for f, c in zip(d.forces, jit, strict=True):
         assert f == pytest.approx(np.mean(c.force_rows), rel=1e-12)
@@ -90,13 +99,28 @@ def test_force_jitter_is_grouped(tmp_path):
 
 def test_cli_reads_a_directory_and_um_columns(curves, tmp_path, capsys):
     lab.write_per_force(curves, tmp_path / "dir")
-    p = lab.write_csv(curves, tmp_path / "u.csv", columns=("force", "turns", "z_um"),
-                      extension_scale=1e-3)
+    p = lab.write_csv(
+        curves, tmp_path / "u.csv", columns=("force", "turns", "z_um"), extension_scale=1e-3
+    )
     outs = []
     for data in ([str(tmp_path / "dir")], [str(p)]):
         out = tmp_path / f"o{len(outs)}"
-        code = main(["extract", *data, "--basepairs", "48502", "--persistence-length", "51",
-                     "--kT", "4.173", "--out", str(out), "--no-plot", "-q"])
+        code = main(
+            [
+                "extract",
+                *data,
+                "--basepairs",
+                "48502",
+                "--persistence-length",
+                "51",
+                "--kT",
+                "4.173",
+                "--out",
+                str(out),
+                "--no-plot",
+                "-q",
+            ]
+        )
         assert code == 0, capsys.readouterr().err
         with (out / "extraction.csv").open() as fh:
             outs.append([float(r["theta_rad"]) for r in csv.DictReader(fh)])
@@ -107,7 +131,7 @@ def _write_calisto(path, curves, *, rate_hz=50.0, dwell_s=1.0, tau_s=0.08, seed=
     """Raw traces: each recorded point becomes a dwell with an exponential transient."""
     h5py = pytest.importorskip("h5py")
     rng = np.random.default_rng(seed)
-    pos_of = {0.44: 1.8, 1.1: 1.2}                # magnet position per force (mm)
+    pos_of = {0.44: 1.8, 1.1: 1.2}  # magnet position per force (mm)
     t, pos, rot, z, means = [], [], [], [], []
     now, z_prev = 0.0, None
     k = int(round(rate_hz * dwell_s))
@@ -120,7 +144,7 @@ def _write_calisto(path, curves, *, rate_hz=50.0, dwell_s=1.0, tau_s=0.08, seed=
             pos.append(np.full(k, pos_of[c.force_pN]))
             rot.append(np.full(k, n))
             z.append(zz)
-            means.append((c.force_pN, n, zz[tt >= 0.5].mean()))   # the CSV route's average
+            means.append((c.force_pN, n, zz[tt >= 0.5].mean()))  # the CSV route's average
             now += dwell_s
             z_prev = ext
     with h5py.File(path, "w") as h:
@@ -171,8 +195,7 @@ def test_sweeps_apart_show_drift(tmp_path):
     pulls = {}
     for drift in (0.0, 1000.0):
         cs = lab.make_dataset(ROWS, seed=24, noise_nm=15, drift_nm=drift)
-        d = read_response_files([lab.write_csv(cs, tmp_path / f"s{drift}.csv",
-                                               extra_sweep=True)])
+        d = read_response_files([lab.write_csv(cs, tmp_path / f"s{drift}.csv", extra_sweep=True)])
         rows = sweep_difference_rows(extract_by_sweep(d, **kw))
         pulls[drift] = np.array([r["pull"] for r in rows if r["quantity"] == "theta_rad"])
     # no drift: the sweeps agree (hysteresis sits at the corner, outside the windows);
@@ -185,7 +208,20 @@ def test_sweeps_apart_show_drift(tmp_path):
 
 
 def test_fit_persistence_refuses_micrometres(curves, tmp_path):
-    p = lab.write_csv(curves, tmp_path / "um.csv", extension_scale=1e-3)   # um as nm
-    code = main(["extract", str(p), "--basepairs", "48502", "--fit-persistence",
-                 "--kT", "4.173", "--out", str(tmp_path / "o"), "--no-plot", "-q"])
-    assert code == 2          # issue 16: used to fit A = 0.0035 nm silently
+    p = lab.write_csv(curves, tmp_path / "um.csv", extension_scale=1e-3)  # um as nm
+    code = main(
+        [
+            "extract",
+            str(p),
+            "--basepairs",
+            "48502",
+            "--fit-persistence",
+            "--kT",
+            "4.173",
+            "--out",
+            str(tmp_path / "o"),
+            "--no-plot",
+            "-q",
+        ]
+    )
+    assert code == 2  # issue 16: used to fit A = 0.0035 nm silently

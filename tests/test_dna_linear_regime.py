@@ -10,9 +10,9 @@ from rodcont.dna.synthetic import model_curve
 
 def _curve(noise=0.0, seed=0, n=80, end_flatten=False):
     x = np.linspace(0, 100, n)
-    z0, slope, intercept, w = 0.8, -0.01, 1.1, 8.0     # buckling at n = 30, line from 38
+    z0, slope, intercept, w = 0.8, -0.01, 1.1, 8.0  # buckling at n = 30, line from 38
     z = model_curve(x, z0, slope, intercept, w)
-    if end_flatten:                                     # bead touching the surface
+    if end_flatten:  # bead touching the surface
         z = np.maximum(z, 0.35)
     rng = np.random.default_rng(seed)
     return x, z + rng.normal(0, noise, x.size) if noise else z
@@ -36,7 +36,7 @@ def test_noise_free_window_is_the_exact_line():
 
 
 def test_window_stops_before_an_end_plateau():
-    x, z = _curve(end_flatten=True)             # line reaches 0.35 at n = 75
+    x, z = _curve(end_flatten=True)  # line reaches 0.35 at n = 75
     fit = detect_linear_regime(x, z)
     assert fit.x_max <= 75 and fit.x_min >= 38 - 1e-9
     assert fit.slope == pytest.approx(-0.01, rel=1e-10)

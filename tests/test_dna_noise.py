@@ -33,16 +33,30 @@ def test_noisy_coverage(case):
     specs = [CurveSpec(table.force[i], table.theta[i], table.k3k0[i]) for i in rows]
     pulls = []
     for seed in range(trials):
-        curves = generate_curves(specs, A_nm=table.A_nm, kT=kT, length_nm=table.length_nm,
-                                 noise_nm=noise, seed=1000 + seed)
-        res = extract({c.force_pN: (c.turns, c.extension_nm) for c in curves},
-                      length_nm=table.length_nm, kT=kT, A_nm=table.A_nm)
+        curves = generate_curves(
+            specs,
+            A_nm=table.A_nm,
+            kT=kT,
+            length_nm=table.length_nm,
+            noise_nm=noise,
+            seed=1000 + seed,
+        )
+        res = extract(
+            {c.force_pN: (c.turns, c.extension_nm) for c in curves},
+            length_nm=table.length_nm,
+            kT=kT,
+            A_nm=table.A_nm,
+        )
         for c, x in zip(curves, res.forces, strict=True):
-            pulls.append([(x.theta_rad - c.theta_rad) / x.theta_rad_err,
-                          (x.rho_nm - c.rho_nm) / x.rho_nm_err,
-                          (x.K3_over_K0 - c.K3_over_K0) / x.K3_over_K0_err,
-                          (x.slope - c.slope) / x.slope_err,
-                          (x.intercept - c.intercept) / x.intercept_err])
+            pulls.append(
+                [
+                    (x.theta_rad - c.theta_rad) / x.theta_rad_err,
+                    (x.rho_nm - c.rho_nm) / x.rho_nm_err,
+                    (x.K3_over_K0 - c.K3_over_K0) / x.K3_over_K0_err,
+                    (x.slope - c.slope) / x.slope_err,
+                    (x.intercept - c.intercept) / x.intercept_err,
+                ]
+            )
     pulls = np.abs(np.array(pulls))
     n = pulls.shape[0]
     lo2 = binom.ppf(1e-3, n, 0.92)

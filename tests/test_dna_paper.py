@@ -11,8 +11,10 @@ TABLES = [TABLE1, TABLE2]
 
 
 def _specs(t):
-    return [CurveSpec(f, th, k, rho) for f, th, rho, k in
-            zip(t.force, t.theta, t.rho, t.k3k0, strict=True)]
+    return [
+        CurveSpec(f, th, k, rho)
+        for f, th, rho, k in zip(t.force, t.theta, t.rho, t.k3k0, strict=True)
+    ]
 
 
 def _data(curves):
@@ -30,9 +32,20 @@ H_NM = 3.57
 
 # the printed rows (f, theta, rho) typed from the paper's TeX source, and A
 PRINTED = [
-    ("51", [("0.25", "0.427", "6.85"), ("0.33", "0.449", "6.60"), ("0.44", "0.467", "6.17"),
-            ("0.57", "0.469", "5.47"), ("0.74", "0.504", "5.55"), ("1.1", "0.488", "4.26"),
-            ("1.31", "0.471", "3.64"), ("2.2", "0.503", "3.21"), ("2.95", "0.507", "2.81")]),
+    (
+        "51",
+        [
+            ("0.25", "0.427", "6.85"),
+            ("0.33", "0.449", "6.60"),
+            ("0.44", "0.467", "6.17"),
+            ("0.57", "0.469", "5.47"),
+            ("0.74", "0.504", "5.55"),
+            ("1.1", "0.488", "4.26"),
+            ("1.31", "0.471", "3.64"),
+            ("2.2", "0.503", "3.21"),
+            ("2.95", "0.507", "2.81"),
+        ],
+    ),
     ("57", [("0.45", "0.307", "2.79"), ("1.45", "0.319", "1.67"), ("4.3", "0.348", "1.15")]),
 ]
 
@@ -47,8 +60,7 @@ def _kT_decimal(f, th, rho, A):
         return f * rho * rho / (A * Decimal("1.65805") * th**4)
 
 
-@pytest.mark.parametrize("table, hand", zip(TABLES, HAND_KT, strict=True),
-                         ids=["table1", "table2"])
+@pytest.mark.parametrize("table, hand", zip(TABLES, HAND_KT, strict=True), ids=["table1", "table2"])
 def test_self_consistent_kT(table, hand):
     res = self_consistent_kT(table)
     # measured relative differences <= 1.1e-16 (the 16-digit hand values): 1e-14 is ~100x
@@ -58,8 +70,9 @@ def test_self_consistent_kT(table, hand):
     # (solve_theta's root, rho_from_theta, K3/K0); measured <= 7.8e-16 relative: 1e-13 (brentq
     # to xtol 1e-15 and 4 eps, then rho ~ sqrt(phi3) and K3/K0 ~ 1/cos 2theta amplify little)
     z0 = 0.8
-    for f, th, rho, k, kT in zip(table.force, table.theta, table.rho, table.k3k0, res.per_row,
-                                 strict=True):
+    for f, th, rho, k, kT in zip(
+        table.force, table.theta, table.rho, table.k3k0, res.per_row, strict=True
+    ):
         alpha = -4 * np.pi * z0 * rho / (H_NM * np.sin(2 * th))
         zb = z0 * (1 + (1 / np.cos(2 * th) - 1) / k)
         got = derive_parameters(z0, alpha, zb, table.A_nm * kT, f, H_NM)
@@ -80,8 +93,11 @@ def test_self_consistent_kT(table, hand):
     exact = []
     for f, th, rho in printed:
         k0 = _kT_decimal(f, th, rho, A_str)
-        corners = [_kT_decimal(f, float(th) + a, float(rho) + b, A_str)
-                   for a in (-5e-4, 5e-4) for b in (-5e-3, 5e-3)]
+        corners = [
+            _kT_decimal(f, float(th) + a, float(rho) + b, A_str)
+            for a in (-5e-4, 5e-4)
+            for b in (-5e-3, 5e-3)
+        ]
         exact.append(float(max(abs(c / k0 - 1) for c in corners)))
     exact = np.array(exact)
     b = res.rel_bound
@@ -147,5 +163,4 @@ def test_round_trip_with_the_adopted_kT(table, fit_A):
     tol_th = b / (2 * m)
     assert np.all(np.abs(x_th / th - 1) <= tol_th + 1e-9)
     assert np.all(np.abs(x_rho / rho - 1) <= b / 2 + 2 * tol_th + 1e-9)
-    assert np.all(np.abs(x_k / k - 1) <= 2 * sec * np.tan(2 * th) / (sec - 1) * th * tol_th
-                  + 1e-9)
+    assert np.all(np.abs(x_k / k - 1) <= 2 * sec * np.tan(2 * th) / (sec - 1) * th * tol_th + 1e-9)

@@ -23,7 +23,7 @@ def _awkward_grid(centre, seed=0):
     rng = np.random.default_rng(seed)
     g = np.arange(-30.0, 30.0, 0.7) + 0.03
     n = np.concatenate([g, g[::-1]])
-    z = 0.8 - 1e-5 * (n - centre) ** 2          # exact parabola: the vertex is known
+    z = 0.8 - 1e-5 * (n - centre) ** 2  # exact parabola: the vertex is known
     perm = rng.permutation(n.size)
     n, z = n[perm], z[perm]
     z[5] = np.nan
@@ -79,19 +79,24 @@ def test_analyse_curve_without_zero_unsorted_repeated_nan():
     a = analyse_curve(0.3, n, z, lk0=1000.0)
     assert a.n_dropped == 2
     assert a.top.centre_fitted
-    assert a.centre_turns == pytest.approx(centre, abs=1e-9)    # measured 2e-13
+    assert a.centre_turns == pytest.approx(centre, abs=1e-9)  # measured 2e-13
     assert a.z0 == pytest.approx(z0, abs=1e-12)
     assert a.alpha == pytest.approx(slope * 1000.0, rel=1e-9)
-    assert a.z_beta == pytest.approx(0.95, rel=1e-9)             # intercept at the centre
+    assert a.z_beta == pytest.approx(0.95, rel=1e-9)  # intercept at the centre
 
 
 def test_encoder_offset_grid_extracts_with_honest_centre():
     # before the fix: "no point at zero turns, cannot get z(0)"
-    curves = lab.make_dataset(((0.44, 0.467, 1.92), (1.1, 0.488, 1.86)), seed=3,
-                              noise_nm=15, encoder_offset=0.13)
+    curves = lab.make_dataset(
+        ((0.44, 0.467, 1.92), (1.1, 0.488, 1.86)), seed=3, noise_nm=15, encoder_offset=0.13
+    )
     assert not any(np.any(c.turns == 0) for c in curves)
-    res = extract({c.force_pN: (c.turns, c.extension_nm) for c in curves},
-                  length_nm=L_LAMBDA, kT=4.173, A_nm=51)
+    res = extract(
+        {c.force_pN: (c.turns, c.extension_nm) for c in curves},
+        length_nm=L_LAMBDA,
+        kT=4.173,
+        A_nm=51,
+    )
     for c, x, a in zip(curves, res.forces, res.analyses, strict=True):
         assert a.top.centre_fitted
         assert abs(a.centre_turns - 0.13) < 3 * a.top.centre_err
@@ -108,8 +113,9 @@ def test_centre_options_through_extract():
     fit = extract(data, **kw).forces[0]
     none = extract(data, centre="none", **kw).forces[0]
     given = extract(data, centre=2.0, top_half_width=20.0, **kw).forces[0]
-    assert "vertex" in fit.z0_method and abs(fit.hat_centre_turns - 2.0) < 3 * \
-        fit.hat_centre_turns_err
+    assert (
+        "vertex" in fit.z0_method and abs(fit.hat_centre_turns - 2.0) < 3 * fit.hat_centre_turns_err
+    )
     assert "encoder zero trusted" in none.z0_method and none.hat_centre_turns == 0.0
     assert "centre given" in given.z0_method and given.hat_centre_turns == 2.0
     assert given.z0_npoints < fit.z0_npoints

@@ -20,9 +20,14 @@ def test_reference_formulas_are_consistent():
     # elliptic reference vs direct integration of the clamped shape from its end moment
     P = 120.0
     ref = elastica.buckled_reference(P)
-    sol = solve_ivp(lambda s, z: [z[1], -P * math.sin(z[0]), math.cos(z[0]), math.sin(z[0])],
-                    (0, 1), [0, ref["end_moment"], 0, 0], rtol=1e-12, atol=1e-13,
-                    dense_output=True)
+    sol = solve_ivp(
+        lambda s, z: [z[1], -P * math.sin(z[0]), math.cos(z[0]), math.sin(z[0])],
+        (0, 1),
+        [0, ref["end_moment"], 0, 0],
+        rtol=1e-12,
+        atol=1e-13,
+        dense_output=True,
+    )
     th1, _, x1e, y1e = sol.y[:, -1]
     # ODE rtol 1e-12: measured 2.2e-11, 8.4e-14, 2.4e-12, 4.1e-14
     assert abs(th1) < 2e-10 and abs(y1e) < 1e-12
@@ -39,8 +44,12 @@ def run():
 
     prob = elastica.build()
     coll = Collocation(prob, 20, 6, ["P", "Q"])
-    cont = Continuer(coll, NewtonCorrector(), Settings("P", ds=5, ds_max=5, max_steps=100,
-                     bounds={"P": (-1, 100)}, adapt_every=0), prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(),
+        Settings("P", ds=5, ds_max=5, max_steps=100, bounds={"P": (-1, 100)}, adapt_every=0),
+        prob.parameters,
+    )
     trivial = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     cont.set.bounds = {"P": (0, 170)}
     cont.set.ds_max = 2.0
@@ -84,8 +93,9 @@ def test_secondary_branch_point_on_buckled_branch(run):
     bp = [p for p in buckled.special if p.type == "BP"]
     assert len(bp) == 1
     # the exact P where the ends meet, from the elliptic closed form (2 - 2E/K = 1)
-    P_meet = brentq(lambda P: elastica.buckled_reference(P)["end_shortening"] - 1.0, 85.0, 88.0,
-                    xtol=1e-13)
+    P_meet = brentq(
+        lambda P: elastica.buckled_reference(P)["end_shortening"] - 1.0, 85.0, 88.0, xtol=1e-13
+    )
     # measured 8.4e-12 (P = 86.196) and 2.7e-13 in the end shortening
     assert abs(bp[0].params["P"] - P_meet) < 1e-10
     assert abs(bp[0].monitors["end_shortening"] - 1.0) < 3e-12
@@ -95,8 +105,18 @@ def test_secondary_branch_point_on_buckled_branch(run):
 def test_correctors_agree(continuer):
     found = {}
     for corr in ("newton", "ipopt"):
-        cont, start = continuer(elastica.build(), 10, 4, ["P", "Q"], corrector=corr, ds=5,
-                                ds_max=5, max_steps=30, bounds={"P": (-1, 90)}, adapt_every=0)
+        cont, start = continuer(
+            elastica.build(),
+            10,
+            4,
+            ["P", "Q"],
+            corrector=corr,
+            ds=5,
+            ds_max=5,
+            max_steps=30,
+            bounds={"P": (-1, 90)},
+            adapt_every=0,
+        )
         br = cont.follow(start)
         found[corr] = [p.params["P"] for p in br.special if p.type == "BP"]
     assert len(found["newton"]) == len(found["ipopt"]) == 2
@@ -110,8 +130,17 @@ def test_ncol2_coarse_mesh_does_not_drift_silently(continuer, caplog, ntst, adap
     # AUTO-07p with NCOL = 2, NTST <= 20: the symmetric branch drifts off symmetry, meets a
     # spurious fold near P = 86 and never reaches P = 100, without warning.
     # 50 steps: the switched branch's first step is its ds_max = 2 (it took ds = 5 before)
-    cont, start = continuer(elastica.build(), ntst, 2, ["P", "Q"], ds=5, ds_max=5,
-                            max_steps=50, bounds={"P": (-1, 100)}, adapt_every=adapt)
+    cont, start = continuer(
+        elastica.build(),
+        ntst,
+        2,
+        ["P", "Q"],
+        ds=5,
+        ds_max=5,
+        max_steps=50,
+        bounds={"P": (-1, 100)},
+        adapt_every=adapt,
+    )
     with caplog.at_level("WARNING"):
         triv = cont.follow(start)
         bp1 = [p for p in triv.special if p.type == "BP"][0]

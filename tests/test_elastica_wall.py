@@ -24,9 +24,20 @@ def _run(structure, P0, event, ds=2.0, max_steps=60, seed=None):
     else:
         W.seed(prob, *seed)
     coll = Collocation(prob, 20, 6, ["P"] + prob.free)
-    cont = Continuer(coll, NewtonCorrector(), Settings(
-        "P", ds=ds, ds_max=10.0, max_steps=max_steps, bounds={"P": (0.0, 400.0)},
-        events=[event], adapt_every=0), prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(),
+        Settings(
+            "P",
+            ds=ds,
+            ds_max=10.0,
+            max_steps=max_steps,
+            bounds={"P": (0.0, 400.0)},
+            events=[event],
+            adapt_every=0,
+        ),
+        prob.parameters,
+    )
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     return cont, br
 
@@ -45,8 +56,12 @@ def _hamiltonian_spread(cont, pt, structure):
     sol = cont.solution(pt)
     worst = 0.0
     for seg in (s.name for s in cont.coll.bvp.segments):
-        H_ = R.hamiltonian(sol.nodes("theta", seg), sol.nodes("m", seg), pt.params["P"],
-                           _lateral_force(structure, seg, pt.params))
+        H_ = R.hamiltonian(
+            sol.nodes("theta", seg),
+            sol.nodes("m", seg),
+            pt.params["P"],
+            _lateral_force(structure, seg, pt.params),
+        )
         worst = max(worst, float(np.ptp(H_)) / pt.params["P"])
     return worst
 
@@ -116,8 +131,7 @@ def test_line_structure_to_lift_off():
 def test_line_structure_starts_with_no_flat_part():
     # what a rebuild at LC hands over: l = 0, each edge half the point force
     lc = R.shoot_line_contact_start(H)
-    seed = (lc.state, {"P": lc.P, "N1": lc.values["Q"], "N2": lc.values["Q"], "a": 0.5,
-                       "l": 0.0})
+    seed = (lc.state, {"P": lc.P, "N1": lc.values["Q"], "N2": lc.values["Q"], "a": 0.5, "l": 0.0})
     cont, br = _run("line", None, Event("P", 170.0, True, "UZ"), ds=1.0, seed=seed)
     assert abs(br.points[0].params["l"]) < 1e-12
     assert br.points[-1].params["P"] == pytest.approx(170.0, abs=1e-9)
@@ -128,12 +142,22 @@ def test_line_structure_starts_with_no_flat_part():
         assert abs(math.fsum([p.params["N1"], -ref["N"]])) <= 1e-10 * ref["N"]
 
 
-
 def _continue(prob, events, ds, bounds=(0.0, 400.0)):
     coll = Collocation(prob, 20, 6, ["P"] + prob.free)
-    cont = Continuer(coll, NewtonCorrector(), Settings(
-        "P", ds=ds, ds_max=10.0, max_steps=80, bounds={"P": bounds}, events=events,
-        adapt_every=0), prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(),
+        Settings(
+            "P",
+            ds=ds,
+            ds_max=10.0,
+            max_steps=80,
+            bounds={"P": bounds},
+            events=events,
+            adapt_every=0,
+        ),
+        prob.parameters,
+    )
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     return cont, br
 
@@ -143,13 +167,15 @@ def test_route_by_rebuilds_from_engine_solutions():
     # (no reference guess after the first): free -> CE -> point -> LC -> line -> FL
     cont, br = _run("free", 39.6, Event("wall_gap", 0.0, True, "CE"))
     ce = br.special[-1]
-    cont, br = _continue(W.rebuild(cont.solution(ce), "point"),
-                         [Event("contact_moment", 0.0, True, "LC")], ds=4.0)
+    cont, br = _continue(
+        W.rebuild(cont.solution(ce), "point"), [Event("contact_moment", 0.0, True, "LC")], ds=4.0
+    )
     assert br.points[1].params["N"] > 0  # continued into the wall, not away from it
     lc = br.special[-1]
     assert lc.type == "LC"
-    cont, br = _continue(W.rebuild(cont.solution(lc), "line"),
-                         [Event("flat_buckling", 0.0, True, "FL")], ds=4.0)
+    cont, br = _continue(
+        W.rebuild(cont.solution(lc), "line"), [Event("flat_buckling", 0.0, True, "FL")], ds=4.0
+    )
     fl = br.special[-1]
     assert fl.type == "FL"
     # measured: CE 5e-14, LC 6e-13, FL 4.5e-13, shortenings <= 1e-14 (with the bare factor
@@ -166,15 +192,25 @@ def test_free_structure_from_the_trivial_branch():
     # (CE), the other never does (wall_gap stays h)
     prob = W.build("free", H)
     coll = Collocation(prob, 20, 6, ["P", "Q"])
-    cont = Continuer(coll, NewtonCorrector(), Settings(
-        "P", ds=5.0, ds_max=5.0, max_steps=40, bounds={"P": (-1.0, 60.0)},
-        events=[Event("wall_gap", 0.0, True, "CE")], adapt_every=0), prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(),
+        Settings(
+            "P",
+            ds=5.0,
+            ds_max=5.0,
+            max_steps=40,
+            bounds={"P": (-1.0, 60.0)},
+            events=[Event("wall_gap", 0.0, True, "CE")],
+            adapt_every=0,
+        ),
+        prob.parameters,
+    )
     trivial = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     assert all(p.monitors["wall_gap"] == pytest.approx(H, abs=1e-14) for p in trivial.points)
     bp = [p for p in trivial.special if p.type == "BP"][0]
     cont.set.ds, cont.set.ds_max = 0.1, 0.5
-    up, down = sorted(cont.switch(bp, both=True),
-                      key=lambda b: b.points[-1].monitors["wall_gap"])
+    up, down = sorted(cont.switch(bp, both=True), key=lambda b: b.points[-1].monitors["wall_gap"])
     ce = [p for p in up.special if p.type == "CE"]
     assert len(ce) == 1
     assert abs(ce[0].params["P"] - R.touch(H)["P"]) <= TOL  # measured 4e-14
@@ -185,18 +221,32 @@ def test_free_structure_from_the_trivial_branch():
 def _two(P0, seed_params, state, bounds, ds, chord=True):
     prob = W.seed(W.build("two", H), state, {"P": P0} | seed_params)
     coll = Collocation(prob, 20, 6, ["P"] + prob.free)
-    cont = Continuer(coll, NewtonCorrector(), Settings(
-        "P", ds=ds, ds_max=5.0, max_steps=40, bounds=bounds, adapt_every=0, chord=chord),
-        prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(),
+        Settings("P", ds=ds, ds_max=5.0, max_steps=40, bounds=bounds, adapt_every=0, chord=chord),
+        prob.parameters,
+    )
     return cont, cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
 
 
 def _line_in_two_contact_structure(chord=True):
     shot = R.shoot_line(300.0, H)
     v = shot.values
-    return _two(300.0, {"NA": v["N"], "NB": v["edge_force_right"], "Qm": 0.0,
-                        "a": v["free_length"], "lm": v["flat_length"]},
-                shot.state, {"P": (0.0, 360.0)}, 4.0, chord=chord)
+    return _two(
+        300.0,
+        {
+            "NA": v["N"],
+            "NB": v["edge_force_right"],
+            "Qm": 0.0,
+            "a": v["free_length"],
+            "lm": v["flat_length"],
+        },
+        shot.state,
+        {"P": (0.0, 360.0)},
+        4.0,
+        chord=chord,
+    )
 
 
 def test_two_contact_structure_has_the_lift_off_as_branch_point():
@@ -223,8 +273,9 @@ def test_switch_at_lift_off_reaches_the_lifted_branch():
     bp = [p for p in br.special if p.type == "BP"][0]
     cont.set.bounds = {"P": (300.0, 400.0)}
     cont.set.max_steps = 8
-    flat, lifted = sorted(cont.switch(bp, both=True),
-                          key=lambda b: max(p.monitors["sag"] for p in b.points))
+    flat, lifted = sorted(
+        cont.switch(bp, both=True), key=lambda b: max(p.monitors["sag"] for p in b.points)
+    )
     assert max(p.monitors["sag"] for p in flat.points) < 1e-12
     assert all(p.params["P"] < R.lift_off(H)["P"] for p in lifted.points[1:])
     for p in lifted.points[1:]:
@@ -238,13 +289,19 @@ def test_two_contact_structure_follows_the_lifted_branch():
     # against the closed form at the arch modulus read from the contact moment
     c = R.lifted(0.05, H)
     a = c["contact_position"]
-    shot = R.shoot_two_contacts(c["P"], H, guess=[c["end_moment"], c["N"], a, 0.0, 1 - 2 * a,
-                                                  -c["N"]])
+    shot = R.shoot_two_contacts(
+        c["P"], H, guess=[c["end_moment"], c["N"], a, 0.0, 1 - 2 * a, -c["N"]]
+    )
     v = shot.values
     # full Newton: chord-step points are ~1e-7 off here (ill-conditioned near FL)
-    cont, br = _two(c["P"], {"NA": v["N"], "NB": v["N_right"], "Qm": v["Q_middle"], "a": a,
-                             "lm": 1 - 2 * a}, shot.state,
-                    {"P": (250.0, 400.0), "sag": (1e-3, 1.0)}, 2.0, chord=False)
+    cont, br = _two(
+        c["P"],
+        {"NA": v["N"], "NB": v["N_right"], "Qm": v["Q_middle"], "a": a, "lm": 1 - 2 * a},
+        shot.state,
+        {"P": (250.0, 400.0), "sag": (1e-3, 1.0)},
+        2.0,
+        chord=False,
+    )
     assert br.points[-1].monitors["sag"] == pytest.approx(1e-3, abs=1e-12)
     Ps = [p.params["P"] for p in br.points]
     assert np.all(np.diff(Ps) > 0) and Ps[-1] < R.lift_off(H)["P"]  # subcritical

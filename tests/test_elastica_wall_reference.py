@@ -51,8 +51,7 @@ def test_point_closed_form_vs_shooting(P):
     shot = R.shoot_point(P, H)  # contact position and the force jump are unknowns
     ref = R.point(P, H)
     # measured (P = 150, the worst): N 7.5e-12, Q 3.8e-12, end moment 5.9e-12, s_c 1.7e-13
-    _close(shot.values, ref, ["N", "Q", "end_shortening", "end_moment", "contact_moment"],
-           1e-10)
+    _close(shot.values, ref, ["N", "Q", "end_shortening", "end_moment", "contact_moment"], 1e-10)
     assert abs(shot.values["contact_position"] - 0.5) < 1e-11
     assert ref["N"] > 0 and ref["contact_moment"] < 0  # pushed down, rod below the wall
     assert shot.hamiltonian_spread() < 1e-9  # each piece: measured <= 6e-11
@@ -114,8 +113,9 @@ def test_lift_off_is_subcritical():
     assert abs(near["contact_position"] - FL["free_length"]) < 1e-3
     c = far
     a = c["contact_position"]
-    shot = R.shoot_two_contacts(c["P"], H, guess=[c["end_moment"], c["N"], a, 0.0, 1 - 2 * a,
-                                                  -c["N"]])
+    shot = R.shoot_two_contacts(
+        c["P"], H, guess=[c["end_moment"], c["N"], a, 0.0, 1 - 2 * a, -c["N"]]
+    )
     # measured: end moment 4.5e-12, N 1.4e-11, shortening 1e-14
     _close(shot.values, c, ["end_moment", "N", "contact_position", "end_shortening"], 1e-10)
     assert abs(shot.values["Q_middle"]) < 1e-10 and shot.values["sag"] > 0.01

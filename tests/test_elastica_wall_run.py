@@ -36,10 +36,16 @@ def test_route_and_transitions(wall_run):
     assert [p["type"] for p in summary["special_points"]] == ["EP", "BP", "EP", "CE", "LC", "EP"]
     tr = summary["transitions"]
     assert [(t["at"], t["from_branch"], t["to_branch"]) for t in tr] == [
-        ("CE1", 2, 3), ("LC1", 3, 4)]
+        ("CE1", 2, 3),
+        ("LC1", 3, 4),
+    ]
     assert [t["to_structure"]["contact"] for t in tr] == ["point", "line"]
     assert [b["structure"]["contact"] for b in summary["branches"]] == [
-        "none", "none", "point", "line"]
+        "none",
+        "none",
+        "point",
+        "line",
+    ]
     assert all(t["start_newton_iterations"] <= 2 for t in tr)  # the point carries over
     assert summary["branches"][-1]["stop"]["kind"] == "bound"
 
@@ -64,15 +70,21 @@ def test_branches_against_closed_forms(wall_run):
     worst = 0.0
     for r in point[1:-1]:
         ref = R.point(float(r["P"]), H)
-        worst = max(worst, abs(float(r["end_shortening"]) - ref["end_shortening"]),
-                    abs(float(r["N"]) - ref["N"]) / ref["N"])
+        worst = max(
+            worst,
+            abs(float(r["end_shortening"]) - ref["end_shortening"]),
+            abs(float(r["N"]) - ref["N"]) / ref["N"],
+        )
     assert worst < 1e-8  # measured 4e-12
     line = rows[4]
     worst = 0.0
     for r in line[1:-1]:
         ref = R.line(float(r["P"]), H)
-        worst = max(worst, abs(float(r["end_shortening"]) - ref["end_shortening"]),
-                    abs(float(r["l"]) - ref["flat_length"]))
+        worst = max(
+            worst,
+            abs(float(r["end_shortening"]) - ref["end_shortening"]),
+            abs(float(r["l"]) - ref["flat_length"]),
+        )
         assert float(r["N1"]) > 0 and float(r["N2"]) > 0  # edge forces push
     assert worst < 1e-8  # measured 3e-12
     assert float(line[-1]["P"]) == pytest.approx(300.0, abs=1e-9)

@@ -14,8 +14,12 @@ from rodcont.problems import bratu, elastica
 def bratu_by_mass() -> BVP:
     """Bratu with λ free and the mass ∫u ds prescribed by an integral constraint."""
     p = BVP("bratu_mass", parameters={"mass": 0.0, "lambda": 0.0}, free=["lambda"])
-    p.add_segment("s", ["u", "v"], lambda s, x, q: [x["v"], -q["lambda"] * ca.exp(x["u"])],
-                  guess=lambda s, q: np.zeros((len(s), 2)))
+    p.add_segment(
+        "s",
+        ["u", "v"],
+        lambda s, x, q: [x["v"], -q["lambda"] * ca.exp(x["u"])],
+        guess=lambda s, q: np.zeros((len(s), 2)),
+    )
     p.add_conditions("dirichlet", lambda a, b, q: [a["u"], b["u"]])
     p.add_integral("mass", lambda s, x, q: x["u"] - q["mass"])
     return p
@@ -27,8 +31,17 @@ def exact_mass(lam: float) -> float:
 
 
 def test_integral_constraint_and_free_parameter(continuer):
-    cont, start = continuer(bratu_by_mass(), 10, 4, ["mass", "lambda"], ds=0.05, ds_max=0.1,
-                            max_steps=100, bounds={"mass": (-1, 0.5)}, adapt_every=0)
+    cont, start = continuer(
+        bratu_by_mass(),
+        10,
+        4,
+        ["mass", "lambda"],
+        ds=0.05,
+        ds_max=0.1,
+        max_steps=100,
+        bounds={"mass": (-1, 0.5)},
+        adapt_every=0,
+    )
     br = cont.follow(start)
     end = br.points[-1]
     assert abs(end.params["mass"] - 0.5) < 1e-14  # located end point on the bound (2.2e-16)
@@ -46,8 +59,16 @@ def test_integral_constraint_and_free_parameter(continuer):
 def test_stop_event_ends_the_branch(continuer):
     from rodcont.continuation import Event
 
-    cont, start = continuer(bratu.build(), 10, 4, ["lambda"], ds=0.1, ds_max=0.5, max_steps=100,
-                            events=[Event("u_max", 2.0, stop=True)])
+    cont, start = continuer(
+        bratu.build(),
+        10,
+        4,
+        ["lambda"],
+        ds=0.1,
+        ds_max=0.5,
+        max_steps=100,
+        events=[Event("u_max", 2.0, stop=True)],
+    )
     br = cont.follow(start)
     last = br.points[-1]
     assert last.type == "UZ" and abs(last.monitors["u_max"] - 2.0) < 1e-13  # measured 8.9e-16
@@ -56,8 +77,17 @@ def test_stop_event_ends_the_branch(continuer):
 
 
 def test_switch_both_directions(continuer):
-    cont, start = continuer(elastica.build(), 20, 4, ["P", "Q"], ds=5, ds_max=5, max_steps=30,
-                            bounds={"P": (-1, 60)}, adapt_every=0)
+    cont, start = continuer(
+        elastica.build(),
+        20,
+        4,
+        ["P", "Q"],
+        ds=5,
+        ds_max=5,
+        max_steps=30,
+        bounds={"P": (-1, 60)},
+        adapt_every=0,
+    )
     triv = cont.follow(start)
     bp = [p for p in triv.special if p.type == "BP"][0]
     cont.set.bounds, cont.set.max_steps = {"P": (0, 60)}, 40
@@ -73,8 +103,12 @@ def test_grow_a_problem_with_add_parameter(continuer):
     """The library path of the README: parameters added one by one, a free one included."""
     p = BVP("grown")
     p.add_parameter("lam", 0.0).add_parameter("shift", 0.0, free=True)
-    p.add_segment("s", ["u", "v"], lambda s, x, q: [x["v"], -q["lam"] * ca.exp(x["u"])],
-                  guess=lambda s, q: np.zeros((len(s), 2)))
+    p.add_segment(
+        "s",
+        ["u", "v"],
+        lambda s, x, q: [x["v"], -q["lam"] * ca.exp(x["u"])],
+        guess=lambda s, q: np.zeros((len(s), 2)),
+    )
     # u(0) = shift, u(1) = 0, and u'(0) + u'(1) = 0 (symmetry) fixes shift = 0
     p.add_conditions("bc", lambda a, b, q: [a["u"] - q["shift"], b["u"], a["v"] + b["v"]])
     cont, start = continuer(p, 10, 4, ["lam", "shift"], ds=0.1, ds_max=0.5, max_steps=60)

@@ -70,11 +70,13 @@ def files(tmp_path, monkeypatch):
     case = tmp_path / "case"
     case.mkdir()
     (case / "myprob.py").write_text(USER)
-    (case / "c.yaml").write_text(textwrap.dedent("""
+    (case / "c.yaml").write_text(
+        textwrap.dedent("""
         problem: myprob.py:pinned
         continuation: {parameter: P, ds: 1.0, max_steps: 3}
         output: {plot: false}
-    """))
+    """)
+    )
     monkeypatch.chdir(tmp_path)
     return case
 
@@ -110,7 +112,7 @@ def test_verbose_after_or_before_the_subcommand_shows_the_traceback(files, capsy
     rc = main(args + ["-v"] if where == "after" else ["-v"] + args)  # before: -v rejected
     err = capsys.readouterr().err
     assert rc == 2
-    assert "Traceback" in err and 'x[th]' in err and "segment 's'" in err
+    assert "Traceback" in err and "x[th]" in err and "segment 's'" in err
 
 
 def test_type_error_inside_a_factory_is_not_blamed_on_problem_options(files, capsys):
@@ -139,23 +141,43 @@ def test_factory_returning_something_else(files, capsys):
 
 
 def test_typo_in_a_condition_names_it(files, capsys):
-    rc, err = _run(capsys, files, "--set", "problem=myprob.py:bad_condition",
-                   "--set", "continuation.parameter=lambda")
+    rc, err = _run(
+        capsys,
+        files,
+        "--set",
+        "problem=myprob.py:bad_condition",
+        "--set",
+        "continuation.parameter=lambda",
+    )
     assert rc == 2
     assert "condition 'dirichlet'" in err and "uu" in err and "myprob.py:41" in err
 
 
 def test_failing_monitor_refuses_the_run_at_the_start(files, capsys):
-    rc, err = _run(capsys, files, "--set", "problem=myprob.py:bad_monitor",
-                   "--set", "continuation.parameter=lambda")
+    rc, err = _run(
+        capsys,
+        files,
+        "--set",
+        "problem=myprob.py:bad_monitor",
+        "--set",
+        "continuation.parameter=lambda",
+    )
     assert rc == 2  # before: exit 0, a warning per point and a NaN column
     assert "monitor 'theta0'" in err and "myprob.py:27" in err
     assert not (files / "out" / "branch_1.csv").exists()
 
 
 def test_singular_start_names_the_unused_free_parameter(files, capsys):
-    rc, err = _run(capsys, files, "--set", "problem=myprob.py:unused_free",
-                   "--set", "continuation.parameter=lambda", "--set", "solver.compile=false")
+    rc, err = _run(
+        capsys,
+        files,
+        "--set",
+        "problem=myprob.py:unused_free",
+        "--set",
+        "continuation.parameter=lambda",
+        "--set",
+        "solver.compile=false",
+    )
     assert rc == 1
     assert "singular" in err and "free parameter 'Q'" in err
     assert "lambda" not in err.split("vanish")[0].split("columns of")[1]  # the fixed one
@@ -174,12 +196,14 @@ def test_failure_during_the_run_says_where_results_are(files, capsys, monkeypatc
 
 def test_labels_only_monitor_as_a_switch_bound_refused(tmp_path, capsys):
     cfg = tmp_path / "c.yaml"
-    cfg.write_text(textwrap.dedent("""
+    cfg.write_text(
+        textwrap.dedent("""
         problem: twisted_rod
         continuation:
           parameter: turns
           switch: {at: BP1, bounds: {writhe_gauss: [-1.0, 1.0]}}
-    """))
+    """)
+    )
     rc = main(["run", str(cfg), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2  # before: accepted, failed after the switch
@@ -190,9 +214,11 @@ def test_labels_only_monitor_as_a_switch_bound_refused(tmp_path, capsys):
 def test_summary_has_rod_sections_only_for_rod_problems(tmp_path, problem, rod):
     cfg = tmp_path / "c.yaml"
     par = "turns" if rod else "lambda"
-    cfg.write_text(f"problem: {problem}\ncontinuation: {{parameter: {par}, max_steps: 2}}\n"
-                   "discretization: {ntst: 4}\nsolver: {compile: false}\n"
-                   "output: {plot: false}\n")
+    cfg.write_text(
+        f"problem: {problem}\ncontinuation: {{parameter: {par}, max_steps: 2}}\n"
+        "discretization: {ntst: 4}\nsolver: {compile: false}\n"
+        "output: {plot: false}\n"
+    )
     assert main(["run", str(cfg), "--out", str(tmp_path / "o")]) == 0
     stored = json.loads((tmp_path / "o" / "summary.json").read_text())["config"]
     assert all((k in stored) == rod for k in ("rod", "load", "units"))
@@ -206,8 +232,14 @@ def test_plot_axis_typo_refused_before_the_run(files, capsys):
 
 
 def test_problem_that_cannot_be_discretised_stops_before_the_start(files, capsys):
-    rc, err = _run(capsys, files, "--set", "problem=myprob.py:one_condition_short",
-                   "--set", "continuation.parameter=lambda")
+    rc, err = _run(
+        capsys,
+        files,
+        "--set",
+        "problem=myprob.py:one_condition_short",
+        "--set",
+        "continuation.parameter=lambda",
+    )
     assert rc == 2  # before: exit 1 "(partial results kept ...)"
     assert "1 boundary/integral conditions but 2 are needed" in err and "kept" not in err
 

@@ -57,8 +57,11 @@ def test_scene_lists_and_prints(tmp_path, capsys):
 def test_pyproject_lists_every_package_and_maps_the_configs():
     tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
-    found = {".".join(p.parent.relative_to(ROOT).parts) for p in ROOT.glob("rodcont/**/*.py")
-             if p.name == "__init__.py"}
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for p in ROOT.glob("rodcont/**/*.py")
+        if p.name == "__init__.py"
+    }
     assert set(tool["packages"]) == found | {"rodcont.configs"}
     assert tool["package-dir"] == {"rodcont.configs": "configs"}
     assert tool["package-data"]["rodcont.configs"] == ["*.yaml"]
@@ -69,28 +72,41 @@ def test_wheel_installed_outside_the_checkout_runs_a_scene(tmp_path):
     # ~25 s: wheel build (isolated: setuptools from the index), install, a full rod run
     src = tmp_path / "src"
     for part in ("rodcont", "configs"):
-        shutil.copytree(ROOT / part, src / part,
-                        ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(ROOT / part, src / part, ignore=shutil.ignore_patterns("__pycache__"))
     for f in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / f, src / f)
     wheels, target, work = tmp_path / "wheels", tmp_path / "site", tmp_path / "work"
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
     subprocess.run(pip + ["wheel", str(src), "--no-deps", "-w", str(wheels)], check=True)
     (wheel,) = wheels.glob("rodcont-*.whl")
-    subprocess.run(pip + ["install", "--no-deps", "--target", str(target), str(wheel)],
-                   check=True)
+    subprocess.run(pip + ["install", "--no-deps", "--target", str(target), str(wheel)], check=True)
     work.mkdir()
     env = {**os.environ, "PYTHONPATH": str(target)}  # the installed copy, not the checkout
 
     def rodcont(*args):
-        return subprocess.run([sys.executable, "-m", "rodcont.cli", *args], cwd=work,
-                              env=env, capture_output=True, text=True)
+        return subprocess.run(
+            [sys.executable, "-m", "rodcont.cli", *args],
+            cwd=work,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
 
-    where = subprocess.run([sys.executable, "-c", "import rodcont; print(rodcont.__file__)"],
-                           cwd=work, env=env, capture_output=True, text=True).stdout
+    where = subprocess.run(
+        [sys.executable, "-c", "import rodcont; print(rodcont.__file__)"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+    ).stdout
     assert where.startswith(str(target))
-    r = subprocess.run([str(target / "bin" / "rodcont"), "scene", "twisted_rod"], cwd=work,
-                       env=env, capture_output=True, text=True)  # the console script
+    r = subprocess.run(
+        [str(target / "bin" / "rodcont"), "scene", "twisted_rod"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+    )  # the console script
     assert r.returncode == 0 and r.stdout == (ROOT / "configs/twisted_rod.yaml").read_text()
     (work / "my.yaml").write_text(r.stdout)
     r = rodcont("run", "twisted_rod", "--set", "output.plot=false")
@@ -98,6 +114,7 @@ def test_wheel_installed_outside_the_checkout_runs_a_scene(tmp_path):
     summary = json.loads((work / "out" / "twisted_rod" / "summary.json").read_text())
     assert summary["source"].startswith(str(target))
     assert {"BP1", "LP1", "LP2"} <= {p["label"] for p in summary["special_points"]}
-    r = rodcont("run", "my.yaml", "--set", "continuation.switch.at=[]",
-                "--set", "output.plot=false")
+    r = rodcont(
+        "run", "my.yaml", "--set", "continuation.switch.at=[]", "--set", "output.plot=false"
+    )
     assert r.returncode == 0, r.stderr

@@ -24,14 +24,14 @@ def _loop() -> RodView:
     n = np.cross([0, 0, 1], e)
     q = np.hstack([np.cos(phi / 2)[:, None], np.sin(phi / 2)[:, None] * n])
     z = np.zeros_like(R)
-    return RodView(s=s, R=R, t=t, q=q, M=z, F=z, degree=2, turns=1.0, length=1.0,
-                   K=(1.0, 1.0, 1.0))
+    return RodView(s=s, R=R, t=t, q=q, M=z, F=z, degree=2, turns=1.0, length=1.0, K=(1.0, 1.0, 1.0))
 
 
 def _extent(ax) -> np.ndarray:
     """(x span, y span) of everything drawn in a 2D axes."""
-    pts = np.vstack([c.get_offsets() for c in ax.collections]
-                    + [ln.get_xydata() for ln in ax.lines])
+    pts = np.vstack(
+        [c.get_offsets() for c in ax.collections] + [ln.get_xydata() for ln in ax.lines]
+    )
     return np.ptp(pts, axis=0)
 
 

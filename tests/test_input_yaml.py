@@ -21,10 +21,20 @@ BRATU = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("text,value", [
-    ("1e-8", 1e-8), ("3e1", 30.0), ("-2E+3", -2000.0), ("+1.e2", 100.0), (".5e3", 500.0),
-    ("1.0e-8", 1e-8), ("1.5", 1.5), ("10", 10), (".inf", float("inf")),
-])
+@pytest.mark.parametrize(
+    "text,value",
+    [
+        ("1e-8", 1e-8),
+        ("3e1", 30.0),
+        ("-2E+3", -2000.0),
+        ("+1.e2", 100.0),
+        (".5e3", 500.0),
+        ("1.0e-8", 1e-8),
+        ("1.5", 1.5),
+        ("10", 10),
+        (".inf", float("inf")),
+    ],
+)
 def test_floats_read_as_yaml_1_2(text, value):
     got = config.read_yaml(f"x: {text}")["x"]
     assert got == value and type(got) is type(value)
@@ -47,15 +57,24 @@ def test_config_file_with_exponent_floats(tmp_path):
     assert st.bounds["lambda"] == (-1.0, 30.0) and st.events[0].value == 0.5
 
 
-@pytest.mark.parametrize("override,key,value", [
-    ("solver.tolerance=1e-13", ("solver", "tolerance"), 1e-13),
-    ("parameters.lambda=1e-3", ("parameters", "lambda"), 1e-3),
-    ("continuation.bounds.lambda=[-1e0, 5e0]", ("continuation", "bounds", "lambda"),
-     [-1.0, 5.0]),
-    ("continuation.events=[{monitor: u_max, value: 2e0}]", ("continuation", "events"),
-     [{"monitor": "u_max", "value": 2.0}]),
-    ("continuation.ds=-1e-1", ("continuation", "ds"), -0.1),
-])
+@pytest.mark.parametrize(
+    "override,key,value",
+    [
+        ("solver.tolerance=1e-13", ("solver", "tolerance"), 1e-13),
+        ("parameters.lambda=1e-3", ("parameters", "lambda"), 1e-3),
+        (
+            "continuation.bounds.lambda=[-1e0, 5e0]",
+            ("continuation", "bounds", "lambda"),
+            [-1.0, 5.0],
+        ),
+        (
+            "continuation.events=[{monitor: u_max, value: 2e0}]",
+            ("continuation", "events"),
+            [{"monitor": "u_max", "value": 2.0}],
+        ),
+        ("continuation.ds=-1e-1", ("continuation", "ds"), -0.1),
+    ],
+)
 def test_set_overrides_with_exponent_floats(tmp_path, override, key, value):
     p = tmp_path / "c.yaml"
     p.write_text(BRATU)
@@ -66,8 +85,10 @@ def test_set_overrides_with_exponent_floats(tmp_path, override, key, value):
 
 
 def test_switch_at_and_free_take_one_name():
-    doc = {"problem": "elastica", "continuation": {"parameter": "P", "free": "Q",
-                                                   "switch": {"at": "BP1"}}}
+    doc = {
+        "problem": "elastica",
+        "continuation": {"parameter": "P", "free": "Q", "switch": {"at": "BP1"}},
+    }
     cfg = config.validate(doc)  # before: "continuation.switch.at: expected list, got 'BP1'"
     assert cfg["continuation"]["switch"]["at"] == ["BP1"]
     assert cfg["continuation"]["free"] == ["Q"]
@@ -76,8 +97,11 @@ def test_switch_at_and_free_take_one_name():
 
 
 def test_integral_exponent_float_for_an_integer_key():
-    doc = {"problem": "bratu", "continuation": {"parameter": "lambda", "max_steps": 1e3},
-           "discretization": {"ntst": 2e1}}
+    doc = {
+        "problem": "bratu",
+        "continuation": {"parameter": "lambda", "max_steps": 1e3},
+        "discretization": {"ntst": 2e1},
+    }
     cfg = config.validate(doc)  # before: "continuation.max_steps: expected int, got 1000.0"
     assert cfg["continuation"]["max_steps"] == 1000 and type(cfg["discretization"]["ntst"]) is int
     with pytest.raises(config.ConfigError, match="continuation.max_steps"):

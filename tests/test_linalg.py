@@ -75,11 +75,19 @@ def _solver(kind, coll):
     return CondensedBordered(coll.jac_sparsity, collocation_blocks(coll), chain)
 
 
-@pytest.mark.parametrize("case, kind", [
-    ("bratu", "banded"), ("bratu2", "banded"), ("periodic", "banded"), ("elastica", "banded"),
-    ("elastica", "condensed+band"), ("rod", "condensed+band"), ("rod", "condensed"),
-    ("periodic", "condensed+band"),
-])
+@pytest.mark.parametrize(
+    "case, kind",
+    [
+        ("bratu", "banded"),
+        ("bratu2", "banded"),
+        ("periodic", "banded"),
+        ("elastica", "banded"),
+        ("elastica", "condensed+band"),
+        ("rod", "condensed+band"),
+        ("rod", "condensed"),
+        ("periodic", "condensed+band"),
+    ],
+)
 def test_factorisations_match_the_dense_matrix(case, kind):
     """Solves, transposed solves, several right-hand sides and sign/log|det| of every
     factorisation against numpy on the assembled matrix (random point: a generic matrix)."""
@@ -88,14 +96,20 @@ def test_factorisations_match_the_dense_matrix(case, kind):
     coll, jnz, border, M = _system(prob, free or ["turns"] + prob.free, ntst, ncol)
     f = _solver(kind, coll).factor(jnz, border, None)
     if kind != "banded":
-        assert all(isinstance(blk, LapackBlocks if coll.ncol * max(
-            s.n for s in prob.segments) > 16 else BatchedBlocks) for blk in f.blocks)
+        assert all(
+            isinstance(
+                blk,
+                LapackBlocks if coll.ncol * max(s.n for s in prob.segments) > 16 else BatchedBlocks,
+            )
+            for blk in f.blocks
+        )
     rng = np.random.default_rng(8)
     b = rng.standard_normal(coll.size)
 
     def backward_error(A, x):  # normwise (∞), independent of cond(M) (up to 6e7 here)
-        return np.max(np.abs(A @ x - b)) / (np.abs(A).sum(axis=1).max() * np.abs(x).max()
-                                            + np.abs(b).max())
+        return np.max(np.abs(A @ x - b)) / (
+            np.abs(A).sum(axis=1).max() * np.abs(x).max() + np.abs(b).max()
+        )
 
     # backward stable: measured <= 1.2e-16 over the cases (numpy's LU: 6.3e-17)
     for tr in (False, True):
@@ -105,7 +119,8 @@ def test_factorisations_match_the_dense_matrix(case, kind):
         X = f.solve(B, transpose=tr)
         for j in range(3):  # measured <= 1.5e-13 relative (the rod, cond 6e7)
             assert np.max(np.abs(X[:, j] - f.solve(B[:, j], transpose=tr))) <= 1e-12 * np.max(
-                np.abs(X[:, j]))
+                np.abs(X[:, j])
+            )
     # the Newton corrector's call: the right-hand side solved during the factorisation
     g = _solver(kind, coll).factor(jnz, border, b)
     got = g.presolved if g.presolved is not None else g.solve(b)
@@ -118,8 +133,11 @@ def test_factorisations_match_the_dense_matrix(case, kind):
 
 def test_solver_choice():
     """Small blocks: one banded LU; the rod's 28-row blocks: condensation."""
-    for case, expect in (("bratu", BandedBordered), ("elastica", BandedBordered),
-                         ("rod", CondensedBordered)):
+    for case, expect in (
+        ("bratu", BandedBordered),
+        ("elastica", BandedBordered),
+        ("rod", CondensedBordered),
+    ):
         build, free, ntst, ncol = CASES[case]
         prob = build()
         coll = Collocation(prob, ntst, ncol, free or ["turns"] + prob.free)

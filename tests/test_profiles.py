@@ -57,16 +57,19 @@ def test_multi_segment_profile_and_plot(tmp_path, continuer):
         prof(0.1)
     a, b = prof.segment_names
     # continuity at the junction, each segment in its own arc length
-    np.testing.assert_allclose(prof(prof.segments[0].length, a)[:, 0], prof(0.0, b)[:, 0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        prof(prof.segments[0].length, a)[:, 0], prof(0.0, b)[:, 0], atol=1e-12
+    )
     from rodcont.results import ResultWriter
+
     w = ResultWriter(tmp_path, {})
     pt = br.points[-1]
     pt.label = "UZ9"
     w.add_special(br, pt, prof.arrays())
     png = plot_profile(tmp_path / "solutions" / "UZ9.npz")
-    assert png.endswith("profile_UZ9.png") and math.isfinite(load_profile(
-        tmp_path / "solutions" / "UZ9.npz")(0.05, a)[0, 0])
+    assert png.endswith("profile_UZ9.png") and math.isfinite(
+        load_profile(tmp_path / "solutions" / "UZ9.npz")(0.05, a)[0, 0]
+    )
 
 
 def test_glue_two_segments_gives_the_one_segment_fold(continuer):
@@ -106,18 +109,45 @@ def test_switch_side_from_yaml(tmp_path):
     ys = {}
     for side in ("positive", "negative"):
         out = tmp_path / side
-        assert main(["run", str(root / "configs" / "elastica.yaml"), "--out", str(out),
-                     "--set", "output.plot=false", "--set", f"continuation.switch.side={side}",
-                     "--set", "continuation.switch.max_steps=5"]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    str(root / "configs" / "elastica.yaml"),
+                    "--out",
+                    str(out),
+                    "--set",
+                    "output.plot=false",
+                    "--set",
+                    f"continuation.switch.side={side}",
+                    "--set",
+                    "continuation.switch.max_steps=5",
+                ]
+            )
+            == 0
+        )
         import json
+
         s = json.loads((out / "summary.json").read_text())
         last = [b for b in s["branches"] if b["parent"]][0]
         import csv
+
         rows = list(csv.DictReader(open(out / last["file"])))
         ys[side] = float(rows[-1]["midpoint_deflection"])
     assert ys["positive"] * ys["negative"] < 0
-    assert main(["run", str(root / "configs" / "elastica.yaml"), "--out", str(tmp_path / "x"),
-                 "--set", "continuation.switch.side=up"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                str(root / "configs" / "elastica.yaml"),
+                "--out",
+                str(tmp_path / "x"),
+                "--set",
+                "continuation.switch.side=up",
+            ]
+        )
+        == 2
+    )
 
 
 def test_solution_names_unknown_states_and_segments(continuer):
@@ -138,13 +168,38 @@ def test_restart_path_beside_the_config(tmp_path):
 
     root = __import__("pathlib").Path(__file__).resolve().parents[1]
     first = tmp_path / "first"
-    assert main(["run", str(root / "configs" / "bratu.yaml"), "--out", str(first),
-                 "--set", "output.plot=false"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(root / "configs" / "bratu.yaml"),
+                "--out",
+                str(first),
+                "--set",
+                "output.plot=false",
+            ]
+        )
+        == 0
+    )
     cfg_dir = tmp_path / "scene"
     cfg_dir.mkdir()
     shutil.copytree(first / "solutions", cfg_dir / "sol")
     text = (root / "configs" / "bratu.yaml").read_text()
     (cfg_dir / "c.yaml").write_text(text)
-    assert main(["run", str(cfg_dir / "c.yaml"), "--out", str(tmp_path / "again"),
-                 "--set", "output.plot=false", "--set", "continuation.restart=sol/LP1.npz",
-                 "--set", "continuation.max_steps=3"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(cfg_dir / "c.yaml"),
+                "--out",
+                str(tmp_path / "again"),
+                "--set",
+                "output.plot=false",
+                "--set",
+                "continuation.restart=sol/LP1.npz",
+                "--set",
+                "continuation.max_steps=3",
+            ]
+        )
+        == 0
+    )

@@ -69,9 +69,8 @@ def _run_lines() -> list[str]:
     for lang in ("bash", ""):
         for _, block in _blocks(lang):
             block = block.replace("\\\n", " ")  # shell line continuations
-            lines += [ln.split("#")[0].strip() for ln in block.splitlines()
-                      if "rodcont run " in ln]
-    return [ln[ln.index("rodcont run "):] for ln in lines]
+            lines += [ln.split("#")[0].strip() for ln in block.splitlines() if "rodcont run " in ln]
+    return [ln[ln.index("rodcont run ") :] for ln in lines]
 
 
 def test_every_rodcont_run_line_names_a_valid_config():

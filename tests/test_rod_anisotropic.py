@@ -26,8 +26,9 @@ DS = 0.5  # arclength step: about 0.05 turn, 5-10 times the distance of the two 
 
 
 def _problem(delta):
-    return scenes.twisted_rod(rod={"bending_stiffness_2": 1.0 + delta, "twist_stiffness": K3},
-                              load={"tension": F})
+    return scenes.twisted_rod(
+        rod={"bending_stiffness_2": 1.0 + delta, "twist_stiffness": K3}, load={"tension": F}
+    )
 
 
 @cache
@@ -48,8 +49,9 @@ def reference_branch_points(delta, ntst=20, ncol=4):
 
     ns = np.linspace(NC - 0.02, NC + 0.05, 141)
     sg = [sign(n) for n in ns]
-    return tuple(brentq(sign, ns[i], ns[i + 1], xtol=1e-13) for i in range(len(ns) - 1)
-                 if sg[i] != sg[i + 1])
+    return tuple(
+        brentq(sign, ns[i], ns[i + 1], xtol=1e-13) for i in range(len(ns) - 1) if sg[i] != sg[i + 1]
+    )
 
 
 def linearised_determinant(n, K2, f=F, K1=1.0, K3_=K3, L=1.0):
@@ -82,12 +84,17 @@ def linearised_branch_points(delta):
     ns = np.linspace(NC - 0.02, NC + 0.05, 71)  # steps 0.001, below the splitting
     with threadpool_limits(limits=1, user_api="blas"):  # 8 x 8 products: threads only cost
         v = [g(n) for n in ns]
-        return [brentq(g, ns[i], ns[i + 1], xtol=1e-15, rtol=1e-15)
-                for i in range(len(ns) - 1) if np.sign(v[i]) != np.sign(v[i + 1])]
+        return [
+            brentq(g, ns[i], ns[i + 1], xtol=1e-15, rtol=1e-15)
+            for i in range(len(ns) - 1)
+            if np.sign(v[i]) != np.sign(v[i + 1])
+        ]
 
 
-@pytest.mark.parametrize("f, K1, K3_, L", [(F, 1.0, K3, 1.0), (2.5, 1.7, 1.3, 3.0),
-                                         (0.0, 1.7, 0.8, 2.0), (100.0, 1.0, 0.7, 1.0)])
+@pytest.mark.parametrize(
+    "f, K1, K3_, L",
+    [(F, 1.0, K3, 1.0), (2.5, 1.7, 1.3, 3.0), (0.0, 1.7, 0.8, 2.0), (100.0, 1.0, 0.7, 1.0)],
+)
 def test_linearised_rod_has_the_closed_form_double_point_when_isotropic(f, K1, K3_, L):
     """critical_turns against the linearised rod (another route to it: the body-frame
     equations in the turns n directly, M = K3 tau entering through u x m): for K2 = K1 the
@@ -118,8 +125,9 @@ def test_reference_branch_points_against_the_linearised_rod(delta):
 def straight_branch(delta, bp_test, ds=DS):
     prob = _problem(delta)
     coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
-    st = Settings("turns", ds=ds, ds_max=ds, max_steps=60, bounds={"turns": (-1, NC + 0.1)},
-                  bp_test=bp_test)
+    st = Settings(
+        "turns", ds=ds, ds_max=ds, max_steps=60, bounds={"turns": (-1, NC + 0.1)}, bp_test=bp_test
+    )
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     steps = np.diff([p.params["turns"] for p in br.points if not p.type])
@@ -172,9 +180,12 @@ def test_close_branch_points_found_with_steps_far_larger_than_their_distance(del
         assert abs(p.params["turns"] - r) < 2e-12  # measured <= 2.0e-13, as with small steps
 
 
-@pytest.mark.xfail(strict=True, reason="engine: the default BP test is the sign of the bordered "
-                   "determinant, which changes twice inside one step and so sees neither BP; "
-                   "use continuation.bp_test: subspace")
+@pytest.mark.xfail(
+    strict=True,
+    reason="engine: the default BP test is the sign of the bordered "
+    "determinant, which changes twice inside one step and so sees neither BP; "
+    "use continuation.bp_test: subspace",
+)
 @pytest.mark.parametrize("delta", [0.01, 0.02])
 def test_both_close_branch_points_found_with_the_determinant_test(delta):
     ref = reference_branch_points(delta)

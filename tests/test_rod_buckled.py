@@ -18,8 +18,9 @@ NC = critical_turns(F, 1.0, K3, 1.0)
 
 def buckled_run(formulation: str, ntst: int, ncol: int):
     """Straight branch from just below the BP, switch, buckled branch to self-contact."""
-    prob = scenes.twisted_rod(rod={"formulation": formulation, "twist_stiffness": K3},
-                              load={"tension": F}, turns=NC - 0.1)
+    prob = scenes.twisted_rod(
+        rod={"formulation": formulation, "twist_stiffness": K3}, load={"tension": F}, turns=NC - 0.1
+    )
     coll = Collocation(prob, ntst, ncol, ["turns"] + prob.free)
     st = Settings("turns", ds=0.1, ds_max=0.5, max_steps=80, bounds={"turns": (-1, NC + 0.05)})
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
@@ -110,8 +111,13 @@ def test_linking_twist_plus_writhe(half):
 def test_half_and_full_rod_agree(half, full):
     h, f = half[3], full[3]
     assert abs(half[2][0].params["turns"] - full[2][0].params["turns"]) < 1e-12  # meas. 3.4e-14
-    pairs = list(zip(_special(h, "LP") + _special(h, "UZ"), _special(f, "LP") + _special(f, "UZ"),
-                     strict=True))
+    pairs = list(
+        zip(
+            _special(h, "LP") + _special(h, "UZ"),
+            _special(f, "LP") + _special(f, "UZ"),
+            strict=True,
+        )
+    )
     assert len(pairs) == 3
     # The full rod's (20 x 4) error estimate is 2e-8 to 1e-7 at these points, but what is
     # compared converges faster (parameters and end values: Gauss superconvergence, h^8);
@@ -148,7 +154,6 @@ def test_half_rod_centreline_is_the_collocated_one(half):
         assert abs(end @ b) < 1e-15 and abs(end[2] - 0.5 * pt.monitors["extension"]) < 1e-15
 
 
-
 def test_mirror_distance_of_the_half_equals_the_whole_rods(half):
     """The half rod's stop event from its computed half alone (partners as images under the
     π rotation) against the generic partner distance on the whole mirrored rod."""
@@ -174,13 +179,19 @@ def test_half_rod_monitors_from_the_half_equal_the_whole_rods(half):
     for p in br.points[1::5]:
         v = monitors.view(cont.solution(p), prob.layout)
         fw, tw, ham = monitors.fuller(v), monitors.twist(v), monitors.hamiltonian(v)
-        whole = {"extension": monitors.extension(v), "torque": monitors.torque(v), "twist": tw,
-                 "writhe": fw.writhe, "fuller_margin": fw.min_one_plus_cos,
-                 "energy": monitors.energy(v), "hamiltonian": ham[0],
-                 "hamiltonian_spread": np.ptp(ham),
-                 "quat_norm_error": np.max(np.abs(np.linalg.norm(v.q, axis=1) - 1)),
-                 "twist_moment_residual": monitors.twist_moment_residual(v, tw),
-                 "mirror_distance": monitors.mirror_distance(v)}
+        whole = {
+            "extension": monitors.extension(v),
+            "torque": monitors.torque(v),
+            "twist": tw,
+            "writhe": fw.writhe,
+            "fuller_margin": fw.min_one_plus_cos,
+            "energy": monitors.energy(v),
+            "hamiltonian": ham[0],
+            "hamiltonian_spread": np.ptp(ham),
+            "quat_norm_error": np.max(np.abs(np.linalg.norm(v.q, axis=1) - 1)),
+            "twist_moment_residual": monitors.twist_moment_residual(v, tw),
+            "mirror_distance": monitors.mirror_distance(v),
+        }
         for name, ref in whole.items():
             got = p.monitors[name]
             if np.isnan(ref):
@@ -211,8 +222,9 @@ def _kernel_vs_numpy(prob, cont, points):
         if f.valid:  # near -e_z the integrand is peaked: rounding grows with 1/margin²
             worst["fuller"] = max(worst["fuller"], abs(kr.fuller - f.writhe))
         worst["margin"] = max(worst["margin"], abs(kr.fuller_den.min() - f.min_one_plus_cos))
-        worst["hamiltonian"] = max(worst["hamiltonian"],
-                                   float(np.abs(kr.hamiltonian - monitors.hamiltonian(v)).max()))
+        worst["hamiltonian"] = max(
+            worst["hamiltonian"], float(np.abs(kr.hamiltonian - monitors.hamiltonian(v)).max())
+        )
     return worst
 
 
@@ -231,12 +243,21 @@ def test_compiled_monitors_equal_the_numpy_reference_half_rod(half):
 
 
 def test_compiled_monitors_equal_the_numpy_reference_anisotropic_rod():
-    prob = scenes.twisted_rod(rod={"twist_stiffness": K3, "bending_stiffness_2": 1.02},
-                              load={"tension": F}, turns=NC - 0.05)
+    prob = scenes.twisted_rod(
+        rod={"twist_stiffness": K3, "bending_stiffness_2": 1.02},
+        load={"tension": F},
+        turns=NC - 0.05,
+    )
     assert prob.layout.formulation == "full"
     coll = Collocation(prob, 20, 4, ["turns"] + prob.free)
-    st = Settings("turns", ds=0.05, ds_max=0.5, max_steps=40, bounds={"turns": (-1, NC + 0.05)},
-                  bp_test="subspace")
+    st = Settings(
+        "turns",
+        ds=0.05,
+        ds_max=0.5,
+        max_steps=40,
+        bounds={"turns": (-1, NC + 0.05)},
+        bp_test="subspace",
+    )
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     straight = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     cont.set.bounds, cont.set.max_steps = {"turns": (-5.0, 20.0)}, 60

@@ -46,8 +46,10 @@ def run_scene(tmp: Path, overrides: list[str] | None = None) -> Path:
 @pytest.fixture(scope="module")
 def onset(tmp_path_factory) -> Path:
     """The scene up to just past the first contact (until z < 0.6 after the switch)."""
-    return run_scene(tmp_path_factory.mktemp("onset"),
-                     ["solver.compile=false", "continuation.switch.bounds.extension=[0.6,1.01]"])
+    return run_scene(
+        tmp_path_factory.mktemp("onset"),
+        ["solver.compile=false", "continuation.switch.bounds.extension=[0.6,1.01]"],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -87,16 +89,18 @@ def test_no_contact_section_no_contact_unknowns():
     assert plain.rebuild is None and not plain.events
     assert not [m.name for m in plain.monitors if m.name.startswith("contact")]
     assert not [p for p in plain.parameters if p.startswith("contact")]
-    with_c = twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 100.0},
-                         contact={"radius": 0.02})
+    with_c = twisted_rod(
+        rod={"twist_stiffness": 1.5}, load={"tension": 100.0}, contact={"radius": 0.02}
+    )
     assert with_c.rebuild is not None and {e.kind for e in with_c.events} == {"CE"}
     assert {"contacts", "contact_gap"} <= {m.name for m in with_c.monitors}
     # the rest of the problem is the same: same unknowns, same conditions
     assert with_c.parameters == plain.parameters and with_c.free == plain.free
     # the shipped default scene keeps its self-crossing stop
     cfg = load(CONFIG.parent / "twisted_rod.yaml")
-    assert {"monitor": "mirror_distance", "value": 0.0, "stop": True} in \
-        cfg["continuation"]["events"]
+    assert {"monitor": "mirror_distance", "value": 0.0, "stop": True} in cfg["continuation"][
+        "events"
+    ]
     assert build_problem(cfg).rebuild is None
 
 
@@ -135,8 +139,9 @@ def test_route_and_transitions(scene):
     order, the gap >= 0."""
     s = summary(scene)
     tr = s["transitions"]
-    assert [(t["type"], t["from_structure"]["contacts"], t["to_structure"]["contacts"])
-            for t in tr] == [("CE", 0, 1), ("CS", 1, 2), ("CE", 2, 3)]
+    assert [
+        (t["type"], t["from_structure"]["contacts"], t["to_structure"]["contacts"]) for t in tr
+    ] == [("CE", 0, 1), ("CS", 1, 2), ("CE", 2, 3)]
     structures = {b["id"]: b.get("structure") for b in s["branches"]}
     for t in tr:
         assert structures[t["from_branch"]] == t["from_structure"]
@@ -147,8 +152,9 @@ def test_route_and_transitions(scene):
         assert len(r) > 10
         for x in r[1:]:
             assert min(float(x[f"contact_dF{i}"]) for i in range(1, k + 1)) > 0
-            assert all(float(x[f"contact_s{i}"]) < float(x[f"contact_s{i + 1}"])
-                       for i in range(1, k))
+            assert all(
+                float(x[f"contact_s{i}"]) < float(x[f"contact_s{i + 1}"]) for i in range(1, k)
+            )
             assert float(x["contact_gap"]) > -1e-10
     r = rows(scene, tr[0]["to_branch"])
     n = np.array([float(x["turns"]) for x in r])
@@ -171,8 +177,14 @@ def test_multi_contact_points_against_shooting(scene):
             x = r[j]
             sv = [float(x[f"contact_s{i}"]) for i in range(1, k + 1)]
             dv = [float(x[f"contact_dF{i}"]) for i in range(1, k + 1)]
-            g = np.r_[u[j, 4:7], float(x["force_x"]), float(x["force_y"]), sv, dv,
-                      0.5 * float(x["extension"])]
+            g = np.r_[
+                u[j, 4:7],
+                float(x["force_x"]),
+                float(x["force_y"]),
+                sv,
+                dv,
+                0.5 * float(x["extension"]),
+            ]
             ref = solve_k_contacts(g, float(x["turns"]), 100.0, K3, 0.02, k)
             assert abs(ref["z"] - float(x["extension"])) < 4e-12
             assert abs(ref["torque"] - float(x["torque"])) < 8e-12
@@ -189,8 +201,14 @@ def test_onset_against_shooting(onset):
     P = p.params
     st = p.states()
     M0 = p.at_sigma([0.0])[:, 0][[st.index(k) for k in ("Mx", "My", "Mz")]]
-    g = np.r_[M0, P["force_x"], P["force_y"], float(r["contact_s1"]), P["turns"],
-              0.5 * float(r["extension"])]
+    g = np.r_[
+        M0,
+        P["force_x"],
+        P["force_y"],
+        float(r["contact_s1"]),
+        P["turns"],
+        0.5 * float(r["extension"]),
+    ]
     ref = solve_one_contact(g, None, 100.0, K3, 0.02, dF_zero=True)
     assert abs(ref["n"] - P["turns"]) < 1e-9
     assert abs(ref["z"] - float(r["extension"])) < 1e-10
@@ -210,9 +228,14 @@ def test_one_contact_points_against_shooting(scene):
     u = np.load(scene / f"branch_{b}.npz")["u"]  # u[:, 4:7]: M at s = 0 (first mesh node)
     for k in range(5, len(r) - 5, 12):
         x = r[k]
-        p_guess = np.r_[u[k, 4:7], float(x["force_x"]), float(x["force_y"]),
-                        float(x["contact_s1"]), float(x["contact_dF1"]),
-                        0.5 * float(x["extension"])]
+        p_guess = np.r_[
+            u[k, 4:7],
+            float(x["force_x"]),
+            float(x["force_y"]),
+            float(x["contact_s1"]),
+            float(x["contact_dF1"]),
+            0.5 * float(x["extension"]),
+        ]
         ref = solve_one_contact(p_guess, float(x["turns"]), 100.0, K3, 0.02)
         assert abs(ref["z"] - float(x["extension"])) < 5e-10
         assert abs(ref["torque"] - float(x["torque"])) < 7e-9
@@ -237,6 +260,7 @@ def test_fold_and_end_of_one_contact(scene):
         def res(y):
             M0, Fx, Fy, n, dF, cz = y[:3], y[3], y[4], y[5], y[6], y[7]
             return one_contact(np.r_[M0, Fx, Fy, s1, dF, cz], n, 100.0, K3, 0.02)[0]
+
         y = fsolve(res, y0, xtol=1e-13)
         assert np.max(np.abs(res(y))) < 1e-9
         return y
@@ -320,8 +344,14 @@ def _onset_check(out: Path, f: float, rho: float) -> float:
     P = p.params
     st = p.states()
     M0 = p.at_sigma([0.0])[:, 0][[st.index(k) for k in ("Mx", "My", "Mz")]]
-    g = np.r_[M0, P["force_x"], P["force_y"], float(r[0]["contact_s1"]), P["turns"],
-              0.5 * float(r[0]["extension"])]
+    g = np.r_[
+        M0,
+        P["force_x"],
+        P["force_y"],
+        float(r[0]["contact_s1"]),
+        P["turns"],
+        0.5 * float(r[0]["extension"]),
+    ]
     ref = solve_one_contact(g, None, f, K3, rho, dF_zero=True)
     assert abs(ref["n"] - P["turns"]) < 1e-9
     assert abs(ref["z"] - float(r[0]["extension"])) < 1e-10
@@ -355,8 +385,7 @@ def _two_contacts_check(out: Path, f: float, rho: float) -> None:
     ~100), s 5e-13; H continuous at both contacts to 3e-13."""
     s = summary(out)
     tr = s["transitions"]
-    assert [(t["type"], t["to_structure"]["contacts"]) for t in tr[:2]] == \
-        [("CE", 1), ("CE", 2)]
+    assert [(t["type"], t["to_structure"]["contacts"]) for t in tr[:2]] == [("CE", 1), ("CE", 2)]
     b = tr[1]["to_branch"]
     r = rows(out, b)
     u = np.load(out / f"branch_{b}.npz")["u"]
@@ -366,16 +395,21 @@ def _two_contacts_check(out: Path, f: float, rho: float) -> None:
         assert float(x["contact_s1"]) < float(x["contact_s2"])
     for k in (len(r) // 3, 2 * len(r) // 3):
         x = r[k]
-        g = np.r_[u[k, 4:7], float(x["force_x"]), float(x["force_y"]),
-                  float(x["contact_s1"]), float(x["contact_s2"]), float(x["contact_dF1"]),
-                  float(x["contact_dF2"]), 0.5 * float(x["extension"])]
+        g = np.r_[
+            u[k, 4:7],
+            float(x["force_x"]),
+            float(x["force_y"]),
+            float(x["contact_s1"]),
+            float(x["contact_s2"]),
+            float(x["contact_dF1"]),
+            float(x["contact_dF2"]),
+            0.5 * float(x["extension"]),
+        ]
         ref = solve_k_contacts(g, float(x["turns"]), f, K3, rho, 2)
         assert abs(ref["z"] - float(x["extension"])) < 1e-11
         assert abs(ref["torque"] - float(x["torque"])) < 1e-10
-        assert np.all(np.abs(ref["dF"] - [float(x["contact_dF1"]), float(x["contact_dF2"])])
-                      < 2e-8)
-        assert np.all(np.abs(ref["s"] - [float(x["contact_s1"]), float(x["contact_s2"])])
-                      < 5e-12)
+        assert np.all(np.abs(ref["dF"] - [float(x["contact_dF1"]), float(x["contact_dF2"])]) < 2e-8)
+        assert np.all(np.abs(ref["s"] - [float(x["contact_s1"]), float(x["contact_s2"])]) < 5e-12)
         assert all(abs(a - b) < 3e-12 for a, b in ref["H"])
 
 
@@ -405,8 +439,11 @@ def test_tip_tangent_crosses_minus_ez_on_contact_branch(scene):
 def test_contact_radius_in_physical_units():
     """contact.radius is in the scene's length unit: nm with units.system: physical, scaled by
     rod.length like every length (ρ/L internally)."""
-    prob = twisted_rod(rod={"length": 1000.0, "bending_stiffness": 205.0,
-                            "twist_stiffness": 300.0}, load={"tension": 1.0},
-                       units={"system": "physical"}, contact={"radius": 2.0})
+    prob = twisted_rod(
+        rod={"length": 1000.0, "bending_stiffness": 205.0, "twist_stiffness": 300.0},
+        load={"tension": 1.0},
+        units={"system": "physical"},
+        contact={"radius": 2.0},
+    )
     assert prob.contact_model.radius == pytest.approx(2.0 / 1000.0, rel=1e-15)
     assert prob.units["internal"]["radius"] == pytest.approx(0.002, rel=1e-15)

@@ -21,11 +21,20 @@ K3 = 1.5
 
 def run(F, ntst, ncol, n_stop, adapt_every=3, ds_max=4.0, max_steps=200, start=None):
     nc = critical_turns(F, 1.0, K3, 1.0)
-    prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F},
-                              turns=nc - 0.05 if start is None else start)
+    prob = scenes.twisted_rod(
+        rod={"twist_stiffness": K3},
+        load={"tension": F},
+        turns=nc - 0.05 if start is None else start,
+    )
     coll = Collocation(prob, ntst, ncol, ["turns"] + prob.free)
-    st = Settings("turns", ds=0.2, ds_max=0.2, max_steps=60, bounds={"turns": (0, nc + 0.03)},
-                  adapt_every=adapt_every)
+    st = Settings(
+        "turns",
+        ds=0.2,
+        ds_max=0.2,
+        max_steps=60,
+        bounds={"turns": (0, nc + 0.03)},
+        adapt_every=adapt_every,
+    )
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     straight = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     bp = [p for p in straight.special if p.type == "BP"][0]
@@ -60,7 +69,9 @@ def test_long_rod_approaches_the_localized_helix(long_rod):
         tail = np.exp(-np.sqrt(1 - m * m / 4) * np.sqrt(F))
         assert abs(p.params["turns"] - n_loc) < 100 * tail + 1e-9, (m, p.params["turns"] - n_loc)
         assert abs(p.monitors["extension"] - z_loc) < 50 * tail + 3e-10, (
-            m, p.monitors["extension"] - z_loc)
+            m,
+            p.monitors["extension"] - z_loc,
+        )
         checked += 1
     assert checked > 20
 
@@ -112,8 +123,14 @@ def test_coarse_ncol2_warns(caplog):
     nc = critical_turns(F, 1.0, K3, 1.0)
     prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F}, turns=nc - 0.05)
     coll = Collocation(prob, 6, 2, ["turns"] + prob.free)
-    st = Settings("turns", ds=0.1, ds_max=0.5, max_steps=40, bounds={"turns": (0, nc + 0.03)},
-                  error_tolerance=1e-4)
+    st = Settings(
+        "turns",
+        ds=0.1,
+        ds_max=0.5,
+        max_steps=40,
+        bounds={"turns": (0, nc + 0.03)},
+        error_tolerance=1e-4,
+    )
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     with caplog.at_level(logging.WARNING, logger="rodcont.continuation"):
         straight = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))

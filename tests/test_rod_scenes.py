@@ -16,8 +16,9 @@ from rodcont.rod.stability import critical_turns
 from rodcont.runner import initial_guess
 
 
-def straight_continuer(prob, n0: float, dn: float, ntst: int = 10, ncol: int = 4,
-                       tol: float = 1e-10, **kw):
+def straight_continuer(
+    prob, n0: float, dn: float, ntst: int = 10, ncol: int = 4, tol: float = 1e-10, **kw
+):
     """Continuer on the straight branch from ``n0`` with steps of about ``dn`` turns."""
     prob.parameters["turns"] = n0
     K3 = prob.parameters["K3"]
@@ -72,15 +73,19 @@ def test_impossible_scene_values_name_their_key():
     with pytest.raises(ValueError, match="rod.twist_stiffness"):
         scenes.planar_elastica(rod={"twist_stiffness": 1.0})
     with pytest.raises(ValueError, match="units.kT_pN_nm"):
-        scenes.twisted_rod(rod={"length": 1000.0}, load={"tension": 1.0},
-                           units={"system": "physical", "persistence_length_nm": 50.0})
+        scenes.twisted_rod(
+            rod={"length": 1000.0},
+            load={"tension": 1.0},
+            units={"system": "physical", "persistence_length_nm": 50.0},
+        )
     with pytest.raises(ValueError, match="rod.length"):
         scenes.twisted_rod(load={"tension": 1.0}, units={"system": "physical"})
 
 
 def test_scaling_to_unit_stiffness_and_length():
-    prob = scenes.twisted_rod(rod={"length": 2.0, "bending_stiffness": 4.0,
-                                   "twist_stiffness": 6.0}, load={"tension": 3.0})
+    prob = scenes.twisted_rod(
+        rod={"length": 2.0, "bending_stiffness": 4.0, "twist_stiffness": 6.0}, load={"tension": 3.0}
+    )
     # f L²/K0 and K3/K0: measured 0 (the default rel=1e-6 would hide a wrong scaling digit)
     assert prob.parameters["tension"] == pytest.approx(3.0 * 4 / 4.0, rel=1e-15, abs=0)
     assert prob.parameters["K3"] == pytest.approx(1.5, rel=1e-15, abs=0)
@@ -90,8 +95,7 @@ def test_scaling_to_unit_stiffness_and_length():
 
 @pytest.mark.parametrize("formulation", ["half", "full"])
 def test_straight_rod_is_a_solution_with_exact_invariants(formulation):
-    prob = scenes.twisted_rod(rod={"formulation": formulation}, load={"tension": 10.0},
-                              turns=0.37)
+    prob = scenes.twisted_rod(rod={"formulation": formulation}, load={"tension": 10.0}, turns=0.37)
     cont, pt = straight_continuer(prob, 0.37, 0.05)
     tau = 2 * np.pi * 0.37
     m = pt.monitors
@@ -117,18 +121,31 @@ def test_straight_rod_is_a_solution_with_exact_invariants(formulation):
 # K3 = 0.5 the frame turns 20 times: the mesh must resolve the quaternion (error estimate).
 # The last entry is the tolerance: ~10x the measured |n_BP - n_c| (1.6e-12, 9.2e-12, 1.4e-10,
 # 8.0e-9, 1.4e-8, 4.2e-8, 1.9e-12 in this order), capped at the documented 1e-7.
-CASES = [(0.0, 1.5, 10, 4, 2e-11), (10.0, 1.5, 10, 4, 1e-10), (10.0, 0.7, 10, 4, 1.5e-9),
-         (100.0, 1.0, 10, 4, 8e-8), (250.0, 2.5, 10, 4, 1e-7), (1000.0, 1.5, 20, 4, 1e-7),
-         (1000.0, 0.5, 40, 6, 2e-11)]
+CASES = [
+    (0.0, 1.5, 10, 4, 2e-11),
+    (10.0, 1.5, 10, 4, 1e-10),
+    (10.0, 0.7, 10, 4, 1.5e-9),
+    (100.0, 1.0, 10, 4, 8e-8),
+    (250.0, 2.5, 10, 4, 1e-7),
+    (1000.0, 1.5, 20, 4, 1e-7),
+    (1000.0, 0.5, 40, 6, 2e-11),
+]
 
 
 @pytest.mark.parametrize("F,K3,ntst,ncol,tol", CASES)
 def test_first_branch_point_matches_linear_stability(F, K3, ntst, ncol, tol):
     nc = critical_turns(F, 1.0, K3, 1.0)
     prob = scenes.twisted_rod(rod={"twist_stiffness": K3}, load={"tension": F})
-    cont, start = straight_continuer(prob, nc - 0.1, 0.01, ntst=ntst, ncol=ncol,
-                                     tol=1e-10, max_steps=40,
-                                     bounds={"turns": (0.0, nc + 0.05)})
+    cont, start = straight_continuer(
+        prob,
+        nc - 0.1,
+        0.01,
+        ntst=ntst,
+        ncol=ncol,
+        tol=1e-10,
+        max_steps=40,
+        bounds={"turns": (0.0, nc + 0.05)},
+    )
     br = cont.follow(start)
     bps = [p for p in br.special if p.type == "BP"]
     assert len(bps) == 1
@@ -144,8 +161,7 @@ def test_planar_elastica_scene_reproduces_the_core_branch_points():
 
     prob = scenes.planar_elastica()
     coll = Collocation(prob, 20, 6, ["P", "Q"])
-    st = Settings("P", ds=5.0, ds_max=5.0, max_steps=40, bounds={"P": (-1.0, 100.0)},
-                  adapt_every=0)
+    st = Settings("P", ds=5.0, ds_max=5.0, max_steps=40, bounds={"P": (-1.0, 100.0)}, adapt_every=0)
     cont = Continuer(coll, make_corrector("newton", 1e-10, 8), st, prob.parameters)
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     bps = [p.params["P"] for p in br.special if p.type == "BP"]
@@ -161,13 +177,19 @@ def test_branch_switching_side_does_not_depend_on_the_mesh():
 
     sides = []
     for ntst in (12, 16):
-        prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5}, load={"tension": 10.0},
-                                  turns=critical_turns(10.0, 1.0, 1.5, 1.0) - 0.05)
+        prob = scenes.twisted_rod(
+            rod={"twist_stiffness": 1.5},
+            load={"tension": 10.0},
+            turns=critical_turns(10.0, 1.0, 1.5, 1.0) - 0.05,
+        )
         coll = Collocation(prob, ntst, 4, ["turns"] + prob.free)
         nc = critical_turns(10.0, 1.0, 1.5, 1.0)
-        cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
-                         Settings("turns", ds=0.05, ds_max=0.1, max_steps=20,
-                                  bounds={"turns": (-1, nc + 0.03)}), prob.parameters)
+        cont = Continuer(
+            coll,
+            make_corrector("newton", 1e-10, 8),
+            Settings("turns", ds=0.05, ds_max=0.1, max_steps=20, bounds={"turns": (-1, nc + 0.03)}),
+            prob.parameters,
+        )
         br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
         bp = [p for p in br.special if p.type == "BP"][0]
         (d,) = switching_directions(cont, bp)

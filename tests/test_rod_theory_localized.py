@@ -43,8 +43,7 @@ def _kirchhoff_from_apex(m, X, t_eval=None):
         te = None
         if t_eval is not None:
             te = np.sort(t_eval[t_eval * end >= 0])[:: int(np.sign(end))]
-        out.append(solve_ivp(rhs, (0, end), y0, method="DOP853", rtol=1e-13, atol=1e-15,
-                             t_eval=te))
+        out.append(solve_ivp(rhs, (0, end), y0, method="DOP853", rtol=1e-13, atol=1e-15, t_eval=te))
     return out
 
 
@@ -84,8 +83,9 @@ def test_closed_form_shape_and_invariants(m):
     # the tails lie on the z axis (closed form distance from the axis 2 b sech(b x))
     R = localized_position(x, m)
     # values <= 1.94: measured <= 1.6e-15 (the old default rtol 1e-5 allowed 2e-5)
-    np.testing.assert_allclose(np.hypot(R[:, 0], R[:, 1]), 2 * b / np.cosh(b * x), rtol=0,
-                               atol=2e-14)
+    np.testing.assert_allclose(
+        np.hypot(R[:, 0], R[:, 1]), 2 * b / np.cosh(b * x), rtol=0, atol=2e-14
+    )
 
 
 def test_limits_and_domain():

@@ -20,8 +20,6 @@ from rodcont.rod.writhe import Centreline, gauss_writhe
 EZ = np.array([0.0, 0.0, 1.0])
 
 
-
-
 def _strand_fields(s, theta, rho, K0, K3, eps):
     """Fields on strand 0 from the helix geometry (analytic derivatives) and ply_state.
 
@@ -64,8 +62,10 @@ def _balance_solution(s, theta, rho, K0, eps):
     t = np.stack([-rho * om * sn, rho * om * cs, c + z0], -1)
     dt = np.stack([-rho * om**2 * cs, -rho * om**2 * sn, z0], -1)
     ddt = np.stack([rho * om**3 * sn, -rho * om**3 * cs, z0], -1)
-    frame = np.stack([np.stack([cs, sn, z0], -1), np.stack([-sn, cs, z0], -1),
-                      np.stack([z0, z0, z0 + 1], -1)], -1)  # (len, 3, 3): e_r, e_phi, e_z
+    frame = np.stack(
+        [np.stack([cs, sn, z0], -1), np.stack([-sn, cs, z0], -1), np.stack([z0, z0, z0 + 1], -1)],
+        -1,
+    )  # (len, 3, 3): e_r, e_phi, e_z
     dframe = np.stack([om * frame[:, :, 1], -om * frame[:, :, 0], 0 * frame[:, :, 2]], -1)
     Rpi = np.diag([-1.0, -1.0, 1.0])
     A = np.zeros((len(s), 4, 3, 5))
@@ -96,10 +96,12 @@ def test_strand_equilibrium_and_hamiltonian(theta, eps):
     assert np.max(np.abs(dF + p)) < 1e-14 * K0 / rho**3
     assert st["P"] > 0
     # curvature and twist (measured relative errors <= 4.1e-16 over the three cases: 1e-14)
-    np.testing.assert_allclose(np.linalg.norm(dt, axis=1), np.sin(theta) ** 2 / rho, rtol=1e-14,
-                               atol=0)
-    np.testing.assert_allclose(np.sum(M * t, axis=1),
-                               K3 * ply_twist_rate(theta, rho, K0, K3, eps), rtol=1e-14, atol=0)
+    np.testing.assert_allclose(
+        np.linalg.norm(dt, axis=1), np.sin(theta) ** 2 / rho, rtol=1e-14, atol=0
+    )
+    np.testing.assert_allclose(
+        np.sum(M * t, axis=1), K3 * ply_twist_rate(theta, rho, K0, K3, eps), rtol=1e-14, atol=0
+    )
     # Independent route: the unknowns from the balance laws (a linear least-squares problem
     # with a unique solution), then the tension from the Hamiltonian of those fields, against
     # the closed forms. Measured (three cases): residual <= 3.3e-15, M3, F_phi, P <= 4.7e-15
@@ -107,8 +109,12 @@ def test_strand_equilibrium_and_hamiltonian(theta, eps):
     x, rank, res, f_bal = _balance_solution(s, theta, rho, K0, eps)
     assert rank == 5 and res < 5e-14 * K0 / rho**2
     M3, F_r, F_phi, F_z, P = x
-    for got, ref in ((M3, K3 * ply_twist_rate(theta, rho, K0, K3, eps)), (M3, st["M3"]),
-                     (F_phi, st["F_phi"]), (P, st["P"])):
+    for got, ref in (
+        (M3, K3 * ply_twist_rate(theta, rho, K0, K3, eps)),
+        (M3, st["M3"]),
+        (F_phi, st["F_phi"]),
+        (P, st["P"]),
+    ):
         assert abs(got / ref - 1) < 5e-14
     assert abs(F_r) < 5e-14 * abs(F_phi) and abs(F_z) < 5e-14 * abs(F_phi)
     f = ply_force(theta) * K0 / rho**2
@@ -149,21 +155,24 @@ def test_energy_minimisation_reproduces_force_and_twist(K3_over_K0):
     # choose n so that about half the rod is plied (uses the formulas only to set the problem up)
     th0 = ply_theta(f, K0, rho)
     n = abs(ply_twist_rate(th0, rho, K0, K3, eps)) * L / (2 * np.pi) + 0.5 * ply_writhe(
-        L, th0, rho, eps)
+        L, th0, rho, eps
+    )
 
     def V_of_l(l, th):
         tau = 2 * np.pi * (n - ply_writhe(l, th, rho, eps)) / L
         return 0.5 * K0 * np.sin(th) ** 4 / rho**2 * l + 0.5 * K3 * tau**2 * L - f * (L - l)
 
     def V(th):
-        r = minimize_scalar(V_of_l, bounds=(0, L), args=(th,), method="bounded",
-                            options={"xatol": 1e-10})
+        r = minimize_scalar(
+            V_of_l, bounds=(0, L), args=(th,), method="bounded", options={"xatol": 1e-10}
+        )
         return r.fun
 
     r = minimize_scalar(V, bounds=(0.05, 0.75), method="bounded", options={"xatol": 1e-11})
     th = r.x
-    l_opt = minimize_scalar(V_of_l, bounds=(0, L), args=(th,), method="bounded",
-                            options={"xatol": 1e-10}).x
+    l_opt = minimize_scalar(
+        V_of_l, bounds=(0, L), args=(th,), method="bounded", options={"xatol": 1e-10}
+    ).x
     assert 0.05 * L < l_opt < 0.95 * L  # interior minimum: a genuine ply
     # measured 5.6e-10-9.1e-10 in theta and 4.9e-9-2.9e-8 relative in tau (the bounded
     # minimiser's accuracy in a flat valley, ~sqrt(eps) of V): 1e-8 and 3e-7
@@ -178,8 +187,12 @@ def closed_ply(h, theta, rho=1.0, eps=1, a=2.0, p=8):
     nA = max(2, int(np.ceil(h * abs(k) / (2 * np.pi) * 10)), int(np.ceil(h / np.cos(theta) / rho)))
     z = piece_nodes(np.linspace(0, h, nA + 1), p)
     v = piece_nodes(np.linspace(0, np.pi, 9), p)
-    segs = [(z, rho + 0 * z, z), (v, rho * np.cos(v), h + a * np.sin(v)),
-            (z, -rho + 0 * z, h - z), (v, -rho * np.cos(v), -a * np.sin(v))]
+    segs = [
+        (z, rho + 0 * z, z),
+        (v, rho * np.cos(v), h + a * np.sin(v)),
+        (z, -rho + 0 * z, h - z),
+        (v, -rho * np.cos(v), -a * np.sin(v)),
+    ]
     S, X, Z, off = [], [], [], 0.0
     for i, (u, x, zz) in enumerate(segs):
         sl = slice(0 if i == 0 else 1, None)

@@ -72,8 +72,9 @@ def _shooting_det_dim(M, f, K0, L):
 
     cols = []
     for ic in ([0, 0, 1, 0], [0, 0, 0, 1]):
-        sol = solve_ivp(rhs, (0, L), np.array(ic, dtype=complex), method="DOP853",
-                        rtol=1e-12, atol=1e-14)
+        sol = solve_ivp(
+            rhs, (0, L), np.array(ic, dtype=complex), method="DOP853", rtol=1e-12, atol=1e-14
+        )
         cols.append(sol.y[:2, -1])
     return np.linalg.det(np.array(cols).T)
 
@@ -97,8 +98,9 @@ def _real_shooting_det(M, f, K0, L):
     return (_shooting_det_dim(M, f, K0, L) * np.exp(-0.5j * M * L / K0)).real
 
 
-@pytest.mark.parametrize("f, K0, L", [(2.5, 1.7, 3.0), (2.5 / 4, 1.7, 6.0), (10.0, 1.0, 1.0),
-                                      (0.0, 1.7, 3.0)])
+@pytest.mark.parametrize(
+    "f, K0, L", [(2.5, 1.7, 3.0), (2.5 / 4, 1.7, 6.0), (10.0, 1.0, 1.0), (0.0, 1.7, 3.0)]
+)
 def test_dimensional_wrappers(f, K0, L):
     """critical_moment / critical_turns against the first zero of the dimensional shooting
     determinant (the ODE integrated in f, K0, L directly: a wrong F = f L^2 / K0 or K0 / L

@@ -44,12 +44,23 @@ def test_straight_twisted_rod(n):
     for v in res.values():
         assert np.max(np.abs(v)) < 2e-15  # measured <= 1.1e-16
     # d1 at the midpoint is the symmetry axis
-    np.testing.assert_allclose(_rotate(q[mid], np.array([1.0, 0, 0])), symmetry_axis(n),
-                               rtol=0, atol=2e-15)  # measured <= 1.1e-16
+    np.testing.assert_allclose(
+        _rotate(q[mid], np.array([1.0, 0, 0])), symmetry_axis(n), rtol=0, atol=2e-15
+    )  # measured <= 1.1e-16
     # the mirror of the first half is the second half
-    sm, mir = mirror_half_rod(n, L, L, s[: mid + 1], {"R": R[: mid + 1], "t": t[: mid + 1],
-                                                         "F": F[: mid + 1], "M": M[: mid + 1],
-                                                         "q": q[: mid + 1]})
+    sm, mir = mirror_half_rod(
+        n,
+        L,
+        L,
+        s[: mid + 1],
+        {
+            "R": R[: mid + 1],
+            "t": t[: mid + 1],
+            "F": F[: mid + 1],
+            "M": M[: mid + 1],
+            "q": q[: mid + 1],
+        },
+    )
     np.testing.assert_allclose(sm, s[mid:][::-1], rtol=0, atol=3e-15)  # s <= 2: measured 2.2e-16
     for key, full in (("R", R), ("t", t), ("F", F), ("M", M), ("q", q)):
         # values <= 12: measured <= 8.9e-16
@@ -78,8 +89,9 @@ def test_midpoint_quaternion_conditions_are_equivalent():
         qq = midpoint_quaternion(n, beta) + 1e-3 * rng.normal(size=4)
         rr = midpoint_residuals(n, 0.0, np.zeros(3), q=qq)
         # measured <= 1.6e-13 relative (residuals ~1e-3: cancellation)
-        assert np.linalg.norm(rr["q_full"]) == pytest.approx(2 * np.linalg.norm(rr["q"]),
-                                                             rel=2e-12, abs=0)
+        assert np.linalg.norm(rr["q_full"]) == pytest.approx(
+            2 * np.linalg.norm(rr["q"]), rel=2e-12, abs=0
+        )
 
 
 def _localized_helix_with_frame(m, k3, X, npts):
@@ -153,8 +165,13 @@ def test_symmetric_localized_helix_midpoint_and_clamp_angle(m, k3):
     for key, v in res.items():
         assert np.max(np.abs(v)) < 3e-12, key  # measured <= 3.2e-13 (R, M), F exactly 0
     # and the whole second half is the mirror image of the first
-    sm, mir = mirror_half_rod(n, Z, L, s[: mid + 1], {"R": R[: mid + 1], "t": t[: mid + 1],
-                                                         "M": M[: mid + 1], "q": q[: mid + 1]})
+    sm, mir = mirror_half_rod(
+        n,
+        Z,
+        L,
+        s[: mid + 1],
+        {"R": R[: mid + 1], "t": t[: mid + 1], "M": M[: mid + 1], "q": q[: mid + 1]},
+    )
     for key, full in (("R", R), ("t", t), ("M", M), ("q", q)):
         # integration from the apex: measured <= 5.2e-11
         assert np.max(np.abs(mir[key] - full[mid:][::-1])) < 5e-10, key
@@ -174,10 +191,11 @@ def test_mirror_quaternion_matches_products():
         _, mir = mirror_half_rod(n, 0.8, 1.0, np.linspace(0, 0.5, 7), {"q": q})
         qa = np.concatenate([[0.0], symmetry_axis(n)])
         # |q| <= 2.8: measured <= 2.2e-16 (was atol 1e-15 under the default rtol 1e-5)
-        np.testing.assert_allclose(mir["q"], -qmul(qmul(qa, q), [0.0, 1.0, 0.0, 0.0]), rtol=0,
-                                   atol=3e-15)
+        np.testing.assert_allclose(
+            mir["q"], -qmul(qmul(qa, q), [0.0, 1.0, 0.0, 0.0]), rtol=0, atol=3e-15
+        )
     d1, d2, d3 = directors(*q.T)
     # entries <= 11.6 (q not normalised): measured 1.8e-15
-    np.testing.assert_allclose(directors_np(q),
-                               np.stack([np.stack(d, -1) for d in (d1, d2, d3)], -1), rtol=0,
-                               atol=2e-14)
+    np.testing.assert_allclose(
+        directors_np(q), np.stack([np.stack(d, -1) for d in (d1, d2, d3)], -1), rtol=0, atol=2e-14
+    )

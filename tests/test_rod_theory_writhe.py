@@ -20,11 +20,18 @@ from rodcont.rod.writhe import (
 
 def trefoil(u):
     """(2,3) torus knot on the torus of radii 2, 1; also returns dR/du and the torus normal."""
-    R = np.stack([(2 + np.cos(3 * u)) * np.cos(2 * u), (2 + np.cos(3 * u)) * np.sin(2 * u),
-                  np.sin(3 * u)], -1)
-    dR = np.stack([-3 * np.sin(3 * u) * np.cos(2 * u) - 2 * (2 + np.cos(3 * u)) * np.sin(2 * u),
-                   -3 * np.sin(3 * u) * np.sin(2 * u) + 2 * (2 + np.cos(3 * u)) * np.cos(2 * u),
-                   3 * np.cos(3 * u)], -1)
+    R = np.stack(
+        [(2 + np.cos(3 * u)) * np.cos(2 * u), (2 + np.cos(3 * u)) * np.sin(2 * u), np.sin(3 * u)],
+        -1,
+    )
+    dR = np.stack(
+        [
+            -3 * np.sin(3 * u) * np.cos(2 * u) - 2 * (2 + np.cos(3 * u)) * np.sin(2 * u),
+            -3 * np.sin(3 * u) * np.sin(2 * u) + 2 * (2 + np.cos(3 * u)) * np.cos(2 * u),
+            3 * np.cos(3 * u),
+        ],
+        -1,
+    )
     n = np.stack([np.cos(3 * u) * np.cos(2 * u), np.cos(3 * u) * np.sin(2 * u), np.sin(3 * u)], -1)
     return R, dR, n
 
@@ -43,8 +50,14 @@ def test_gauss_writhe_refines_close_pairs_only():
     a = 0.05
 
     def thin(u):
-        return np.stack([(2 + a * np.cos(3 * u)) * np.cos(2 * u),
-                         (2 + a * np.cos(3 * u)) * np.sin(2 * u), a * np.sin(3 * u)], -1)
+        return np.stack(
+            [
+                (2 + a * np.cos(3 * u)) * np.cos(2 * u),
+                (2 + a * np.cos(3 * u)) * np.sin(2 * u),
+                a * np.sin(3 * u),
+            ],
+            -1,
+        )
 
     _, c = closed_curve(thin, pieces=60, p=8)
     ref = gauss_writhe(c, closure="none", nq=64)
@@ -58,8 +71,9 @@ def test_piecewise_field_reproduces_polynomials_and_splines():
     P = piecewise_field(s, Y, degree=4)
     x = np.linspace(0, 1, 37)
     # degree 4 reproduced exactly: values <= 3, measured 4.4e-16
-    np.testing.assert_allclose(P(x), np.stack([x**4 - x, 3 * x**2, np.ones_like(x)], -1), rtol=0,
-                               atol=1e-14)
+    np.testing.assert_allclose(
+        P(x), np.stack([x**4 - x, 3 * x**2, np.ones_like(x)], -1), rtol=0, atol=1e-14
+    )
     S = piecewise_field(np.linspace(0, 1, 30), np.sin(np.linspace(0, 1, 30))[:, None])
     assert np.max(np.abs(S(x)[:, 0] - np.sin(x))) < 6e-11  # quintic spline: measured 5.6e-12
     with pytest.raises(ValueError):
@@ -71,10 +85,22 @@ def test_fuller_helix_arc(alpha):
     # helix about e_z, tangent at constant angle alpha: Wr_F = (1 - cos alpha) * turns
     om, L = 3.0, 7.0
     s = piece_nodes(np.linspace(0, L, 41), 8)
-    t = np.stack([np.sin(alpha) * np.cos(om * s), np.sin(alpha) * np.sin(om * s),
-                  np.cos(alpha) * np.ones_like(s)], -1)
-    R = np.stack([np.sin(alpha) / om * np.sin(om * s), -np.sin(alpha) / om * np.cos(om * s),
-                  np.cos(alpha) * s], -1)
+    t = np.stack(
+        [
+            np.sin(alpha) * np.cos(om * s),
+            np.sin(alpha) * np.sin(om * s),
+            np.cos(alpha) * np.ones_like(s),
+        ],
+        -1,
+    )
+    R = np.stack(
+        [
+            np.sin(alpha) / om * np.sin(om * s),
+            -np.sin(alpha) / om * np.cos(om * s),
+            np.cos(alpha) * s,
+        ],
+        -1,
+    )
     # measured with t given <= 8.9e-16 (writhe) and 4e-15 (margin); with t from R (degree-8
     # pieces differentiated) <= 3.3e-11 and 2.7e-12
     for c in (Centreline.from_nodes(s, R, t, degree=8), Centreline.from_nodes(s, R, degree=8)):
@@ -87,9 +113,13 @@ def test_fuller_helix_arc(alpha):
 def test_planar_closed_curves_have_zero_writhe():
     # circle and a non-convex planar curve, tilted out of the coordinate planes
     rot = Rotation.from_rotvec([0.3, -0.7, 0.2]).as_matrix()
-    for fun in (lambda u: np.stack([np.cos(u), np.sin(u), 0 * u], -1),
-                lambda u: np.stack([(1 + 0.5 * np.cos(3 * u)) * np.cos(u),
-                                    (1 + 0.5 * np.cos(3 * u)) * np.sin(u), 0 * u], -1)):
+    for fun in (
+        lambda u: np.stack([np.cos(u), np.sin(u), 0 * u], -1),
+        lambda u: np.stack(
+            [(1 + 0.5 * np.cos(3 * u)) * np.cos(u), (1 + 0.5 * np.cos(3 * u)) * np.sin(u), 0 * u],
+            -1,
+        ),
+    ):
         _, c = closed_curve(lambda u, fun=fun: fun(u) @ rot.T)
         assert abs(gauss_writhe(c, closure="none")) < 7e-13  # measured 8.8e-15, 6.9e-14
 
@@ -98,8 +128,9 @@ def test_achiral_space_curve_has_zero_writhe():
     # the "tennis-ball seam" is mapped onto itself by an improper rotation (S4): Wr = 0 exactly,
     # although the curve is not planar and the integrand does not vanish pointwise
     def seam(u, a=0.3, c=0.8):
-        return np.stack([np.cos(u) + a * np.cos(3 * u), np.sin(u) - a * np.sin(3 * u),
-                         c * np.sin(2 * u)], -1)
+        return np.stack(
+            [np.cos(u) + a * np.cos(3 * u), np.sin(u) - a * np.sin(3 * u), c * np.sin(2 * u)], -1
+        )
 
     _, cc = closed_curve(seam)
     # a chiral deformation of it does not have zero writhe (the test can fail)
@@ -203,6 +234,7 @@ def test_fuller_equals_gauss_on_localized_helix(m):
 
 def _generic_clamped_curve():
     """Smooth non-symmetric open curve, tangent e_z at both ends, ends NOT on one vertical line."""
+
     def tangent(s):
         th = 1.3 * np.exp(-((s - 0.3) ** 2)) + 0.6 * np.exp(-4 * (s + 1.5) ** 2)
         ph = 1.7 * s + 0.4 * np.sin(2 * s)
@@ -210,8 +242,15 @@ def _generic_clamped_curve():
 
     X = 8.0
     s = piece_nodes(np.linspace(-X, X, 81), 8)
-    sol = solve_ivp(lambda x, y: tangent(np.array([x]))[0], (-X, X), np.zeros(3),
-                    t_eval=s, method="DOP853", rtol=1e-13, atol=1e-14)
+    sol = solve_ivp(
+        lambda x, y: tangent(np.array([x]))[0],
+        (-X, X),
+        np.zeros(3),
+        t_eval=s,
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-14,
+    )
     return s, sol.y.T, tangent(s)
 
 
@@ -261,8 +300,10 @@ def test_closure_terms_against_direct_quadrature():
     for R1, T1 in zip(Rq[::7], Tq[::7], strict=True):
         dL, d0 = R1 - RL, R1 - R0
         nL, n0 = np.linalg.norm(dL), np.linalg.norm(d0)
-        dens.append((dL[0] * T1[1] - dL[1] * T1[0]) / (nL * (nL - dL[2]))
-                    + (d0[0] * T1[1] - d0[1] * T1[0]) / (n0 * (n0 + d0[2])))
+        dens.append(
+            (dL[0] * T1[1] - dL[1] * T1[0]) / (nL * (nL - dL[2]))
+            + (d0[0] * T1[1] - d0[1] * T1[0]) / (n0 * (n0 + d0[2]))
+        )
     # values <= 0.013, some ~1e-34: measured 1.7e-18; quad is asked for epsabs 1e-13 on each
     # of the two half-lines, so 2e-13 is the reference's own accuracy
     np.testing.assert_allclose(direct, dens, rtol=0, atol=2e-13)
@@ -271,8 +312,10 @@ def test_closure_terms_against_direct_quadrature():
     for R1, T1 in zip(Rq, Tq, strict=True):
         dL, d0 = R1 - RL, R1 - R0
         nL, n0 = np.linalg.norm(dL), np.linalg.norm(d0)
-        full.append((dL[0] * T1[1] - dL[1] * T1[0]) / (nL * (nL - dL[2]))
-                    + (d0[0] * T1[1] - d0[1] * T1[0]) / (n0 * (n0 + d0[2])))
+        full.append(
+            (dL[0] * T1[1] - dL[1] * T1[0]) / (nL * (nL - dL[2]))
+            + (d0[0] * T1[1] - d0[1] * T1[0]) / (n0 * (n0 + d0[2]))
+        )
     assert abs(closure - w @ np.array(full) / (2 * np.pi)) < 2e-16  # 0.0025: measured 1.9e-17
 
 
@@ -281,9 +324,14 @@ def test_fuller_flags_tangent_through_minus_ez():
     x = piece_nodes(np.linspace(-25, 25, 101), 8)
     th = 4 * np.arctan(np.exp(x))  # 1 - cos(theta) = 2 sech^2 x, theta(0) = pi
     t = np.stack([np.sin(th), 0 * x, np.cos(th)], -1)
-    sol = solve_ivp(lambda s, y: [np.sin(4 * np.arctan(np.exp(s))), 0,
-                                  np.cos(4 * np.arctan(np.exp(s)))],
-                    (x[0], x[-1]), [0, 0, 0], t_eval=x, rtol=1e-12, atol=1e-13)
+    sol = solve_ivp(
+        lambda s, y: [np.sin(4 * np.arctan(np.exp(s))), 0, np.cos(4 * np.arctan(np.exp(s)))],
+        (x[0], x[-1]),
+        [0, 0, 0],
+        t_eval=x,
+        rtol=1e-12,
+        atol=1e-13,
+    )
     c = Centreline.from_nodes(x, sol.y.T, t, degree=8)
     fw = fuller_writhe(c)
     assert not fw.valid and fw.min_one_plus_cos < 1e-6 and abs(fw.s_at_min) < 0.1
@@ -307,6 +355,7 @@ def _pole_family_curve(c):
     t = Rz(gamma) Rx(beta) (sin alpha, 0, cos alpha) with alpha = 4 arctan(e^s) (a full turn),
     beta = c sech(s), gamma = 1.5 tanh(s): non-planar, so no self-crossing near c = 0.
     """
+
     def tangent(s):
         al, be, ga = 4 * np.arctan(np.exp(s)), c / np.cosh(s), 1.5 * np.tanh(s)
         v = np.stack([np.sin(al), -np.sin(be) * np.cos(al), np.cos(be) * np.cos(al)], -1)
@@ -315,8 +364,15 @@ def _pole_family_curve(c):
 
     X = 25.0
     s = piece_nodes(X * np.sinh(3 * np.linspace(-1, 1, 161)) / np.sinh(3), 8)
-    sol = solve_ivp(lambda x, y: tangent(np.array([x]))[0], (-X, X), np.zeros(3), t_eval=s,
-                    method="DOP853", rtol=1e-13, atol=1e-14)
+    sol = solve_ivp(
+        lambda x, y: tangent(np.array([x]))[0],
+        (-X, X),
+        np.zeros(3),
+        t_eval=s,
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-14,
+    )
     return Centreline.from_nodes(s, sol.y.T, tangent(s), degree=8)
 
 

@@ -33,8 +33,10 @@ def one_segment() -> BVP:
     p.add_monitor("u_max", lambda sol: float(np.max(sol.nodes("u"))))
     p.add_event("u_max", 1.0, kind="SP", action="rebuild")
     p.rebuild = lambda sol, stop: Rebuilt(
-        two_segments(), pieces={"left": ("all", 0.0, 0.5), "right": ("all", 0.5, 1.0)},
-        structure={"segments": 2})
+        two_segments(),
+        pieces={"left": ("all", 0.0, 0.5), "right": ("all", 0.5, 1.0)},
+        structure={"segments": 2},
+    )
     return p
 
 
@@ -58,8 +60,9 @@ def test_rebuild_at_event_continues_to_the_closed_form_fold(tmp_path, direction)
     writer = ResultWriter(tmp_path, {})
     run = Run(make, writer)
     prob = one_segment()
-    st = Settings("lambda", ds=0.1 * direction, ds_max=0.5, max_steps=60,
-                  bounds={"lambda": (-0.5, 5.0)})
+    st = Settings(
+        "lambda", ds=0.1 * direction, ds_max=0.5, max_steps=60, bounds={"lambda": (-0.5, 5.0)}
+    )
     cont = run.continuer(prob, st)
     start = cont.start(initial_guess(cont.coll, prob, cont.mesh), direction=direction)
     branches = run.follow(cont, start)
@@ -102,8 +105,9 @@ def test_rebuild_without_hook_ends_the_branch():
 
 def test_rebuild_from_an_unknown_old_segment_is_named():
     from rodcont.bvp import ProblemError
+
     prob = one_segment()
-    prob.rebuild = lambda sol, stop: Rebuilt(two_segments(), pieces={"left": ("nope", 0, .5)})
+    prob.rebuild = lambda sol, stop: Rebuilt(two_segments(), pieces={"left": ("nope", 0, 0.5)})
     run = Run(make)
     cont = run.continuer(prob, Settings("lambda", ds=0.1, ds_max=0.5, max_steps=60))
     with pytest.raises(ProblemError, match="new segment 'left' is taken from 'nope'"):

@@ -23,9 +23,13 @@ def _bratu_split(cut: float) -> BVP:
     """Bratu on [0, 1] as two segments [0, cut] and [cut, 1] glued by continuity."""
     prob = BVP("bratu2", parameters={"lambda": 0.0})
     for name, ell in (("left", cut), ("right", 1.0 - cut)):
-        prob.add_segment(name, ["u", "v"],
-                         lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])], length=ell,
-                         guess=lambda s, p: np.zeros((len(s), 2)))
+        prob.add_segment(
+            name,
+            ["u", "v"],
+            lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])],
+            length=ell,
+            guess=lambda s, p: np.zeros((len(s), 2)),
+        )
     prob.add_conditions("dirichlet", lambda a, b, p: [a["left", "u"], b["right", "u"]])
     prob.glue("left", "right")
     return prob
@@ -33,9 +37,13 @@ def _bratu_split(cut: float) -> BVP:
 
 def _fold(prob, ntst, ncol, mesh=None):
     coll = Collocation(prob, ntst, ncol, ["lambda"])
-    cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
-                     Settings("lambda", ds=0.1, ds_max=0.5, max_steps=60, adapt_every=0),
-                     prob.parameters, mesh=mesh)
+    cont = Continuer(
+        coll,
+        make_corrector("newton", 1e-10, 8),
+        Settings("lambda", ds=0.1, ds_max=0.5, max_steps=60, adapt_every=0),
+        prob.parameters,
+        mesh=mesh,
+    )
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     folds = [p for p in br.special if p.type == "LP"]
     assert len(folds) == 1, [p.label for p in br.special]
@@ -72,8 +80,12 @@ def test_ntst_forms_and_layout():
             xm, Xs = coll.unpack(np.arange(coll.size, dtype=float), si)
             assert xm.shape == (n + 1, 2) and Xs.shape == (n, 3, 2)
             assert len(coll.node_positions(si, 1)) == n * 4 + 1
-    for bad, msg in (({"middle": 3}, "unknown segment"), ({"left": 0}, r"\['left'\]"),
-                     ([3], "1 values for 2 segments"), ("10", "must be an integer")):
+    for bad, msg in (
+        ({"middle": 3}, "unknown segment"),
+        ({"left": 0}, r"\['left'\]"),
+        ([3], "1 values for 2 segments"),
+        ("10", "must be an integer"),
+    ):
         with pytest.raises(ProblemError, match=msg):
             Collocation(prob, bad, 3, ["lambda"])
     with pytest.raises(ProblemError, match="ntst must be an integer"):
@@ -132,16 +144,18 @@ def test_adaptation_and_remesh_per_segment():
     u = rng.standard_normal(coll.size)
     new = coll.adapted_mesh(u, mesh)
     for si in range(2):
-        np.testing.assert_allclose(coll.segment_mesh(new, si),
-                                   _interp_reference(coll, u, mesh, si), rtol=0, atol=5e-15)
+        np.testing.assert_allclose(
+            coll.segment_mesh(new, si), _interp_reference(coll, u, mesh, si), rtol=0, atol=5e-15
+        )
 
     def cubic(s):
         return np.column_stack([1 + s - 2 * s**3, s**2])
 
     v = coll.from_function(mesh, [cubic, cubic], [0.3])
     (moved,) = coll.remesh([v], mesh, new)
-    np.testing.assert_allclose(moved, coll.from_function(new, [cubic, cubic], [0.3]),
-                               rtol=0, atol=5e-15)
+    np.testing.assert_allclose(
+        moved, coll.from_function(new, [cubic, cubic], [0.3]), rtol=0, atol=5e-15
+    )
 
 
 def _chain(n_a: int, n_b: int) -> BVP:
@@ -160,8 +174,9 @@ def _chain(n_a: int, n_b: int) -> BVP:
     n_left = n_a // 2
     prob.add_conditions("left", lambda x0, x1, p: [x0["a", k] for k in a[:n_left]])
     prob.glue("a", "b", b[:n_glue])
-    prob.add_conditions("right", lambda x0, x1, p: [
-        x1["b", k] for k in b[: n_a + n_b - n_left - n_glue]])
+    prob.add_conditions(
+        "right", lambda x0, x1, p: [x1["b", k] for k in b[: n_a + n_b - n_left - n_glue]]
+    )
     return prob
 
 
@@ -244,20 +259,42 @@ def test_transfer_between_discretisations():
     new_p.add_segment("left", ["u", "v"], f)
     new_p.add_segment("r1", ["u", "v", "w"], lambda s, x, p: [x["v"], x["u"], x["w"]])
     new_p.add_segment("r2", ["v", "u"], lambda s, x, p: [x["u"], x["v"]])
-    new_p.add_conditions("bc", lambda a, b, p: [a["left", "u"], a["left", "v"], a["r1", "u"],
-                                                 a["r1", "v"], a["r1", "w"], a["r2", "u"],
-                                                 a["r2", "v"], b["left", "u"] - p["mu"],
-                                                 b["r1", "w"] - p["N"]])
+    new_p.add_conditions(
+        "bc",
+        lambda a, b, p: [
+            a["left", "u"],
+            a["left", "v"],
+            a["r1", "u"],
+            a["r1", "v"],
+            a["r1", "w"],
+            a["r2", "u"],
+            a["r2", "v"],
+            b["left", "u"] - p["mu"],
+            b["r1", "w"] - p["N"],
+        ],
+    )
     new = Collocation(new_p, {"left": 7, "r1": 3, "r2": 5}, 3, ["lambda", "mu", "N"])
     rng = np.random.default_rng(4)
     nm = np.concatenate([np.r_[0, np.sort(rng.uniform(size=n - 1)), 1] for n in new.ntsts])
-    got = transfer(u, old, om, new, nm, sources={"r1": ("right", 0.0, 0.3),
-                                                 "r2": ("right", 0.3, 1.0)}, params={"N": 7.0})
+    got = transfer(
+        u,
+        old,
+        om,
+        new,
+        nm,
+        sources={"r1": ("right", 0.0, 0.3), "r2": ("right", 0.3, 1.0)},
+        params={"N": 7.0},
+    )
     cut = 0.3
-    want = new.from_function(nm, [
-        left,
-        lambda s: np.column_stack([right(cut * s), np.zeros(len(s))]),
-        lambda s: right(cut + (1 - cut) * s)[:, ::-1]], [1.25, 0.0, 7.0])
+    want = new.from_function(
+        nm,
+        [
+            left,
+            lambda s: np.column_stack([right(cut * s), np.zeros(len(s))]),
+            lambda s: right(cut + (1 - cut) * s)[:, ::-1],
+        ],
+        [1.25, 0.0, 7.0],
+    )
     np.testing.assert_allclose(got, want, rtol=0, atol=5e-15)
     assert new.free_values(got) == {"lambda": 1.25, "mu": 0.0, "N": 7.0}  # mu: bvp default
     with pytest.raises(ProblemError, match="not in"):
@@ -271,21 +308,29 @@ def test_transfer_reconverges_a_point_on_a_finer_discretisation():
 
     prob = _bratu_split(0.3)
     coll = Collocation(prob, {"left": 3, "right": 9}, 3, ["lambda"])
-    cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
-                     Settings("lambda", ds=0.1, ds_max=0.5, max_steps=6, adapt_every=0),
-                     prob.parameters)
+    cont = Continuer(
+        coll,
+        make_corrector("newton", 1e-10, 8),
+        Settings("lambda", ds=0.1, ds_max=0.5, max_steps=6, adapt_every=0),
+        prob.parameters,
+    )
     pt = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh))).points[-1]
     lam = pt.params["lambda"]
     assert 1.0 < lam < LSTAR
     fine = Collocation(prob, {"left": 8, "right": 16}, 3, ["lambda"])
-    cont2 = Continuer(fine, make_corrector("newton", 1e-12, 8),
-                      Settings("lambda", ds=0.1), {**prob.parameters, "lambda": lam})
+    cont2 = Continuer(
+        fine,
+        make_corrector("newton", 1e-12, 8),
+        Settings("lambda", ds=0.1),
+        {**prob.parameters, "lambda": lam},
+    )
     start = cont2.start(transfer(pt.u, coll, pt.mesh, fine, cont2.mesh))
     assert start.iterations <= 3
     theta = brentq(lambda t: bratu.lambda_of_theta(t) - lam, 1e-6, bratu.fold_theta())
     sol = cont2.solution(start)
-    x = np.concatenate([0.3 * fine.segment_mesh(cont2.mesh, 0),
-                        0.3 + 0.7 * fine.segment_mesh(cont2.mesh, 1)])
+    x = np.concatenate(
+        [0.3 * fine.segment_mesh(cont2.mesh, 0), 0.3 + 0.7 * fine.segment_mesh(cont2.mesh, 1)]
+    )
     u = np.concatenate([sol.nodes("u", "left")[::4], sol.nodes("u", "right")[::4]])
     assert np.max(np.abs(u - bratu.exact_solution(theta, x))) < 1e-11
 
@@ -294,9 +339,13 @@ def test_transfer_reconverges_a_point_on_a_finer_discretisation():
 def _bratu_algebraic() -> BVP:
     """Bratu with the curvature as an algebraic unknown: u' = v, v' = z, 0 = z + λ e^u."""
     prob = BVP("bratu_alg", parameters={"lambda": 0.0})
-    prob.add_segment("s", ["u", "v"],
-                     lambda s, x, p: [x["v"], x["z"], x["z"] + p["lambda"] * ca.exp(x["u"])],
-                     guess=lambda s, p: np.zeros((len(s), 2)), algebraic=["z"])
+    prob.add_segment(
+        "s",
+        ["u", "v"],
+        lambda s, x, p: [x["v"], x["z"], x["z"] + p["lambda"] * ca.exp(x["u"])],
+        guess=lambda s, p: np.zeros((len(s), 2)),
+        algebraic=["z"],
+    )
     prob.add_conditions("dirichlet", lambda a, b, p: [a["u"], b["u"]])
     return prob
 
@@ -313,17 +362,19 @@ def test_algebraic_unknown_gives_the_same_fold():
     prob = _bratu_algebraic()
     coll = Collocation(prob, 10, 4, ["lambda"], compiled=True)
     assert coll.compiled  # the generated C agrees with the virtual machine
-    cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
-                     Settings("lambda", ds=0.1, ds_max=0.5, max_steps=60, adapt_every=3),
-                     prob.parameters)
+    cont = Continuer(
+        coll,
+        make_corrector("newton", 1e-10, 8),
+        Settings("lambda", ds=0.1, ds_max=0.5, max_steps=60, adapt_every=3),
+        prob.parameters,
+    )
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     lp = next(p for p in br.special if p.type == "LP")
     assert abs(lp.params["lambda"] - LSTAR) < 4e-10
     # z at the Gauss points is −λ e^u there (the algebraic equation; measured 1.8e-15)
     z = coll.algebraic_values(lp.u, 0)[:, :, 0]
     _, Xs = coll.unpack(lp.u, 0)
-    np.testing.assert_allclose(z, -lp.params["lambda"] * np.exp(Xs[:, :, 0]), rtol=0,
-                               atol=2e-14)
+    np.testing.assert_allclose(z, -lp.params["lambda"] * np.exp(Xs[:, :, 0]), rtol=0, atol=2e-14)
 
 
 def test_algebraic_layout_condensation_remesh_and_transfer():
@@ -343,7 +394,8 @@ def test_algebraic_layout_condensation_remesh_and_transfer():
     M[np.asarray(rows), np.repeat(np.arange(nc), np.diff(colind))] = jnz
     M[-1] = border
     f = CondensedBordered(coll.jac_sparsity, _blocks(coll), coll.chain_blocks()).factor(
-        jnz.copy(), border)
+        jnz.copy(), border
+    )
     assert [g.q for g in f.st.groups] == [9]
     b = rng.standard_normal(nc)
     x = np.linalg.solve(M, b)
@@ -357,32 +409,44 @@ def test_algebraic_layout_condensation_remesh_and_transfer():
     mesh = np.r_[0, np.sort(rng.uniform(size=5)), 1]
     other = np.r_[0, np.sort(rng.uniform(size=5)), 1]
     u = coll.from_function(mesh, [poly], [0.7])
-    np.testing.assert_array_equal(coll.algebraic_values(u, 0)[:, :, 0],
-                                  poly(coll.stage_sigma(mesh).ravel())[:, 2].reshape(6, 3))
+    np.testing.assert_array_equal(
+        coll.algebraic_values(u, 0)[:, :, 0],
+        poly(coll.stage_sigma(mesh).ravel())[:, 2].reshape(6, 3),
+    )
     (moved,) = coll.remesh([u], mesh, other)
-    np.testing.assert_allclose(moved, coll.from_function(other, [poly], [0.7]), rtol=0,
-                               atol=2e-14)
-    np.testing.assert_allclose(coll.evaluate_algebraic(u, mesh, 0, [0.123, 0.9])[:, 0],
-                               poly(np.array([0.123, 0.9]))[:, 2], rtol=0, atol=2e-14)
+    np.testing.assert_allclose(moved, coll.from_function(other, [poly], [0.7]), rtol=0, atol=2e-14)
+    np.testing.assert_allclose(
+        coll.evaluate_algebraic(u, mesh, 0, [0.123, 0.9])[:, 0],
+        poly(np.array([0.123, 0.9]))[:, 2],
+        rtol=0,
+        atol=2e-14,
+    )
     fine = Collocation(prob, 11, 3, ["lambda"])
     fm = fine.uniform_mesh()
-    np.testing.assert_allclose(transfer(u, coll, mesh, fine, fm),
-                               fine.from_function(fm, [poly], [0.7]), rtol=0, atol=2e-14)
+    np.testing.assert_allclose(
+        transfer(u, coll, mesh, fine, fm), fine.from_function(fm, [poly], [0.7]), rtol=0, atol=2e-14
+    )
     # into a problem without the algebraic unknown: states only
     pp = BVP("plain", parameters={"lambda": 0.0})
     pp.add_segment("s", ["u", "v"], lambda s, x, p: [x["v"], -p["lambda"] * ca.exp(x["u"])])
     pp.add_conditions("dirichlet", lambda a, b, p: [a["u"], b["u"]])
     plain = Collocation(pp, 4, 3, ["lambda"])
     pm = plain.uniform_mesh()
-    np.testing.assert_allclose(transfer(u, coll, mesh, plain, pm),
-                               plain.from_function(pm, [lambda s: poly(s)[:, :2]], [0.7]),
-                               rtol=0, atol=2e-14)
+    np.testing.assert_allclose(
+        transfer(u, coll, mesh, plain, pm),
+        plain.from_function(pm, [lambda s: poly(s)[:, :2]], [0.7]),
+        rtol=0,
+        atol=2e-14,
+    )
     # σ of every unknown: the states' mesh and stage nodes, the algebraic unknowns' stages
     sig = coll.unknown_sigma(mesh)
-    np.testing.assert_array_equal(sig[coll.node_positions(0, 1)],
-                                  np.sort(np.concatenate([mesh, coll.stage_sigma(mesh).ravel()])))
-    np.testing.assert_array_equal(sig[lay.stage_slice][lay.n :: lay.stride],
-                                  coll.stage_sigma(mesh).ravel())
+    np.testing.assert_array_equal(
+        sig[coll.node_positions(0, 1)],
+        np.sort(np.concatenate([mesh, coll.stage_sigma(mesh).ravel()])),
+    )
+    np.testing.assert_array_equal(
+        sig[lay.stage_slice][lay.n :: lay.stride], coll.stage_sigma(mesh).ravel()
+    )
     with pytest.raises(ProblemError, match="1 algebraic residuals"):
         bad = BVP("bad", parameters={"lambda": 0.0})
         bad.add_segment("s", ["u"], lambda s, x, p: [x["z"]], algebraic=["z"])
@@ -400,14 +464,18 @@ def test_two_segment_rod_with_different_ntst_finds_the_linear_stability_branch_p
     from rodcont.rod.stability import critical_turns
 
     nc = critical_turns(10.0, 1.0, 1.5, 1.0)
-    prob = scenes.twisted_rod(rod={"twist_stiffness": 1.5, "formulation": "full"},
-                              load={"tension": 10.0})
+    prob = scenes.twisted_rod(
+        rod={"twist_stiffness": 1.5, "formulation": "full"}, load={"tension": 10.0}
+    )
     prob.parameters["turns"] = nc - 0.03
     coll = Collocation(prob, {"left": 6, "right": 12}, 4, ["turns"] + prob.free)
     ds = 0.01 * math.sqrt((2 * math.pi * 1.5) ** 2 + 2.0)
-    cont = Continuer(coll, make_corrector("newton", 1e-10, 8),
-                     Settings("turns", ds=ds, ds_max=ds, max_steps=40,
-                              bounds={"turns": (0.0, nc + 0.05)}), prob.parameters)
+    cont = Continuer(
+        coll,
+        make_corrector("newton", 1e-10, 8),
+        Settings("turns", ds=ds, ds_max=ds, max_steps=40, bounds={"turns": (0.0, nc + 0.05)}),
+        prob.parameters,
+    )
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     bps = [p for p in br.special if p.type == "BP"]
     assert len(bps) == 1

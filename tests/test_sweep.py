@@ -58,24 +58,33 @@ def test_grid_values_split_and_typed_as_set_values():
     assert split_values("[0, 1],[0,2], 'a,b'") == ["[0, 1]", "[0,2]", "'a,b'"]
     grid = parse_grid(["load.tension=1,10.5", "solver.corrector=newton,ipopt"])
     assert grid == {"load.tension": ["1", "10.5"], "solver.corrector": ["newton", "ipopt"]}
-    assert [config.parse_override(f"load.tension={v}")[1] for v in grid["load.tension"]] \
-        == [1, 10.5]
+    assert [config.parse_override(f"load.tension={v}")[1] for v in grid["load.tension"]] == [
+        1,
+        10.5,
+    ]
 
 
-@pytest.mark.parametrize("grid,needle", [
-    ("discretization.ntsx=5,6", "--grid discretization.ntsx=5: unknown key"),
-    ("discretization.ntst=", "--grid discretization.ntst: empty"),
-    ("discretization.ntst=5,,6", "--grid discretization.ntst: empty"),
-    ("discretization.ntst=5,ten", "--grid discretization.ntst=ten: discretization.ntst: "
-                                  "expected int"),
-    ("discretization.ntst=5,5", "--grid discretization.ntst: value '5' given twice"),
-    ("parameters.lam=1,2", "--grid parameters.lam=1: parameters.lam: not a parameter"),
-    ("continuation.parameter=lambda,mu", "--grid continuation.parameter=mu"),
-    ("continuation.ds_min=0.01,1.0", "--grid continuation.ds_min=1.0: continuation.ds_min"),
-    ("nogrid", "--grid expects KEY=V1,V2"),
-    ("continuation.restart=no/such/A.npz,B.npz",
-     "--grid continuation.restart=no/such/A.npz: continuation.restart: file not found"),
-])
+@pytest.mark.parametrize(
+    "grid,needle",
+    [
+        ("discretization.ntsx=5,6", "--grid discretization.ntsx=5: unknown key"),
+        ("discretization.ntst=", "--grid discretization.ntst: empty"),
+        ("discretization.ntst=5,,6", "--grid discretization.ntst: empty"),
+        (
+            "discretization.ntst=5,ten",
+            "--grid discretization.ntst=ten: discretization.ntst: expected int",
+        ),
+        ("discretization.ntst=5,5", "--grid discretization.ntst: value '5' given twice"),
+        ("parameters.lam=1,2", "--grid parameters.lam=1: parameters.lam: not a parameter"),
+        ("continuation.parameter=lambda,mu", "--grid continuation.parameter=mu"),
+        ("continuation.ds_min=0.01,1.0", "--grid continuation.ds_min=1.0: continuation.ds_min"),
+        ("nogrid", "--grid expects KEY=V1,V2"),
+        (
+            "continuation.restart=no/such/A.npz,B.npz",
+            "--grid continuation.restart=no/such/A.npz: continuation.restart: file not found",
+        ),
+    ],
+)
 def test_bad_grid_fails_before_anything_runs(bratu_cfg, tmp_path, capsys, grid, needle):
     out = tmp_path / "never"
     assert main(["sweep", str(bratu_cfg), "--grid", grid, "--out", str(out)]) == 2
@@ -85,12 +94,38 @@ def test_bad_grid_fails_before_anything_runs(bratu_cfg, tmp_path, capsys, grid, 
 
 
 def test_grid_key_also_set_and_bad_combinations_are_errors(bratu_cfg, tmp_path, capsys):
-    assert main(["sweep", str(bratu_cfg), "--grid", "discretization.ntst=5,6", "--set",
-                 "discretization.ntst=7", "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            [
+                "sweep",
+                str(bratu_cfg),
+                "--grid",
+                "discretization.ntst=5,6",
+                "--set",
+                "discretization.ntst=7",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
     assert "--grid discretization.ntst: also given with --set" in capsys.readouterr().err
     # each value runs alone; one pair does not (ds_min > ds_max)
-    assert main(["sweep", str(bratu_cfg), "--grid", "continuation.ds_min=0.01,0.2", "--grid",
-                 "continuation.ds_max=0.1,0.5", "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            [
+                "sweep",
+                str(bratu_cfg),
+                "--grid",
+                "continuation.ds_min=0.01,0.2",
+                "--grid",
+                "continuation.ds_max=0.1,0.5",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "--grid continuation.ds_min=0.2, continuation.ds_max=0.1: continuation.ds_min" in err
     assert not (tmp_path / "x").exists()
@@ -102,8 +137,9 @@ def test_local_sweep_runs_every_combination(local_sweep):
     runs = {json.dumps(r["settings"], sort_keys=True): r for r in doc["runs"]}
     assert len(runs) == 4 and doc["backend"] == "local"
     for ntst in (6, 10):
-        ok = runs[json.dumps({"discretization.ntst": ntst, "parameters.lambda": 0.0},
-                             sort_keys=True)]
+        ok = runs[
+            json.dumps({"discretization.ntst": ntst, "parameters.lambda": 0.0}, sort_keys=True)
+        ]
         assert ok["status"] == "ok" and ok["error"] is None
         assert {"build_s", "continuation_s", "wall_s"} <= set(ok["timing"])
         lp = [p for p in ok["special_points"] if p["type"] == "LP"][0]
@@ -114,16 +150,16 @@ def test_local_sweep_runs_every_combination(local_sweep):
         assert summary["finished"] and summary["special_points"] == ok["special_points"]
         assert summary["config"]["discretization"]["ntst"] == ntst
         # the failing runs did not stop this one: a past-the-fold start fails on its own
-        bad = runs[json.dumps({"discretization.ntst": ntst, "parameters.lambda": 5.0},
-                              sort_keys=True)]
+        bad = runs[
+            json.dumps({"discretization.ntst": ntst, "parameters.lambda": 5.0}, sort_keys=True)
+        ]
         assert bad["status"] == "failed"
         assert bad["error"].startswith("ContinuationError: starting point does not converge")
         assert "\n" not in bad["error"]
         assert "Traceback" in (Path(bad["dir"]) / "run.log").read_text()
     with open(out / "sweep.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    ok_points = [(r, p) for r in doc["runs"] if r["status"] == "ok"
-                 for p in r["special_points"]]
+    ok_points = [(r, p) for r in doc["runs"] if r["status"] == "ok" for p in r["special_points"]]
     assert len(rows) == len(ok_points)
     for row, (r, p) in zip(rows, ok_points, strict=True):
         assert int(row["discretization.ntst"]) == r["settings"]["discretization.ntst"]
@@ -137,8 +173,9 @@ def test_resume_skips_finished_runs(bratu_cfg, local_sweep, caplog):
     out, jobs = local_sweep
     stamps = {j.name: (j.out / "summary.json").stat().st_mtime_ns for j in jobs}
     with caplog.at_level(logging.INFO, logger="rodcont"):
-        again = run_sweep(plan(bratu_cfg, GRID, [], out), out, workers=1,
-                          progress=SweepProgress(None))
+        again = run_sweep(
+            plan(bratu_cfg, GRID, [], out), out, workers=1, progress=SweepProgress(None)
+        )
     lines = [r.getMessage() for r in caplog.records if r.name == "rodcont.progress"]
     # plain log lines: the resumed runs count as done from the start
     assert lines[0].startswith("sweep: 2/4 done, 1 running, 0 failed, 0:")
@@ -160,11 +197,26 @@ def test_dask_cluster_gives_the_local_results(bratu_cfg, local_sweep, tmp_path):
 
     # bounded in time: connections time out, the sweep is given 120 s, the cluster (scheduler
     # here, two worker processes) is closed whatever happens
-    with dask.config.set({"distributed.comm.timeouts.connect": "20s"}), \
-            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                     host="127.0.0.1", dashboard_address=None) as cluster:
-        args = ["sweep", str(bratu_cfg), "--grid", grid[0], "--out", str(out),
-                "--scheduler", cluster.scheduler_address]
+    with (
+        dask.config.set({"distributed.comm.timeouts.connect": "20s"}),
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+    ):
+        args = [
+            "sweep",
+            str(bratu_cfg),
+            "--grid",
+            grid[0],
+            "--out",
+            str(out),
+            "--scheduler",
+            cluster.scheduler_address,
+        ]
         ex = concurrent.futures.ThreadPoolExecutor(1)
         try:
             assert ex.submit(main, args).result(timeout=120) == 0
@@ -172,8 +224,11 @@ def test_dask_cluster_gives_the_local_results(bratu_cfg, local_sweep, tmp_path):
             ex.shutdown(wait=False)
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["backend"].startswith("dask tcp://127.0.0.1")
-    ref = {j.settings["discretization.ntst"]: j.result for j in local
-           if j.settings["parameters.lambda"] == 0.0}
+    ref = {
+        j.settings["discretization.ntst"]: j.result
+        for j in local
+        if j.settings["parameters.lambda"] == 0.0
+    }
     assert len({r["timing"]["pid"] for r in doc["runs"]} - {os.getpid()}) >= 1
     for r in doc["runs"]:
         mine, theirs = r["special_points"], ref[r["settings"]["discretization.ntst"]]
@@ -188,12 +243,32 @@ def test_ctrl_c_keeps_finished_runs_and_stops_the_workers(bratu_cfg, tmp_path):
     # two workers, three runs: the short one finishes, the two long ones are running when
     # Ctrl-C comes (sent to the process group, as a terminal does); before the fix a worker
     # that had been stopped took the queued run next and the sweep waited for it
-    cmd = [sys.executable, "-m", "rodcont.cli", "sweep", str(bratu_cfg), "--grid",
-           "continuation.max_steps=20,100000,100001", "--set", "continuation.ds_max=0.001",
-           "--set", "continuation.events=[]", "--out", str(out), "--workers", "2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "rodcont.cli",
+        "sweep",
+        str(bratu_cfg),
+        "--grid",
+        "continuation.max_steps=20,100000,100001",
+        "--set",
+        "continuation.ds_max=0.001",
+        "--set",
+        "continuation.events=[]",
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env=env, start_new_session=True)
+    p = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
     try:
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < 60:
@@ -217,8 +292,12 @@ def test_ctrl_c_keeps_finished_runs_and_stops_the_workers(bratu_cfg, tmp_path):
         assert not stopped["finished"]  # a re-run runs it again
         assert stopped["branches"][0]["stop_reason"].startswith("interrupted")
     t0 = time.perf_counter()
-    pids = [int(x) for x in subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True,
-                                           text=True).stdout.split()]
+    pids = [
+        int(x)
+        for x in subprocess.run(
+            ["pgrep", "-s", str(p.pid)], capture_output=True, text=True
+        ).stdout.split()
+    ]
     while pids and time.perf_counter() - t0 < 10:
         pids = [q for q in pids if not _gone(q)]
         time.sleep(0.1)
@@ -238,7 +317,8 @@ def test_a_crashing_worker_fails_its_run_only(tmp_path):
     """A run that kills its worker process (as a crash in compiled code would) breaks the
     process pool; the queued run after it still runs, in a new pool."""
     user = tmp_path / "crashy.py"
-    user.write_text(textwrap.dedent("""
+    user.write_text(
+        textwrap.dedent("""
         import os
         from rodcont.problems import bratu
 
@@ -246,7 +326,8 @@ def test_a_crashing_worker_fails_its_run_only(tmp_path):
             if mode == "crash":
                 os._exit(3)
             return bratu.build()
-    """))
+    """)
+    )
     cfg = tmp_path / "c.yaml"
     cfg.write_text(BRATU.replace("problem: bratu", f"problem: {user}:make"))
     out = tmp_path / "crash"
@@ -262,9 +343,12 @@ def test_a_crashing_worker_fails_its_run_only(tmp_path):
 
 
 def _rod_cfg(**sets) -> dict:
-    over = ["discretization.ntst=10", "output.plot=false",
-            "continuation.events=[{monitor: mirror_distance, value: 0.0, stop: true}, "
-            "{monitor: turns, value: 0.9}]"] + [f"{k}={v}" for k, v in sets.items()]
+    over = [
+        "discretization.ntst=10",
+        "output.plot=false",
+        "continuation.events=[{monitor: mirror_distance, value: 0.0, stop: true}, "
+        "{monitor: turns, value: 0.9}]",
+    ] + [f"{k}={v}" for k, v in sets.items()]
     return config.load(ROOT / "configs" / "twisted_rod.yaml", over)
 
 
@@ -299,15 +383,26 @@ def test_tension_continuation_at_fixed_turns_matches_reruns(tmp_path):
     assert [round(p["parameters"]["turns"], 9) for p in uz] == [0.9, 0.9, 1.0]
     start = uz[1]  # past LP2 (the plectoneme side)
     forces = (12.0, 14.0, 16.0)
-    cont = runner.run(_rod_cfg(**{
-        "continuation.parameter": "tension", "continuation.ds": 0.5,
-        "continuation.ds_max": 1.0, "continuation.max_steps": 50,
-        "continuation.restart": f"{tmp_path}/f10/solutions/{start['label']}.npz",
-        "continuation.bounds": "{tension: [5.0, 16.5]}", "continuation.switch.at": "[]",
-        "continuation.events": "[" + ", ".join(f"{{monitor: tension, value: {f}}}"
-                                               for f in forces) + "]"}), tmp_path / "in_f")
-    at = {round(p["parameters"]["tension"], 9): p for p in cont["special_points"]
-          if p["type"] == "UZ"}
+    cont = runner.run(
+        _rod_cfg(
+            **{
+                "continuation.parameter": "tension",
+                "continuation.ds": 0.5,
+                "continuation.ds_max": 1.0,
+                "continuation.max_steps": 50,
+                "continuation.restart": f"{tmp_path}/f10/solutions/{start['label']}.npz",
+                "continuation.bounds": "{tension: [5.0, 16.5]}",
+                "continuation.switch.at": "[]",
+                "continuation.events": "["
+                + ", ".join(f"{{monitor: tension, value: {f}}}" for f in forces)
+                + "]",
+            }
+        ),
+        tmp_path / "in_f",
+    )
+    at = {
+        round(p["parameters"]["tension"], 9): p for p in cont["special_points"] if p["type"] == "UZ"
+    }
     assert sorted(at) == list(forces)
     for f in forces:
         assert abs(at[f]["parameters"]["turns"] - 0.9) < 1e-12  # n stayed fixed

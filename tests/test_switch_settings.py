@@ -48,8 +48,9 @@ def test_switch_sides(trivial):
     ypos = pos.points[-1].monitors["midpoint_deflection"]
     yneg = neg.points[-1].monitors["midpoint_deflection"]
     assert ypos * yneg < 0 and abs(ypos + yneg) < 1e-10  # mirror images
-    assert [b.points[-1].monitors["midpoint_deflection"] for b in both] == \
-        pytest.approx([ypos, yneg], abs=1e-10)
+    assert [b.points[-1].monitors["midpoint_deflection"] for b in both] == pytest.approx(
+        [ypos, yneg], abs=1e-10
+    )
     with pytest.raises(ValueError, match="side"):
         SwitchSettings(side="up")
 

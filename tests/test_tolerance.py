@@ -27,8 +27,13 @@ from rodcont.runner import initial_guess
 
 def pinned_elastica() -> BVP:
     p = BVP("pinned", parameters={"P": 0.0, "Q": 0.0}, free=["Q"])
-    p.add_segment("rod", list(PLANAR_STATES), planar_rhs, length=1.0,
-                  guess=lambda s, q: np.column_stack([0 * s, 0 * s, s, 0 * s]))
+    p.add_segment(
+        "rod",
+        list(PLANAR_STATES),
+        planar_rhs,
+        length=1.0,
+        guess=lambda s, q: np.column_stack([0 * s, 0 * s, s, 0 * s]),
+    )
     p.add_conditions("pinned", lambda a, b, q: [a["m"], a["x"], a["y"], b["m"], b["y"]])
     return p
 
@@ -42,9 +47,14 @@ def ends_meet():
 def _secondary_bp(tol: float, chord: bool, ntst: int = 20, ncol: int = 6):
     prob = pinned_elastica()
     coll = Collocation(prob, ntst, ncol, ["P", "Q"])
-    cont = Continuer(coll, NewtonCorrector(tol, 8),
-                     Settings("P", ds=1, ds_max=1, max_steps=30, bounds={"P": (-1, 12)},
-                              adapt_every=0, chord=chord), prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(tol, 8),
+        Settings(
+            "P", ds=1, ds_max=1, max_steps=30, bounds={"P": (-1, 12)}, adapt_every=0, chord=chord
+        ),
+        prob.parameters,
+    )
     trivial = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     first = [p for p in trivial.special if p.type == "BP"][0]
     cont.set.bounds, cont.set.ds_max = {"P": (0, 25)}, 0.5
@@ -59,9 +69,15 @@ def test_ends_meet_reference():
     assert abs(P - 21.549087443518) < 1e-11
     # the same from shooting: θ(0) = 2 arcsin k, m(0) = 0 gives x(1) = 0 at this load
     from scipy.integrate import solve_ivp
+
     k = math.sqrt(brentq(lambda m: 4 * ellipk(m) ** 2 - P, 0.5, 0.99, xtol=1e-16))
-    sol = solve_ivp(lambda s, z: [z[1], -P * math.sin(z[0]), math.cos(z[0])], (0, 1),
-                    [2 * math.asin(k), 0, 0], rtol=1e-12, atol=1e-13)
+    sol = solve_ivp(
+        lambda s, z: [z[1], -P * math.sin(z[0]), math.cos(z[0])],
+        (0, 1),
+        [2 * math.asin(k), 0, 0],
+        rtol=1e-12,
+        atol=1e-13,
+    )
     assert abs(sol.y[2, -1]) < 1e-9 and abs(sol.y[1, -1]) < 1e-9
 
 
@@ -81,19 +97,23 @@ def test_tighter_tolerance_locates_the_secondary_bp_no_worse(chord):
 def _bratu_point_errors(tol: float, chord: bool) -> float:
     prob = bratu.build()
     coll = Collocation(prob, 40, 7, ["lambda"])  # discretisation error ~1e-15 on this stretch
-    cont = Continuer(coll, NewtonCorrector(tol, 12),
-                     Settings("lambda", ds=0.1, ds_max=0.5, max_steps=25, adapt_every=0,
-                              chord=chord), prob.parameters)
+    cont = Continuer(
+        coll,
+        NewtonCorrector(tol, 12),
+        Settings("lambda", ds=0.1, ds_max=0.5, max_steps=25, adapt_every=0, chord=chord),
+        prob.parameters,
+    )
     br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
     worst = 0.0
     for p in br.points[1:]:
         sol = cont.solution(p)
         v0 = sol.start("v")  # u'(0) = θ tanh(θ/4) fixes the exact solution's θ
-        th = brentq(lambda t, v0=v0: t * np.tanh(t / 4) - v0, 1e-12, 50, xtol=1e-15,
-                    rtol=1e-15)
+        th = brentq(lambda t, v0=v0: t * np.tanh(t / 4) - v0, 1e-12, 50, xtol=1e-15, rtol=1e-15)
         sig, X = sol.sample_segment(0)
-        err = max(abs(p.params["lambda"] - bratu.lambda_of_theta(th)),
-                  np.abs(X[:, 0] - bratu.exact_solution(th, sig)).max())
+        err = max(
+            abs(p.params["lambda"] - bratu.lambda_of_theta(th)),
+            np.abs(X[:, 0] - bratu.exact_solution(th, sig)).max(),
+        )
         worst = max(worst, err / (1 + np.abs(X[:, 0]).max()))
     return worst
 

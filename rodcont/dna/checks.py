@@ -48,7 +48,7 @@ class PlausibilityOptions:
     curvature_fail: float = 5.0
     residual_ratio: float = 2.0
     theta_range: tuple[float, float] = (0.1, 0.7)
-    rho_min_nm: float = 1.0          # DNA radius: the ply cannot be thinner
+    rho_min_nm: float = 1.0  # DNA radius: the ply cannot be thinner
     k3k0_range: tuple[float, float] = (0.3, 5.0)
     k3k0_rel_err: float = 0.5
     min_window_share: float = 0.25
@@ -75,8 +75,10 @@ def check_curve(analysis, opt: PlausibilityOptions) -> tuple[list[str], list[str
     fail, warn = [], []
     a = analysis
     if not (opt.z0_min_failed <= a.z0 <= 1.0):
-        fail.append(f"z(0) = {a.z0:.4g} is not a fraction of the contour length (extension "
-                    f"in um instead of nm, or a wrong contour length?)")
+        fail.append(
+            f"z(0) = {a.z0:.4g} is not a fraction of the contour length (extension "
+            f"in um instead of nm, or a wrong contour length?)"
+        )
         return fail, warn
     if a.z0 < opt.z0_min_warn:
         warn.append(f"z(0) = {a.z0:.3g} is low for stretched DNA (units, contour length?)")
@@ -89,12 +91,14 @@ def check_curve(analysis, opt: PlausibilityOptions) -> tuple[list[str], list[str
             fail.append(
                 f"the line descends only {drop:.1%} of z(0) between its buckling point "
                 f"{n_b:.4g} and the window end {fit.x_max:.4g} turns: no plectonemic regime "
-                f"was reached (extend the rotation range)")
+                f"was reached (extend the rotation range)"
+            )
         elif fit.x_min < n_b:
             fail.append(
                 f"the window [{fit.x_min:.4g}, {fit.x_max:.4g}] turns starts before the "
                 f"buckling point {n_b:.4g} turns where its line meets z(0): it is not the "
-                f"plectonemic regime (rotation range too short, or a window on the top?)")
+                f"plectonemic regime (rotation range too short, or a window on the top?)"
+            )
     nc = a.centred_turns
     idx = fit.indices
     if a.top is not None and idx.size:
@@ -102,7 +106,7 @@ def check_curve(analysis, opt: PlausibilityOptions) -> tuple[list[str], list[str
         # the rounded top itself (range too short to reach buckling) does not
         if a.top.curvature < 0 and a.top.curvature_t >= 3.0:
             pred, se = a.top.predict(a.turns[idx])
-        else:       # a flat top: its extrapolation is the plateau z(0)
+        else:  # a flat top: its extrapolation is the plateau z(0)
             pred, se = np.full(idx.size, a.z0), np.full(idx.size, a.z0_err)
         dev = float(np.mean(a.z[idx] - pred))
         var = float(np.mean(se) ** 2 + a.top.residual_std**2 / idx.size)
@@ -111,29 +115,35 @@ def check_curve(analysis, opt: PlausibilityOptions) -> tuple[list[str], list[str
             fail.append(
                 f"the window [{fit.x_min:.4g}, {fit.x_max:.4g}] turns continues the top of the "
                 f"curve ({t_top:.1f} sigma below its extrapolation): no plectonemic regime "
-                f"was reached (extend the rotation range)")
+                f"was reached (extend the rotation range)"
+            )
     noise = robust_noise(nc, a.z)
     # floor: noise-free data must not make rounding errors significant
     noise = max(noise if np.isfinite(noise) else 0.0, 1e-9 * float(np.max(np.abs(a.z))))
     if noise > 0:
         t = curvature_significance(nc[idx], a.z[idx], noise)
         if t > opt.curvature_fail:
-            fail.append(f"the window is curved (quadratic term {t:.1f} sigma at the "
-                        f"point-to-point noise): it takes in the corner or the end plateau")
+            fail.append(
+                f"the window is curved (quadratic term {t:.1f} sigma at the "
+                f"point-to-point noise): it takes in the corner or the end plateau"
+            )
         elif t > opt.curvature_warn:
             warn.append(f"the window is slightly curved (quadratic term {t:.1f} sigma)")
         ratio = fit.residual_std / noise
         if ratio > opt.residual_ratio:
-            warn.append(f"window residuals {ratio:.1f}x the point-to-point noise (drift, "
-                        f"hysteresis between sweeps?)")
+            warn.append(
+                f"window residuals {ratio:.1f}x the point-to-point noise (drift, "
+                f"hysteresis between sweeps?)"
+            )
     post = int(np.count_nonzero(nc >= max(fit.x_min - 1e-12, 0.0)))
     if fit.automatic and post and fit.n_points < opt.min_window_share * post:
         warn.append(f"the window holds only {fit.n_points} of {post} post-buckling points")
     return fail, warn
 
 
-def check_result(theta: float, rho: float, k3k0: float, k3k0_err: float,
-                 opt: PlausibilityOptions) -> list[str]:
+def check_result(
+    theta: float, rho: float, k3k0: float, k3k0_err: float, opt: PlausibilityOptions
+) -> list[str]:
     """Warnings on the extracted values."""
     warn = []
     lo, hi = opt.theta_range

@@ -26,9 +26,14 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["JointCovariance", "propagate", "CombinedValue", "combine", "SharedFit",
-           "shared_k3k0_fit"]
-
+__all__ = [
+    "JointCovariance",
+    "propagate",
+    "CombinedValue",
+    "combine",
+    "SharedFit",
+    "shared_k3k0_fit",
+]
 
 
 @dataclass(frozen=True)
@@ -48,10 +53,18 @@ class JointCovariance:
     index: dict[int, int] | None = None
 
 
-def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *,
-              dA_dz0: np.ndarray, A_var_extra: float, offset_var_z: float, kT: float,
-              doff_dz0: np.ndarray | None = None, off_var_extra: float = 0.0
-              ) -> JointCovariance:
+def propagate(
+    cov3: dict[int, np.ndarray],
+    jac: dict[int, np.ndarray],
+    m: int,
+    *,
+    dA_dz0: np.ndarray,
+    A_var_extra: float,
+    offset_var_z: float,
+    kT: float,
+    doff_dz0: np.ndarray | None = None,
+    off_var_extra: float = 0.0,
+) -> JointCovariance:
     """Linear propagation of the sources (module docstring) to every force.
 
     Parameters
@@ -77,10 +90,10 @@ def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *
         sensitivity to each z0 and its variance not due to the z0 errors.
     """
     src = sorted(cov3)
-    ns = 3 * len(src) + 3              # e_i blocks, A extra, fitted-offset extra, offset
+    ns = 3 * len(src) + 3  # e_i blocks, A extra, fitted-offset extra, offset
     S = np.zeros((ns, ns))
     for k, i in enumerate(src):
-        S[3 * k:3 * k + 3, 3 * k:3 * k + 3] = cov3[i]
+        S[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = cov3[i]
     S[-3, -3] = A_var_extra
     S[-2, -2] = off_var_extra
     S[-1, -1] = offset_var_z
@@ -88,10 +101,10 @@ def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *
     # parameter map: q = (z0_i, alpha_i, z_beta_i for every i in src, A)
     N = np.zeros((3 * len(src) + 1, ns))
     for k, i in enumerate(src):
-        N[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.eye(3)
+        N[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = np.eye(3)
         N[3 * k, -1] = N[3 * k + 2, -1] = 1.0
         N[3 * k, -2] = N[3 * k + 2, -2] = -1.0
-        for kk, j in enumerate(src):      # the fitted offset is subtracted from z0, z_beta
+        for kk, j in enumerate(src):  # the fitted offset is subtracted from z0, z_beta
             N[3 * k, 3 * kk] -= doff[j]
             N[3 * k + 2, 3 * kk] -= doff[j]
         N[-1, 3 * k] = dA_dz0[i]
@@ -113,13 +126,13 @@ def propagate(cov3: dict[int, np.ndarray], jac: dict[int, np.ndarray], m: int, *
     G = np.zeros((3 * len(rows), P.shape[0]))
     for r, i in enumerate(rows):
         k = pos[i]
-        G[3 * r:3 * r + 3, 3 * k:3 * k + 3] = jac[i][:, :3]
-        G[3 * r:3 * r + 3, -1] = jac[i][:, 3] * kT
+        G[3 * r : 3 * r + 3, 3 * k : 3 * k + 3] = jac[i][:, :3]
+        G[3 * r : 3 * r + 3, -1] = jac[i][:, 3] * kT
     Y = G @ P @ G.T
     ridx = np.concatenate([[3 * i, 3 * i + 1, 3 * i + 2] for i in rows]) if rows else []
     if rows:
         R[np.ix_(ridx, ridx)] = Y
-    Pk = P.copy()                      # the full parameter covariance with K0 = A kT
+    Pk = P.copy()  # the full parameter covariance with K0 = A kT
     Pk[-1, :] *= kT
     Pk[:, -1] *= kT
     return JointCovariance(params=params, results=R, A_var=A_var, full=Pk, index=pos)
@@ -170,8 +183,13 @@ def combine(values, cov) -> CombinedValue:
     mean = float(w @ y)
     r = y - mean
     Vi = np.linalg.pinv(V, hermitian=True)
-    return CombinedValue(value=mean, err=math.sqrt(max(float(w @ V @ w), 0.0)),
-                         chi2=float(r @ Vi @ r), dof=int(y.size - 1), n_forces=int(y.size))
+    return CombinedValue(
+        value=mean,
+        err=math.sqrt(max(float(w @ V @ w), 0.0)),
+        chi2=float(r @ Vi @ r),
+        dof=int(y.size - 1),
+        n_forces=int(y.size),
+    )
 
 
 @dataclass(frozen=True)
@@ -187,9 +205,16 @@ class SharedFit:
     forces: np.ndarray
 
 
-def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float, float]],
-                    K0: float, forces_pN, pitch_nm: float, phi3, k_start: float,
-                    max_nfev: int = 100) -> SharedFit:
+def shared_k3k0_fit(
+    joint: JointCovariance,
+    values: dict[int, tuple[float, float, float]],
+    K0: float,
+    forces_pN,
+    pitch_nm: float,
+    phi3,
+    k_start: float,
+    max_nfev: int = 100,
+) -> SharedFit:
     """Fit ``(z0_i, theta_i)`` per force and one K3/K0 (and K0) to all forces at once.
 
     The data are every force's ``(z0_i, alpha_i, z_beta_i)`` and K0 with their joint
@@ -225,12 +250,13 @@ def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float
     f = np.asarray([forces_pN[i] for i in rows], float)
     from .extract import solve_theta
 
-    th0 = np.array([solve_theta(values[i][1], values[i][0], K0, forces_pN[i], pitch_nm, phi3)
-                    for i in rows])
+    th0 = np.array(
+        [solve_theta(values[i][1], values[i][0], K0, forces_pN[i], pitch_nm, phi3) for i in rows]
+    )
     p0 = np.concatenate([[values[i][0] for i in rows], th0, [k_start], [K0] if fitK0 else []])
 
     def model(p):
-        z0, th, k = p[:m], p[m:2 * m], p[2 * m]
+        z0, th, k = p[:m], p[m : 2 * m], p[2 * m]
         k0 = p[2 * m + 1] if fitK0 else K0
         alpha = -4 * np.pi * z0 / (pitch_nm * np.sin(2 * th)) * np.sqrt(k0 * phi3(th) / f)
         zb = z0 * (1 + (1 / np.cos(2 * th) - 1) / k)
@@ -242,16 +268,27 @@ def shared_k3k0_fit(joint: JointCovariance, values: dict[int, tuple[float, float
     def resid(p):
         return solve_triangular(Lc, (d - model(p)) / scale, lower=True)
 
-    sol = least_squares(resid, p0, x_scale=np.maximum(np.abs(p0), 1e-12), xtol=1e-12,
-                        ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+    sol = least_squares(
+        resid,
+        p0,
+        x_scale=np.maximum(np.abs(p0), 1e-12),
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        max_nfev=max_nfev,
+    )
     if sol.status <= 0:
         raise ValueError(f"no convergence in {max_nfev} evaluations ({sol.message})")
     log.debug("shared K3/K0 fit: %d evaluations", sol.nfev)
     J = sol.jac
     cov = np.linalg.pinv(J.T @ J)
     chi2 = float(sol.fun @ sol.fun)
-    return SharedFit(K3_over_K0=float(sol.x[2 * m]),
-                     K3_over_K0_err=float(np.sqrt(cov[2 * m, 2 * m])),
-                     theta_rad=sol.x[m:2 * m].copy(),
-                     theta_rad_err=np.sqrt(np.diag(cov)[m:2 * m]), chi2=chi2, dof=m - 1,
-                     forces=f)
+    return SharedFit(
+        K3_over_K0=float(sol.x[2 * m]),
+        K3_over_K0_err=float(np.sqrt(cov[2 * m, 2 * m])),
+        theta_rad=sol.x[m : 2 * m].copy(),
+        theta_rad_err=np.sqrt(np.diag(cov)[m : 2 * m]),
+        chi2=chi2,
+        dof=m - 1,
+        forces=f,
+    )

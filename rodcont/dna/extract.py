@@ -61,14 +61,40 @@ log = logging.getLogger(__name__)
 
 #: Columns of ``extraction.csv`` in order.
 RESULT_COLUMNS = (
-    "force_pN", "status", "z0", "slope", "intercept", "theta_rad", "rho_nm", "K3_over_K0",
-    "z0_err", "slope_err", "intercept_err", "theta_rad_err", "rho_nm_err", "K3_over_K0_err",
-    "slope_intercept_corr", "slope_nm_per_turn", "slope_nm_per_turn_err", "buckling_turns",
-    "buckling_turns_err", "hat_centre_turns", "hat_centre_turns_err", "z0_npoints",
-    "window_turns_min", "window_turns_max", "window_npoints", "window_auto", "A_nm", "A_nm_err",
-    "kT_pN_nm", "C_nm", "C_nm_err", "status_reason", "z0_method",
+    "force_pN",
+    "status",
+    "z0",
+    "slope",
+    "intercept",
+    "theta_rad",
+    "rho_nm",
+    "K3_over_K0",
+    "z0_err",
+    "slope_err",
+    "intercept_err",
+    "theta_rad_err",
+    "rho_nm_err",
+    "K3_over_K0_err",
+    "slope_intercept_corr",
+    "slope_nm_per_turn",
+    "slope_nm_per_turn_err",
+    "buckling_turns",
+    "buckling_turns_err",
+    "hat_centre_turns",
+    "hat_centre_turns_err",
+    "z0_npoints",
+    "window_turns_min",
+    "window_turns_max",
+    "window_npoints",
+    "window_auto",
+    "A_nm",
+    "A_nm_err",
+    "kT_pN_nm",
+    "C_nm",
+    "C_nm_err",
+    "status_reason",
+    "z0_method",
 )
-
 
 
 @dataclass(frozen=True)
@@ -160,25 +186,55 @@ class ForceResult:
         return self.status != "failed"
 
     @classmethod
-    def failed(cls, force_pN: float, reason: str, analysis: CurveAnalysis | None = None
-               ) -> ForceResult:
+    def failed(
+        cls, force_pN: float, reason: str, analysis: CurveAnalysis | None = None
+    ) -> ForceResult:
         """A failed row: NaN values, the reason, and what is known of the curve."""
         nan = float("nan")
-        kw = {k: nan for k in ("z0", "z0_err", "slope", "slope_err", "intercept",
-                               "intercept_err", "slope_intercept_corr", "theta_rad",
-                               "theta_rad_err", "rho_nm", "rho_nm_err", "K3_over_K0",
-                               "K3_over_K0_err", "window_turns_min", "window_turns_max")}
+        kw = {
+            k: nan
+            for k in (
+                "z0",
+                "z0_err",
+                "slope",
+                "slope_err",
+                "intercept",
+                "intercept_err",
+                "slope_intercept_corr",
+                "theta_rad",
+                "theta_rad_err",
+                "rho_nm",
+                "rho_nm_err",
+                "K3_over_K0",
+                "K3_over_K0_err",
+                "window_turns_min",
+                "window_turns_max",
+            )
+        }
         kw.update(window_npoints=0, window_auto=False)
         if analysis is not None:
-            kw.update(z0=analysis.z0, z0_err=analysis.z0_err, z0_npoints=analysis.z0_npoints,
-                      z0_method=analysis.top.method if analysis.top else "",
-                      hat_centre_turns=analysis.centre_turns,
-                      hat_centre_turns_err=analysis.top.centre_err if analysis.top else nan,
-                      window_turns_min=analysis.fit.x_min, window_turns_max=analysis.fit.x_max,
-                      window_npoints=analysis.fit.n_points, window_auto=analysis.fit.automatic,
-                      slope=analysis.alpha, intercept=analysis.z_beta)
-        return cls(force_pN=float(force_pN), cov_params=np.full((4, 4), nan),
-                   jacobian=np.full((3, 4), nan), status="failed", status_reason=reason, **kw)
+            kw.update(
+                z0=analysis.z0,
+                z0_err=analysis.z0_err,
+                z0_npoints=analysis.z0_npoints,
+                z0_method=analysis.top.method if analysis.top else "",
+                hat_centre_turns=analysis.centre_turns,
+                hat_centre_turns_err=analysis.top.centre_err if analysis.top else nan,
+                window_turns_min=analysis.fit.x_min,
+                window_turns_max=analysis.fit.x_max,
+                window_npoints=analysis.fit.n_points,
+                window_auto=analysis.fit.automatic,
+                slope=analysis.alpha,
+                intercept=analysis.z_beta,
+            )
+        return cls(
+            force_pN=float(force_pN),
+            cov_params=np.full((4, 4), nan),
+            jacobian=np.full((3, 4), nan),
+            status="failed",
+            status_reason=reason,
+            **kw,
+        )
 
 
 @dataclass
@@ -246,8 +302,15 @@ class ExtractionResult:
 
 
 def analyse_curve(
-    force_pN: float, turns, z, lk0: float, *, window: tuple[float, float] | None = None,
-    options: DetectionOptions | None = None, centre="fit", top_half_width: float | None = None,
+    force_pN: float,
+    turns,
+    z,
+    lk0: float,
+    *,
+    window: tuple[float, float] | None = None,
+    options: DetectionOptions | None = None,
+    centre="fit",
+    top_half_width: float | None = None,
     top_fraction: float = 0.5,
 ) -> CurveAnalysis:
     """z(0), the hat centre and the linear-regime fit of one curve.
@@ -279,8 +342,9 @@ def analyse_curve(
     n_in = np.asarray(turns, dtype=float)
     z_in = np.asarray(z, dtype=float)
     if n_in.shape != z_in.shape:
-        raise DataError(f"{label}: turns and extension have different lengths "
-                        f"({n_in.size} and {z_in.size})")
+        raise DataError(
+            f"{label}: turns and extension have different lengths ({n_in.size} and {z_in.size})"
+        )
     good = np.isfinite(n_in) & np.isfinite(z_in)
     n_dropped = int(n_in.size - np.count_nonzero(good))
     if n_dropped:
@@ -293,7 +357,8 @@ def analyse_curve(
         if xb is None:
             raise NoLinearRegimeError(
                 f"no linear regime ({label}): the extension does not decrease with positive "
-                f"turns, so neither the top nor the plectonemic line can be located")
+                f"turns, so neither the top nor the plectonemic line can be located"
+            )
         hw = top_fraction * xb
     top = fit_top(n, zz, half_width=hw, centre=centre, label=label)
     nc = n - top.centre_turns
@@ -306,10 +371,12 @@ def analyse_curve(
         sel = np.flatnonzero((n >= lo) & (n <= hi))
         if sel.size < 3:
             raise DataError(
-                f"{label}: manual window [{lo:g}, {hi:g}] turns holds {sel.size} points, need 3")
+                f"{label}: manual window [{lo:g}, {hi:g}] turns holds {sel.size} points, need 3"
+            )
         fit = fit_line(nc[sel], zz[sel], automatic=False, indices=sel)
-        log.info("linear regime (%s): manual window [%g, %g] turns, %d points",
-                 label, lo, hi, sel.size)
+        log.info(
+            "linear regime (%s): manual window [%g, %g] turns, %d points", label, lo, hi, sel.size
+        )
     alpha = fit.slope * lk0
     z_beta = fit.intercept
     J = np.diag([lk0, 1.0])
@@ -317,18 +384,37 @@ def analyse_curve(
     # the intercept is taken at the fitted centre: it moves by slope x (centre error)
     cov[1, 1] += fit.slope**2 * top.centre_err**2
     cov_z0_beta = fit.slope * top.cov_z0_centre
-    return CurveAnalysis(force_pN=float(force_pN), z0=top.z0, z0_err=top.z0_err,
-                         z0_npoints=top.n_points, fit=fit, lk0=lk0, alpha=float(alpha),
-                         z_beta=float(z_beta), cov_alpha_beta=cov, turns=n, z=zz, top=top,
-                         cov_z0_beta=float(cov_z0_beta), n_dropped=n_dropped)
+    return CurveAnalysis(
+        force_pN=float(force_pN),
+        z0=top.z0,
+        z0_err=top.z0_err,
+        z0_npoints=top.n_points,
+        fit=fit,
+        lk0=lk0,
+        alpha=float(alpha),
+        z_beta=float(z_beta),
+        cov_alpha_beta=cov,
+        turns=n,
+        z=zz,
+        top=top,
+        cov_z0_beta=float(cov_z0_beta),
+        n_dropped=n_dropped,
+    )
 
 
 def _alpha_model(theta, z0, K0, force, pitch, phi3):
     return 4.0 * math.pi * z0 * np.sqrt(K0 * phi3(theta) / force) / (pitch * np.sin(2.0 * theta))
 
 
-def solve_theta(alpha: float, z0: float, K0: float, force_pN: float, pitch_nm: float,
-                phi3: Phi3 | None = None, n_grid: int = 4001) -> float:
+def solve_theta(
+    alpha: float,
+    z0: float,
+    K0: float,
+    force_pN: float,
+    pitch_nm: float,
+    phi3: Phi3 | None = None,
+    n_grid: int = 4001,
+) -> float:
     """Ply angle theta from the alpha equation, with existence and uniqueness check.
 
     Solves ``|alpha| = (4 pi z0 / (H sin 2theta)) sqrt(K0 phi3(theta) / f)`` on
@@ -346,7 +432,8 @@ def solve_theta(alpha: float, z0: float, K0: float, force_pN: float, pitch_nm: f
     if not (np.isfinite(alpha) and alpha < 0):
         raise ExtractionError(
             f"{label}: slope alpha = {alpha:.4g} is not negative; the extension must decrease "
-            f"with positive supercoiling")
+            f"with positive supercoiling"
+        )
     if not (z0 > 0 and K0 > 0 and force_pN > 0):
         raise ExtractionError(f"{label}: need z0 > 0, K0 > 0, f > 0 (got {z0}, {K0}, {force_pN})")
     a = -alpha
@@ -366,12 +453,14 @@ def solve_theta(alpha: float, z0: float, K0: float, force_pN: float, pitch_nm: f
         raise ExtractionError(
             f"{label}: the alpha equation has no root theta in ({lo:.4g}, {hi:.4g}) rad: "
             f"|alpha| = {a:.4g} but the model gives |alpha| in [{gmin:.4g}, {gmax:.4g}] "
-            f"(check the slope, z0, K0 = A kT and the force)")
+            f"(check the slope, z0, K0 = A kT and the force)"
+        )
     if changes.size > 1:
         roots = ", ".join(f"{grid[i]:.4g}" for i in changes[:6])
         raise ExtractionError(
             f"{label}: the alpha equation has {changes.size} roots theta in "
-            f"({lo:.4g}, {hi:.4g}) rad (near {roots}); phi3 does not determine theta uniquely")
+            f"({lo:.4g}, {hi:.4g}) rad (near {roots}); phi3 does not determine theta uniquely"
+        )
     i = int(changes[0])
 
     def fun(t):
@@ -379,12 +468,20 @@ def solve_theta(alpha: float, z0: float, K0: float, force_pN: float, pitch_nm: f
 
     if g[i] == 0.0:
         return float(grid[i])
-    return float(brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps,
-                        maxiter=200))
+    return float(
+        brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+    )
 
 
-def derive_parameters(z0: float, alpha: float, z_beta: float, K0: float, force_pN: float,
-                      pitch_nm: float, phi3: Phi3 | None = None) -> tuple[float, float, float]:
+def derive_parameters(
+    z0: float,
+    alpha: float,
+    z_beta: float,
+    K0: float,
+    force_pN: float,
+    pitch_nm: float,
+    phi3: Phi3 | None = None,
+) -> tuple[float, float, float]:
     """``(theta, rho, K3/K0)`` from ``z0``, slope ``alpha`` and intercept ``z_beta``.
 
     Raises
@@ -400,7 +497,8 @@ def derive_parameters(z0: float, alpha: float, z_beta: float, K0: float, force_p
     if not excess > 0:
         raise ExtractionError(
             f"f = {force_pN:g} pN: intercept z_beta = {z_beta:.5g} is not above z(0) = {z0:.5g}; "
-            f"K3/K0 = (1/cos 2theta - 1)/(z_beta/z0 - 1) would be negative or infinite")
+            f"K3/K0 = (1/cos 2theta - 1)/(z_beta/z0 - 1) would be negative or infinite"
+        )
     k3k0 = (1.0 / math.cos(2.0 * theta) - 1.0) / excess
     return theta, rho, float(k3k0)
 
@@ -424,8 +522,10 @@ def _as_curves(data) -> list[tuple[float, np.ndarray, np.ndarray]]:
         data = data.curves
     if not isinstance(data, Mapping):
         raise DataError("data must map each force to (turns, extension_nm)")
-    return [(float(f), np.asarray(v[0], float), np.asarray(v[1], float))
-            for f, v in sorted(data.items())]
+    return [
+        (float(f), np.asarray(v[0], float), np.asarray(v[1], float))
+        for f, v in sorted(data.items())
+    ]
 
 
 def _match_windows(windows, forces) -> dict[int, tuple[float, float]]:
@@ -434,8 +534,10 @@ def _match_windows(windows, forces) -> dict[int, tuple[float, float]]:
         hits = [i for i, f in enumerate(forces) if abs(f - float(wf)) <= 1e-6 * max(abs(f), 1)]
         if not hits:
             avail = ", ".join(f"{f:g}" for f in forces)
-            raise DataError(f"window given for force {float(wf):g} pN, which is not in the data "
-                            f"(forces: {avail})")
+            raise DataError(
+                f"window given for force {float(wf):g} pN, which is not in the data "
+                f"(forces: {avail})"
+            )
         if hits[0] in out:
             raise DataError(f"two windows given for force {forces[hits[0]]:g} pN; give one")
         out[hits[0]] = (float(lo), float(hi))
@@ -446,14 +548,21 @@ def _reason(force_pN: float, msg: str) -> str:
     """The message without a leading "f = ... pN: " or "(f = ... pN)" (the row has it)."""
     label = f"f = {force_pN:g} pN"
     msg = msg.replace(f" ({label})", "")
-    return msg[len(label) + 2:] if msg.startswith(label + ": ") else msg
+    return msg[len(label) + 2 :] if msg.startswith(label + ": ") else msg
 
 
 def _flip_hint(f, n, z, lk0, options, popt, centre, top_half_width) -> str:
     """A hint when the curve with its turn sign flipped passes the curve checks."""
     try:
-        a = analyse_curve(f, -np.asarray(n, float), z, lk0, options=options, centre=centre,
-                          top_half_width=top_half_width)
+        a = analyse_curve(
+            f,
+            -np.asarray(n, float),
+            z,
+            lk0,
+            options=options,
+            centre=centre,
+            top_half_width=top_half_width,
+        )
     except DNAError:
         return ""
     if check_curve(a, popt)[0]:
@@ -462,11 +571,22 @@ def _flip_hint(f, n, z, lk0, options, popt, centre, top_half_width) -> str:
 
 
 def extract(
-    data, *, length_nm: float, kT: float, A_nm: float | None = None, A_err: float = 0.0,
-    fit_persistence: bool = False, wlc_model: str = "marko-siggia",
-    pitch_nm: float | None = None, phi3=None, windows: Mapping | None = None,
-    options: DetectionOptions | None = None, centre="fit", top_half_width: float | None = None,
-    plausibility: PlausibilityOptions | None = None, extension_offset_err_nm: float = 0.0,
+    data,
+    *,
+    length_nm: float,
+    kT: float,
+    A_nm: float | None = None,
+    A_err: float = 0.0,
+    fit_persistence: bool = False,
+    wlc_model: str = "marko-siggia",
+    pitch_nm: float | None = None,
+    phi3=None,
+    windows: Mapping | None = None,
+    options: DetectionOptions | None = None,
+    centre="fit",
+    top_half_width: float | None = None,
+    plausibility: PlausibilityOptions | None = None,
+    extension_offset_err_nm: float = 0.0,
     fit_extension_offset: bool = False,
 ) -> ExtractionResult:
     """Run the whole extraction on a dataset; every force gets a row with a status.
@@ -535,11 +655,14 @@ def extract(
     if fit_persistence == (A_nm is not None):
         raise DNAError("give either a persistence length or fit_persistence=True, not both/neither")
     if not (np.isfinite(extension_offset_err_nm) and extension_offset_err_nm >= 0):
-        raise DNAError(f"extension offset uncertainty must be >= 0 nm, got "
-                       f"{extension_offset_err_nm!r}")
+        raise DNAError(
+            f"extension offset uncertainty must be >= 0 nm, got {extension_offset_err_nm!r}"
+        )
     if fit_extension_offset and not fit_persistence:
-        raise DNAError("fitting the extension offset needs fit_persistence (A and the offset "
-                       "are fitted together to z(0) over the forces)")
+        raise DNAError(
+            "fitting the extension offset needs fit_persistence (A and the offset "
+            "are fitted together to z(0) over the forces)"
+        )
     if not fit_persistence and not (np.isfinite(A_nm) and A_nm > 0):
         raise DNAError(f"persistence length must be positive, got {A_nm!r}")
     curves = _as_curves(data)
@@ -552,20 +675,32 @@ def extract(
     for i, (f, n, ext) in enumerate(curves):
         a = None
         try:
-            a = analyse_curve(f, n, ext / length_nm, lk0, window=wmap.get(i), options=opt,
-                              centre=centre, top_half_width=top_half_width)
+            a = analyse_curve(
+                f,
+                n,
+                ext / length_nm,
+                lk0,
+                window=wmap.get(i),
+                options=opt,
+                centre=centre,
+                top_half_width=top_half_width,
+            )
             fail, warn = check_curve(a, popt)
             warnings[i] += warn
         except DNAError as exc:
             fail = [_reason(f, str(exc))]
         if fail:
-            hint = "" if i in wmap else _flip_hint(f, n, ext / length_nm, lk0, opt, popt,
-                                                  centre, top_half_width)
+            hint = (
+                ""
+                if i in wmap
+                else _flip_hint(f, n, ext / length_nm, lk0, opt, popt, centre, top_half_width)
+            )
             failures[i] = "; ".join(fail) + hint
         analyses.append(a)
     # forces whose z(0) is usable (it may be even if the window is not)
-    z0_ok = [i for i, a in enumerate(analyses)
-             if a is not None and popt.z0_min_failed <= a.z0 <= 1.0]
+    z0_ok = [
+        i for i, a in enumerate(analyses) if a is not None and popt.z0_min_failed <= a.z0 <= 1.0
+    ]
     dA = np.zeros(len(curves))
     doff = np.zeros(len(curves))
     A_var_extra = float(A_err) ** 2
@@ -573,9 +708,14 @@ def extract(
     if fit_persistence:
         if not z0_ok:
             raise ExtractionError("no force has a usable z(0): cannot fit the persistence length")
-        pf = fit_persistence_length([forces[i] for i in z0_ok], [analyses[i].z0 for i in z0_ok],
-                                    kT, z0_err=[analyses[i].z0_err for i in z0_ok],
-                                    model=wlc_model, fit_offset=fit_extension_offset)
+        pf = fit_persistence_length(
+            [forces[i] for i in z0_ok],
+            [analyses[i].z0 for i in z0_ok],
+            kT,
+            z0_err=[analyses[i].z0_err for i in z0_ok],
+            model=wlc_model,
+            fit_offset=fit_extension_offset,
+        )
         A = pf.A_nm
         dA[z0_ok] = pf.dA_dz0
         explained = float(sum(dA[i] ** 2 * analyses[i].z0_err ** 2 for i in z0_ok))
@@ -587,12 +727,15 @@ def extract(
             off_var_extra = max(pf.offset_err_z**2 - explained, 0.0)
             offset_fit = (offset_z * length_nm, pf.offset_err_z * length_nm)
             if extension_offset_err_nm > 0:
-                log.info("extension offset fitted: the declared offset uncertainty is not "
-                         "propagated")
+                log.info(
+                    "extension offset fitted: the declared offset uncertainty is not propagated"
+                )
         if not 10.0 <= A <= 300.0:
             for i in z0_ok:
-                warnings[i].append(f"fitted persistence length A = {A:.3g} nm is implausible "
-                                   f"for DNA (units of the extension?)")
+                warnings[i].append(
+                    f"fitted persistence length A = {A:.3g} nm is implausible "
+                    f"for DNA (units of the extension?)"
+                )
     else:
         A = float(A_nm)
     K0 = A * kT
@@ -618,9 +761,17 @@ def extract(
         c[0, 2] = c[2, 0] = a.cov_z0_beta
         cov3[i] = c
     declared = 0.0 if fit_extension_offset else float(extension_offset_err_nm) / length_nm
-    joint = propagate(cov3, jac, len(curves), dA_dz0=dA, A_var_extra=A_var_extra,
-                      offset_var_z=declared**2, kT=kT, doff_dz0=doff,
-                      off_var_extra=off_var_extra)
+    joint = propagate(
+        cov3,
+        jac,
+        len(curves),
+        dA_dz0=dA,
+        A_var_extra=A_var_extra,
+        offset_var_z=declared**2,
+        kT=kT,
+        doff_dz0=doff,
+        off_var_extra=off_var_extra,
+    )
     results = []
     for i, a in enumerate(analyses):
         f = forces[i]
@@ -632,10 +783,17 @@ def extract(
         C, J = joint.params[i], jac[i]
         err = np.sqrt(np.clip(np.diag(J @ C @ J.T), 0, None))
         warnings[i] += check_result(theta, rho, k3k0, float(err[2]), popt)
-        results.append(_force_row(a, theta, rho, k3k0, err, C, J, length_nm, warnings[i],
-                                  offset_z))
-        log.info("f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
-                 a.force_pN, theta, err[0], rho, err[1], k3k0, err[2])
+        results.append(_force_row(a, theta, rho, k3k0, err, C, J, length_nm, warnings[i], offset_z))
+        log.info(
+            "f = %g pN: theta = %.4f +- %.2g rad, rho = %.3f +- %.2g nm, K3/K0 = %.3f +- %.2g",
+            a.force_pN,
+            theta,
+            err[0],
+            rho,
+            err[1],
+            k3k0,
+            err[2],
+        )
         for w in warnings[i]:
             log.warning("f = %g pN: %s", f, w)
     ok = [i for i, r in enumerate(results) if r.ok]
@@ -643,27 +801,44 @@ def extract(
     comb = combine([results[i].K3_over_K0 for i in ok], joint.results[np.ix_(k_idx, k_idx)])
     shared = None
     if len(ok) >= 2:
-        vals = {i: (analyses[i].z0 - offset_z, analyses[i].alpha, analyses[i].z_beta - offset_z)
-                for i in ok}
+        vals = {
+            i: (analyses[i].z0 - offset_z, analyses[i].alpha, analyses[i].z_beta - offset_z)
+            for i in ok
+        }
         try:
             shared = shared_k3k0_fit(joint, vals, K0, forces, H, phi, comb.value)
         except (ValueError, np.linalg.LinAlgError, DNAError) as exc:
             log.warning("global fit with one K3/K0 failed (do the forces share one?): %s", exc)
     if ok:
-        log.info("combined K3/K0 over %d forces: %.4g +- %.2g (chi2 %.3g / %d dof)",
-                 comb.n_forces, comb.value, comb.err, comb.chi2, comb.dof)
-    return ExtractionResult(forces=results, analyses=analyses, A_nm=A,
-                            A_err=math.sqrt(max(joint.A_var, 0.0)),
-                            A_fitted=bool(fit_persistence), kT=float(kT),
-                            length_nm=float(length_nm),
-                            pitch_nm=H, phi3_name=phi.name, wlc_model=wlc_model, phi3=phi,
-                            cov_results=joint.results, combined_K3_over_K0=comb,
-                            extension_offset_err_nm=float(extension_offset_err_nm),
-                            extension_offset_fit_nm=offset_fit, shared_fit=shared)
+        log.info(
+            "combined K3/K0 over %d forces: %.4g +- %.2g (chi2 %.3g / %d dof)",
+            comb.n_forces,
+            comb.value,
+            comb.err,
+            comb.chi2,
+            comb.dof,
+        )
+    return ExtractionResult(
+        forces=results,
+        analyses=analyses,
+        A_nm=A,
+        A_err=math.sqrt(max(joint.A_var, 0.0)),
+        A_fitted=bool(fit_persistence),
+        kT=float(kT),
+        length_nm=float(length_nm),
+        pitch_nm=H,
+        phi3_name=phi.name,
+        wlc_model=wlc_model,
+        phi3=phi,
+        cov_results=joint.results,
+        combined_K3_over_K0=comb,
+        extension_offset_err_nm=float(extension_offset_err_nm),
+        extension_offset_fit_nm=offset_fit,
+        shared_fit=shared,
+    )
 
 
-def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings,
-               offset_z=0.0):
+def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warnings, offset_z=0.0):
     fit = a.fit
     denom = math.sqrt(fit.cov[0, 0] * fit.cov[1, 1])
     corr = fit.cov[0, 1] / denom if denom > 0 else 0.0
@@ -675,21 +850,42 @@ def _force_row(a: CurveAnalysis, theta, rho, k3k0, err, C, J, length_nm, warning
     cz[0, 1] = cz[1, 0] = C[0, 1]
     n_b_err = math.sqrt(max(float(g @ cz @ g), 0.0))
     return ForceResult(
-        force_pN=a.force_pN, z0=a.z0 - offset_z, z0_err=math.sqrt(C[0, 0]), slope=a.alpha,
-        slope_err=a.alpha_err, intercept=a.z_beta - offset_z,
-        intercept_err=math.sqrt(C[2, 2]), slope_intercept_corr=float(corr),
-        theta_rad=theta, theta_rad_err=float(err[0]), rho_nm=rho, rho_nm_err=float(err[1]),
-        K3_over_K0=k3k0, K3_over_K0_err=float(err[2]), window_turns_min=fit.x_min,
-        window_turns_max=fit.x_max, window_npoints=fit.n_points, window_auto=fit.automatic,
-        cov_params=C, jacobian=J, status="warning" if warnings else "ok",
-        status_reason="; ".join(warnings), slope_nm_per_turn=s_t * length_nm,
-        slope_nm_per_turn_err=fit.slope_err * length_nm, buckling_turns=float(n_b),
-        buckling_turns_err=n_b_err, hat_centre_turns=a.centre_turns,
-        hat_centre_turns_err=a.top.centre_err, z0_npoints=a.z0_npoints, z0_method=a.top.method)
+        force_pN=a.force_pN,
+        z0=a.z0 - offset_z,
+        z0_err=math.sqrt(C[0, 0]),
+        slope=a.alpha,
+        slope_err=a.alpha_err,
+        intercept=a.z_beta - offset_z,
+        intercept_err=math.sqrt(C[2, 2]),
+        slope_intercept_corr=float(corr),
+        theta_rad=theta,
+        theta_rad_err=float(err[0]),
+        rho_nm=rho,
+        rho_nm_err=float(err[1]),
+        K3_over_K0=k3k0,
+        K3_over_K0_err=float(err[2]),
+        window_turns_min=fit.x_min,
+        window_turns_max=fit.x_max,
+        window_npoints=fit.n_points,
+        window_auto=fit.automatic,
+        cov_params=C,
+        jacobian=J,
+        status="warning" if warnings else "ok",
+        status_reason="; ".join(warnings),
+        slope_nm_per_turn=s_t * length_nm,
+        slope_nm_per_turn_err=fit.slope_err * length_nm,
+        buckling_turns=float(n_b),
+        buckling_turns_err=n_b_err,
+        hat_centre_turns=a.centre_turns,
+        hat_centre_turns_err=a.top.centre_err,
+        z0_npoints=a.z0_npoints,
+        z0_method=a.top.method,
+    )
 
 
-def monte_carlo_uncertainties(result: ExtractionResult, n_samples: int = 2000,
-                              seed: int | None = 0) -> np.ndarray:
+def monte_carlo_uncertainties(
+    result: ExtractionResult, n_samples: int = 2000, seed: int | None = 0
+) -> np.ndarray:
     """Sampling check of the linearised uncertainties.
 
     Draws ``(z0, alpha, z_beta, K0)`` from the normal distribution with each force's
@@ -716,7 +912,11 @@ def monte_carlo_uncertainties(result: ExtractionResult, n_samples: int = 2000,
             except DNAError:
                 failed += 1
         if failed:
-            log.warning("f = %g pN: %d of %d Monte Carlo samples could not be inverted",
-                        r.force_pN, failed, n_samples)
+            log.warning(
+                "f = %g pN: %d of %d Monte Carlo samples could not be inverted",
+                r.force_pN,
+                failed,
+                n_samples,
+            )
         out[i] = np.std(np.array(vals), axis=0, ddof=1)
     return out

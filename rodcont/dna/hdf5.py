@@ -44,16 +44,18 @@ def read_force_table(path) -> tuple[np.ndarray, np.ndarray]:
         pos = np.array([float(r["mag_pos_mm"]) for r in rows])
         f = np.array([float(r["force_pN"]) for r in rows])
     except (KeyError, ValueError) as exc:
-        raise DataError(f"{path}: force table needs numeric columns mag_pos_mm, force_pN "
-                        f"({exc})") from None
+        raise DataError(
+            f"{path}: force table needs numeric columns mag_pos_mm, force_pN ({exc})"
+        ) from None
     if pos.size < 2 or np.any(f <= 0):
         raise DataError(f"{path}: force table needs >= 2 rows with positive forces")
     o = np.argsort(pos)
     return pos[o], f[o]
 
 
-def average_steps(t, pos, rot, z, *, settle_s: float, pos_tol_mm: float = 1e-4,
-                  rot_tol_turn: float = 1e-3):
+def average_steps(
+    t, pos, rot, z, *, settle_s: float, pos_tol_mm: float = 1e-4, rot_tol_turn: float = 1e-3
+):
     """Average each constant-(position, rotation) step after ``settle_s`` seconds.
 
     Returns
@@ -64,8 +66,9 @@ def average_steps(t, pos, rot, z, *, settle_s: float, pos_tol_mm: float = 1e-4,
     """
     t, pos, rot, z = (np.asarray(v, dtype=float) for v in (t, pos, rot, z))
     if not (t.size == pos.size == rot.size == z.size) or t.size == 0:
-        raise DataError("time, magnet position, rotation and z traces must have one common, "
-                        "non-empty length")
+        raise DataError(
+            "time, magnet position, rotation and z traces must have one common, non-empty length"
+        )
     new = np.ones(t.size, dtype=bool)
     new[1:] = (np.abs(np.diff(pos)) > pos_tol_mm) | (np.abs(np.diff(rot)) > rot_tol_turn)
     starts = np.flatnonzero(new)
@@ -87,8 +90,15 @@ def average_steps(t, pos, rot, z, *, settle_s: float, pos_tol_mm: float = 1e-4,
     return arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3].astype(int), arr[:, 4].astype(int)
 
 
-def read_calisto_h5(path, *, force_table, bead: str | None = None, settle_s: float = 0.5,
-                    force_rel_tol: float = 0.02, min_forces: int = 2) -> ResponseData:
+def read_calisto_h5(
+    path,
+    *,
+    force_table,
+    bead: str | None = None,
+    settle_s: float = 0.5,
+    force_rel_tol: float = 0.02,
+    min_forces: int = 2,
+) -> ResponseData:
     """Hat curves of one bead from a CALISTO HDF5 file (see the module docstring)."""
     try:
         import h5py
@@ -103,8 +113,10 @@ def read_calisto_h5(path, *, force_table, bead: str | None = None, settle_s: flo
             st = h["stage"]
             t, pos, rot = (np.asarray(st[k]) for k in ("t_s", "mag_pos_mm", "mag_rot_turn"))
         except KeyError as exc:
-            raise DataError(f"{path}: not the CALISTO layout, missing /stage/{{t_s, mag_pos_mm, "
-                            f"mag_rot_turn}} ({exc})") from None
+            raise DataError(
+                f"{path}: not the CALISTO layout, missing /stage/{{t_s, mag_pos_mm, "
+                f"mag_rot_turn}} ({exc})"
+            ) from None
         beads = sorted(k for k in h if k.startswith("bead") and "z_nm" in h[k])
         if not beads:
             raise DataError(f"{path}: no /bead*/z_nm dataset")
@@ -114,8 +126,10 @@ def read_calisto_h5(path, *, force_table, bead: str | None = None, settle_s: flo
         z = np.asarray(h[name]["z_nm"])
     p, r, zm, ns, d = average_steps(t, pos, rot, z, settle_s=settle_s)
     if np.any((p < tab_pos[0]) | (p > tab_pos[-1])):
-        raise DataError(f"{path}: magnet positions {p.min():g}..{p.max():g} mm outside the "
-                        f"force table's {tab_pos[0]:g}..{tab_pos[-1]:g} mm")
+        raise DataError(
+            f"{path}: magnet positions {p.min():g}..{p.max():g} mm outside the "
+            f"force table's {tab_pos[0]:g}..{tab_pos[-1]:g} mm"
+        )
     f = np.exp(np.interp(p, tab_pos, np.log(tab_f)))
     rep = group_forces(f, force_rel_tol)
     uniq = np.unique(rep)
@@ -127,6 +141,12 @@ def read_calisto_h5(path, *, force_table, bead: str | None = None, settle_s: flo
         idx = idx[np.argsort(r[idx], kind="stable")]
         curves[float(fv)] = (r[idx].copy(), zm[idx].copy())
         sweeps[float(fv)] = np.where(d[idx] >= 0, "up", "down")
-    log.info("%s (%s): %d steps averaged into %d forces (settling %g s dropped per step)",
-             path, name, p.size, uniq.size, settle_s)
+    log.info(
+        "%s (%s): %d steps averaged into %d forces (settling %g s dropped per step)",
+        path,
+        name,
+        p.size,
+        uniq.size,
+        settle_s,
+    )
     return ResponseData(curves=curves, source=f"{path}:{name}", sweeps=sweeps)

@@ -37,8 +37,15 @@ import numpy as np
 
 from .errors import DataError
 
-__all__ = ["REQUIRED_COLUMNS", "ColumnMap", "ResponseData", "read_response_csv",
-           "read_response_files", "write_rows_csv", "group_forces"]
+__all__ = [
+    "REQUIRED_COLUMNS",
+    "ColumnMap",
+    "ResponseData",
+    "read_response_csv",
+    "read_response_files",
+    "write_rows_csv",
+    "group_forces",
+]
 
 log = logging.getLogger(__name__)
 
@@ -47,10 +54,30 @@ REQUIRED_COLUMNS = ("force_pN", "turns", "extension_nm")
 
 _ALIASES = {
     "force": ("force", "forcepn", "f", "fpn", "pullingforce"),
-    "turns": ("turns", "turn", "n", "rotations", "rotation", "magnetturns", "magrotturn",
-              "rotturn", "nturns", "lk", "deltalk"),
-    "extension": ("extension", "extensionnm", "extensionum", "z", "znm", "zum", "height",
-                  "beadheight", "length"),
+    "turns": (
+        "turns",
+        "turn",
+        "n",
+        "rotations",
+        "rotation",
+        "magnetturns",
+        "magrotturn",
+        "rotturn",
+        "nturns",
+        "lk",
+        "deltalk",
+    ),
+    "extension": (
+        "extension",
+        "extensionnm",
+        "extensionum",
+        "z",
+        "znm",
+        "zum",
+        "height",
+        "beadheight",
+        "length",
+    ),
     "sweep": ("sweep", "direction", "sweepdirection"),
 }
 _UNITS_NM = {"nm": 1.0, "um": 1e3, "µm": 1e3, "μm": 1e3, "micron": 1e3, "mm": 1e6}
@@ -62,8 +89,9 @@ def _norm(name: str) -> str:
 
 def _unit_of(name: str) -> str | None:
     low = name.strip().lower()
-    m = re.search(r"[(\[]\s*(nm|um|µm|μm|mm|pn)\s*[)\]]\s*$", low) or \
-        re.search(r"_(nm|um|µm|μm|mm|pn)$", low)
+    m = re.search(r"[(\[]\s*(nm|um|µm|μm|mm|pn)\s*[)\]]\s*$", low) or re.search(
+        r"_(nm|um|µm|μm|mm|pn)$", low
+    )
     return m.group(1) if m else None
 
 
@@ -95,8 +123,10 @@ class ColumnMap:
             key, sep, val = part.partition("=")
             key = key.strip().lower()
             if not sep or key not in ("force", "turns", "extension", "sweep", "unit"):
-                raise DataError(f"--columns item {part!r}: expected force=NAME, turns=NAME, "
-                                f"extension=NAME, sweep=NAME or unit=nm|um")
+                raise DataError(
+                    f"--columns item {part!r}: expected force=NAME, turns=NAME, "
+                    f"extension=NAME, sweep=NAME or unit=nm|um"
+                )
             kw["extension_unit" if key == "unit" else key] = val.strip()
         return cls(**kw)
 
@@ -138,8 +168,9 @@ def group_forces(force: np.ndarray, rel_tol: float = 1e-6) -> np.ndarray:
     rep = np.empty_like(force)
     start = 0
     for k in range(1, order.size + 1):
-        if k == order.size or (force[order[k]] - force[order[k - 1]]
-                               > rel_tol * max(abs(force[order[k - 1]]), 1e-12)):
+        if k == order.size or (
+            force[order[k]] - force[order[k - 1]] > rel_tol * max(abs(force[order[k - 1]]), 1e-12)
+        ):
             grp = order[start:k]
             g = force[grp]
             rep[grp] = g[0] if np.all(g == g[0]) else float(np.mean(g))
@@ -150,7 +181,7 @@ def group_forces(force: np.ndarray, rel_tol: float = 1e-6) -> np.ndarray:
 def _detect_delimiter(header: str) -> str | None:
     counts = {d: header.count(d) for d in (",", ";", "\t")}
     best = max(counts, key=counts.get)
-    return best if counts[best] > 0 else None      # None: whitespace
+    return best if counts[best] > 0 else None  # None: whitespace
 
 
 def _split(line: str, delim: str | None) -> list[str]:
@@ -163,14 +194,21 @@ def _find(header: list[str], role: str, explicit: str | None, name: str, lineno:
     if explicit is not None:
         hits = [j for j, h in enumerate(header) if h.strip() == explicit.strip()]
         if not hits:
-            raise DataError(f"{name}:{lineno}: no column {explicit!r} (given for the "
-                            f"{role}); columns are {', '.join(map(repr, header))}")
+            raise DataError(
+                f"{name}:{lineno}: no column {explicit!r} (given for the "
+                f"{role}); columns are {', '.join(map(repr, header))}"
+            )
         return hits[0]
-    hits = [j for j, h in enumerate(header) if _strip_unit(h) in _ALIASES[role]
-            or _norm(h) in _ALIASES[role]]
+    hits = [
+        j
+        for j, h in enumerate(header)
+        if _strip_unit(h) in _ALIASES[role] or _norm(h) in _ALIASES[role]
+    ]
     if len(hits) > 1:
-        raise DataError(f"{name}:{lineno}: columns {', '.join(repr(header[j]) for j in hits)} "
-                        f"could all be the {role}; name one with --columns {role}=NAME")
+        raise DataError(
+            f"{name}:{lineno}: columns {', '.join(repr(header[j]) for j in hits)} "
+            f"could all be the {role}; name one with --columns {role}=NAME"
+        )
     return hits[0] if hits else None
 
 
@@ -199,8 +237,10 @@ def _read_one(path: Path, cmap: ColumnMap, file_force: float | None, drop_nan_ro
         else:
             data_rows.append((lineno, _split(line, delim)))
     if header is None:
-        raise DataError(f"{name}: empty file (expected a header with force, turns and "
-                        f"extension columns, e.g. {','.join(REQUIRED_COLUMNS)})")
+        raise DataError(
+            f"{name}: empty file (expected a header with force, turns and "
+            f"extension columns, e.g. {','.join(REQUIRED_COLUMNS)})"
+        )
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
         raise DataError(f"{name}:{header_line}: column {dup[0]!r} appears twice")
@@ -211,18 +251,21 @@ def _read_one(path: Path, cmap: ColumnMap, file_force: float | None, drop_nan_ro
     for role, j in (("turns", jn), ("extension", je)):
         if j is None:
             canon = "turns" if role == "turns" else "extension_nm"
-            raise DataError(f"{name}:{header_line}: missing column {canon!r} (no column "
-                            f"recognised as the {role}; name it with --columns {role}=NAME)")
+            raise DataError(
+                f"{name}:{header_line}: missing column {canon!r} (no column "
+                f"recognised as the {role}; name it with --columns {role}=NAME)"
+            )
     if jf is None:
         if file_force is None:
             file_force = _force_from_name(path)
         if file_force is None:
-            raise DataError(f"{name}:{header_line}: missing column 'force_pN' (give the force "
-                            f"of this file with --force, a force column, or a name like "
-                            f"..._0.5pN.csv)")
+            raise DataError(
+                f"{name}:{header_line}: missing column 'force_pN' (give the force "
+                f"of this file with --force, a force column, or a name like "
+                f"..._0.5pN.csv)"
+            )
     elif file_force is not None:
-        raise DataError(f"{name}: has a force column {header[jf]!r} and --force was given; "
-                        f"use one")
+        raise DataError(f"{name}: has a force column {header[jf]!r} and --force was given; use one")
     unit = cmap.extension_unit or _unit_of(header[je]) or "nm"
     if unit not in _UNITS_NM:
         raise DataError(f"{name}: unknown extension unit {unit!r} (nm, um, mm)")
@@ -254,13 +297,16 @@ def _read_one(path: Path, cmap: ColumnMap, file_force: float | None, drop_nan_ro
             try:
                 v = float(cell) if cell else math.nan
             except ValueError:
-                raise DataError(f"{name}:{lineno}: non-numeric value {cell!r} in column "
-                                f"{header[col]!r}") from None
+                raise DataError(
+                    f"{name}:{lineno}: non-numeric value {cell!r} in column {header[col]!r}"
+                ) from None
             if math.isnan(v):
                 if not drop_nan_rows:
                     what = "empty cell" if not cell else "NaN"
-                    raise DataError(f"{name}:{lineno}: {what} in column {header[col]!r} (fix "
-                                    f"the row or use --drop-nan-rows to drop such rows)")
+                    raise DataError(
+                        f"{name}:{lineno}: {what} in column {header[col]!r} (fix "
+                        f"the row or use --drop-nan-rows to drop such rows)"
+                    )
                 has_nan = True
             elif math.isinf(v):
                 raise DataError(f"{name}:{lineno}: infinite value in column {header[col]!r}")
@@ -276,18 +322,23 @@ def _read_one(path: Path, cmap: ColumnMap, file_force: float | None, drop_nan_ro
         if ext < 0:
             raise DataError(f"{name}:{lineno}: negative extension_nm {ext:g}")
     if dropped:
-        log.warning("%s: dropped %d NaN row(s) at line(s) %s", name, len(dropped),
-                    ", ".join(map(str, dropped)))
+        log.warning(
+            "%s: dropped %d NaN row(s) at line(s) %s",
+            name,
+            len(dropped),
+            ", ".join(map(str, dropped)),
+        )
     return vals[keep], linenos[keep], sweeps[keep], dropped, js is not None
 
 
 def _expand(paths) -> list[Path]:
     out: list[Path] = []
-    for p in ([paths] if isinstance(paths, str | Path) else list(paths)):
+    for p in [paths] if isinstance(paths, str | Path) else list(paths):
         p = Path(p)
         if p.is_dir():
-            files = sorted(q for q in p.iterdir() if q.suffix.lower() in (".csv", ".tsv", ".txt",
-                                                                          ".dat"))
+            files = sorted(
+                q for q in p.iterdir() if q.suffix.lower() in (".csv", ".tsv", ".txt", ".dat")
+            )
             if not files:
                 raise DataError(f"{p}: directory holds no .csv, .tsv, .txt or .dat file")
             out += files
@@ -296,10 +347,16 @@ def _expand(paths) -> list[Path]:
     return out
 
 
-def read_response_files(paths, *, columns: ColumnMap | None = None, forces=None,
-                        min_forces: int = 2, drop_nan_rows: bool = False,
-                        min_points_per_force: int = 3, force_rel_tol: float = 0.02
-                        ) -> ResponseData:
+def read_response_files(
+    paths,
+    *,
+    columns: ColumnMap | None = None,
+    forces=None,
+    min_forces: int = 2,
+    drop_nan_rows: bool = False,
+    min_points_per_force: int = 3,
+    force_rel_tol: float = 0.02,
+) -> ResponseData:
     """Read one or several files or directories (see the module docstring).
 
     Parameters
@@ -335,8 +392,10 @@ def read_response_files(paths, *, columns: ColumnMap | None = None, forces=None,
         raise DataError(f"{len(forces)} --force value(s) for {len(files)} file(s)")
     if not force_rel_tol >= 0:
         raise DataError(f"force tolerance must be >= 0, got {force_rel_tol!r}")
-    parts = [_read_one(p, cmap, None if forces is None else float(forces[k]), drop_nan_rows)
-             for k, p in enumerate(files)]
+    parts = [
+        _read_one(p, cmap, None if forces is None else float(forces[k]), drop_nan_rows)
+        for k, p in enumerate(files)
+    ]
     name = ", ".join(map(str, files))
     vals = np.concatenate([q[0] for q in parts])
     linenos = np.concatenate([q[1] for q in parts])
@@ -349,32 +408,45 @@ def read_response_files(paths, *, columns: ColumnMap | None = None, forces=None,
     uniq = np.unique(rep)
     if uniq.size < min_forces:
         shown = ", ".join(f"{f:g}" for f in uniq)
-        raise DataError(f"{name}: found {uniq.size} force(s) ({shown} pN); need at least "
-                        f"{min_forces} to extract and fit across forces")
+        raise DataError(
+            f"{name}: found {uniq.size} force(s) ({shown} pN); need at least "
+            f"{min_forces} to extract and fit across forces"
+        )
     curves, lines, sw = {}, {}, {}
     for f in uniq:
         idx = np.flatnonzero(rep == f)
         idx = idx[np.argsort(vals[idx, 1], kind="stable")]
         if idx.size < min_points_per_force:
-            raise DataError(f"{name}: force {f:g} pN has only {idx.size} point(s) (forces "
-                            f"that differ by calibration jitter are grouped within a relative "
-                            f"{force_rel_tol:g}: raise --force-tolerance)")
+            raise DataError(
+                f"{name}: force {f:g} pN has only {idx.size} point(s) (forces "
+                f"that differ by calibration jitter are grouped within a relative "
+                f"{force_rel_tol:g}: raise --force-tolerance)"
+            )
         curves[float(f)] = (vals[idx, 1].copy(), vals[idx, 2].copy())
         lines[float(f)] = linenos[idx]
         if has_sweep:
             sw[float(f)] = sweeps[idx].astype(str)
-    return ResponseData(curves=curves, lines=lines, dropped_lines=dropped, source=name,
-                        sweeps=sw)
+    return ResponseData(curves=curves, lines=lines, dropped_lines=dropped, source=name, sweeps=sw)
 
 
-def read_response_csv(path: str | Path, *, min_forces: int = 2, drop_nan_rows: bool = False,
-                      min_points_per_force: int = 3, columns: ColumnMap | None = None,
-                      force_rel_tol: float = 1e-6) -> ResponseData:
+def read_response_csv(
+    path: str | Path,
+    *,
+    min_forces: int = 2,
+    drop_nan_rows: bool = False,
+    min_points_per_force: int = 3,
+    columns: ColumnMap | None = None,
+    force_rel_tol: float = 1e-6,
+) -> ResponseData:
     """Read one file (see :func:`read_response_files`; forces grouped to 1e-6 here)."""
-    return read_response_files([path], columns=columns, min_forces=min_forces,
-                               drop_nan_rows=drop_nan_rows,
-                               min_points_per_force=min_points_per_force,
-                               force_rel_tol=force_rel_tol)
+    return read_response_files(
+        [path],
+        columns=columns,
+        min_forces=min_forces,
+        drop_nan_rows=drop_nan_rows,
+        min_points_per_force=min_points_per_force,
+        force_rel_tol=force_rel_tol,
+    )
 
 
 def write_rows_csv(rows: list[dict], path: str | Path, columns=None) -> Path:

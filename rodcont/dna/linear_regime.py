@@ -28,8 +28,14 @@ import numpy as np
 
 from .errors import NoLinearRegimeError
 
-__all__ = ["DetectionOptions", "LinearFit", "robust_noise", "fit_line", "detect_linear_regime",
-           "hinge_breakpoint"]
+__all__ = [
+    "DetectionOptions",
+    "LinearFit",
+    "robust_noise",
+    "fit_line",
+    "detect_linear_regime",
+    "hinge_breakpoint",
+]
 
 log = logging.getLogger(__name__)
 
@@ -118,8 +124,9 @@ def robust_noise(x, y) -> float:
     return float(1.4826 * np.median(np.abs(d)))
 
 
-def fit_line(x, y, *, automatic: bool = False, noise_estimate: float = float("nan"),
-             indices=None) -> LinearFit:
+def fit_line(
+    x, y, *, automatic: bool = False, noise_estimate: float = float("nan"), indices=None
+) -> LinearFit:
     """Ordinary least-squares line with covariance from the residual variance."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -142,9 +149,16 @@ def fit_line(x, y, *, automatic: bool = False, noise_estimate: float = float("na
     cov_si = -xm * var_slope
     cov = np.array([[var_slope, cov_si], [cov_si, var_int]])
     return LinearFit(
-        slope=slope, intercept=float(intercept), slope_err=float(np.sqrt(var_slope)),
-        intercept_err=float(np.sqrt(var_int)), cov=cov, x_min=float(x.min()),
-        x_max=float(x.max()), n_points=m, residual_std=float(np.sqrt(s2)), automatic=automatic,
+        slope=slope,
+        intercept=float(intercept),
+        slope_err=float(np.sqrt(var_slope)),
+        intercept_err=float(np.sqrt(var_int)),
+        cov=cov,
+        x_min=float(x.min()),
+        x_max=float(x.max()),
+        n_points=m,
+        residual_std=float(np.sqrt(s2)),
+        automatic=automatic,
         noise_estimate=float(noise_estimate),
         indices=np.asarray(indices if indices is not None else np.arange(m), dtype=int),
     )
@@ -158,7 +172,7 @@ def _hinge_fit(x, y, min_after: int):
     breakpoint come from suffix sums (vectorised, O(n)).
     """
     n = x.size
-    x0, y0 = float(x[0]), float(np.mean(y))     # shifts that limit cancellation in rss
+    x0, y0 = float(x[0]), float(np.mean(y))  # shifts that limit cancellation in rss
     x, y = x - x0, y - y0
     ks = np.arange(1, n - min_after + 1)
     xb = x[ks - 1]
@@ -254,8 +268,9 @@ def _edge_statistic(x, y, s: float, side: str) -> float:
     return float(np.max(stat))
 
 
-def detect_linear_regime(turns, z, options: DetectionOptions | None = None,
-                         label: str = "") -> LinearFit:
+def detect_linear_regime(
+    turns, z, options: DetectionOptions | None = None, label: str = ""
+) -> LinearFit:
     """Find and fit the linear plectonemic regime of one curve (positive turns side).
 
     Parameters
@@ -290,7 +305,8 @@ def detect_linear_regime(turns, z, options: DetectionOptions | None = None,
     mp = opt.min_points
     if x.size < mp + 3:
         raise NoLinearRegimeError(
-            f"no linear regime{where}: only {x.size} points at n >= 0, need at least {mp + 3}")
+            f"no linear regime{where}: only {x.size} points at n >= 0, need at least {mp + 3}"
+        )
     scale = max(float(np.max(np.abs(y))), 1e-300)
     s = opt.noise if opt.noise is not None else robust_noise(x, y)
     if not np.isfinite(s):
@@ -302,7 +318,8 @@ def detect_linear_regime(turns, z, options: DetectionOptions | None = None,
     if not (b_h < 0 and drop > opt.drop_significance * s):
         raise NoLinearRegimeError(
             f"no linear regime{where}: the extension does not decrease significantly with "
-            f"the turns (hinge-fit slope {b_h:.3g} per turn, drop {drop:.3g} vs noise {s:.3g})")
+            f"the turns (hinge-fit slope {b_h:.3g} per turn, drop {drop:.3g} vs noise {s:.3g})"
+        )
     first = int(np.searchsorted(x, xb, side="left"))
     npost = x.size - first
     chosen = None
@@ -322,12 +339,15 @@ def detect_linear_regime(turns, z, options: DetectionOptions | None = None,
         raise NoLinearRegimeError(
             f"no linear regime{where}: no window of >= {mp} consecutive points after the "
             f"buckling region (n > {xb:.4g} turns) is straight at the noise level {s:.3g}; "
-            f"give the window by hand")
+            f"give the window by hand"
+        )
     i0, m = chosen
     # trim edge points that deviate systematically (rounded corner / end effects)
-    while m > mp and _edge_statistic(x[i0:i0 + m], y[i0:i0 + m], s, "start") > opt.edge_threshold:
+    while (
+        m > mp and _edge_statistic(x[i0 : i0 + m], y[i0 : i0 + m], s, "start") > opt.edge_threshold
+    ):
         i0, m = i0 + 1, m - 1
-    while m > mp and _edge_statistic(x[i0:i0 + m], y[i0:i0 + m], s, "end") > opt.edge_threshold:
+    while m > mp and _edge_statistic(x[i0 : i0 + m], y[i0 : i0 + m], s, "end") > opt.edge_threshold:
         m -= 1
     # guard band: the points that drove the decisions above are not used in the fit,
     # which removes most of the selection bias (see docs/dna.md)
@@ -337,9 +357,22 @@ def detect_linear_regime(turns, z, options: DetectionOptions | None = None,
     sel = np.arange(i0, i0 + m)
     fit = fit_line(x[sel], y[sel], automatic=True, noise_estimate=s, indices=order[sel])
     if m < 0.25 * npost:
-        log.warning("linear regime%s: chosen window [%g, %g] turns holds only %d of %d "
-                    "post-buckling points; check it or give --window", where, fit.x_min,
-                    fit.x_max, m, npost)
-    log.info("linear regime%s: window [%g, %g] turns, %d points, slope %.5g +- %.2g /turn",
-             where, fit.x_min, fit.x_max, m, fit.slope, fit.slope_err)
+        log.warning(
+            "linear regime%s: chosen window [%g, %g] turns holds only %d of %d "
+            "post-buckling points; check it or give --window",
+            where,
+            fit.x_min,
+            fit.x_max,
+            m,
+            npost,
+        )
+    log.info(
+        "linear regime%s: window [%g, %g] turns, %d points, slope %.5g +- %.2g /turn",
+        where,
+        fit.x_min,
+        fit.x_max,
+        m,
+        fit.slope,
+        fit.slope_err,
+    )
     return fit

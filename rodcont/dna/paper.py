@@ -22,8 +22,14 @@ import numpy as np
 from .ply import Phi3, load_phi3
 from .units import BOLTZMANN_PN_NM_PER_K, RISE_NM_PER_BP
 
-__all__ = ["PaperTable", "TABLE1", "TABLE2", "TableKT", "kT_from_ply_relation",
-           "self_consistent_kT"]
+__all__ = [
+    "PaperTable",
+    "TABLE1",
+    "TABLE2",
+    "TableKT",
+    "kT_from_ply_relation",
+    "self_consistent_kT",
+]
 
 
 def _half_unit(text: str) -> float:
@@ -71,7 +77,9 @@ class PaperTable:
 
 
 TABLE1 = PaperTable(
-    name="Table 1 (48 kbp, 10 mM phosphate)", basepairs=48000, A_nm=51.0,
+    name="Table 1 (48 kbp, 10 mM phosphate)",
+    basepairs=48000,
+    A_nm=51.0,
     buffer="10 mM phosphate",
     printed=(
         ("0.25", "0.427", "6.85", "1.88"),
@@ -87,7 +95,9 @@ TABLE1 = PaperTable(
 )
 
 TABLE2 = PaperTable(
-    name="Table 2 (11 kbp, 150 mM phosphate + 5 mM Mg2+)", basepairs=11000, A_nm=57.0,
+    name="Table 2 (11 kbp, 150 mM phosphate + 5 mM Mg2+)",
+    basepairs=11000,
+    A_nm=57.0,
     buffer="150 mM phosphate, 5 mM MgCl2",
     printed=(
         ("0.45", "0.307", "2.79", "1.09"),
@@ -134,8 +144,9 @@ class TableKT:
     temperature_K: float
 
 
-def self_consistent_kT(table: PaperTable, phi3: Phi3 | None = None,
-                       A_half_unit: float = 0.5) -> TableKT:
+def self_consistent_kT(
+    table: PaperTable, phi3: Phi3 | None = None, A_half_unit: float = 0.5
+) -> TableKT:
     """The kT that makes ``table`` consistent with the ply relation (see module doc)."""
     kt = kT_from_ply_relation(table.force, table.theta, table.rho, table.A_nm, phi3)
     bound = 2 * table.half_units(2) / table.rho + 4 * table.half_units(1) / table.theta
@@ -144,6 +155,12 @@ def self_consistent_kT(table: PaperTable, phi3: Phi3 | None = None,
     hi = float(np.min(kt * (1 + bound)))
     a_lo = adopted * table.A_nm / (table.A_nm + A_half_unit)
     a_hi = adopted * table.A_nm / (table.A_nm - A_half_unit)
-    return TableKT(per_row=kt, rel_bound=bound, adopted=adopted,
-                   spread=float(np.std(kt, ddof=1)), interval=(lo, hi), A_interval=(a_lo, a_hi),
-                   temperature_K=adopted / BOLTZMANN_PN_NM_PER_K)
+    return TableKT(
+        per_row=kt,
+        rel_bound=bound,
+        adopted=adopted,
+        spread=float(np.std(kt, ddof=1)),
+        interval=(lo, hi),
+        A_interval=(a_lo, a_hi),
+        temperature_K=adopted / BOLTZMANN_PN_NM_PER_K,
+    )

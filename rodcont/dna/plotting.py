@@ -70,10 +70,16 @@ def plot_extraction(result: ExtractionResult, path: str | Path, sweeps=None) -> 
     ax[0, 1].set_title("residuals of the line fits")
     ok = [r for r in result.forces if r.ok]
     f = np.array([r.force_pN for r in ok])
-    panels = ((ax[0, 2], "theta_rad", r"$\theta$ (rad)", "ply angle"),
-              (ax[1, 0], "rho_nm", r"$\rho$ (nm)", "effective supercoiling radius"),
-              (ax[1, 1], "K3_over_K0", r"$K_3/K_0$",
-               f"stiffness ratio (A = {result.A_nm:.3g} nm, kT = {result.kT:.4g} pN nm)"))
+    panels = (
+        (ax[0, 2], "theta_rad", r"$\theta$ (rad)", "ply angle"),
+        (ax[1, 0], "rho_nm", r"$\rho$ (nm)", "effective supercoiling radius"),
+        (
+            ax[1, 1],
+            "K3_over_K0",
+            r"$K_3/K_0$",
+            f"stiffness ratio (A = {result.A_nm:.3g} nm, kT = {result.kT:.4g} pN nm)",
+        ),
+    )
     for axis, key, ylab, title in panels:
         y = np.array([getattr(r, key) for r in ok])
         e = np.array([getattr(r, key + "_err") for r in ok])
@@ -83,8 +89,13 @@ def plot_extraction(result: ExtractionResult, path: str | Path, sweeps=None) -> 
         axis.set_title(title)
     comb = result.combined_K3_over_K0
     if comb is not None and comb.n_forces > 0 and f.size:
-        ax[1, 1].axhspan(comb.value - comb.err, comb.value + comb.err, color="C1", alpha=0.25,
-                         label=f"combined {comb.value:.3f} ± {comb.err:.3f} (correlated)")
+        ax[1, 1].axhspan(
+            comb.value - comb.err,
+            comb.value + comb.err,
+            color="C1",
+            alpha=0.25,
+            label=f"combined {comb.value:.3f} ± {comb.err:.3f} (correlated)",
+        )
         ax[1, 1].axhline(comb.value, color="C1")
         ax[1, 1].legend(fontsize=8)
     R = result.cov_results

@@ -155,8 +155,9 @@ def load_phi3(spec=None) -> Phi3:
         from ..rod.ply import ply_force
 
         eps = 1e-9  # the closed form is defined on the open interval (0, pi/4)
-        return CallablePhi3(ply_force, domain=(eps, QUARTER_PI - eps),
-                            name="uniform ply sin^4(1/2 + 1/cos 2theta)")
+        return CallablePhi3(
+            ply_force, domain=(eps, QUARTER_PI - eps), name="uniform ply sin^4(1/2 + 1/cos 2theta)"
+        )
     if isinstance(spec, Phi3):
         return spec
     if callable(spec):

@@ -18,8 +18,17 @@ from .extract import ExtractionResult, extract
 
 __all__ = ["SWEEP_COLUMNS", "extract_by_sweep", "sweep_difference_rows"]
 
-SWEEP_COLUMNS = ("force_pN", "quantity", "up", "up_err", "down", "down_err", "difference",
-                 "difference_err", "pull")
+SWEEP_COLUMNS = (
+    "force_pN",
+    "quantity",
+    "up",
+    "up_err",
+    "down",
+    "down_err",
+    "difference",
+    "difference_err",
+    "pull",
+)
 
 
 def extract_by_sweep(data, **kwargs) -> dict[str, ExtractionResult]:
@@ -50,7 +59,17 @@ def sweep_difference_rows(parts: dict[str, ExtractionResult]) -> list[dict]:
             a, ea = getattr(up[f], q), getattr(up[f], q + "_err")
             b, eb = getattr(down[f], q), getattr(down[f], q + "_err")
             e = math.hypot(ea, eb)
-            rows.append(dict(force_pN=f, quantity=q, up=a, up_err=ea, down=b, down_err=eb,
-                             difference=a - b, difference_err=e,
-                             pull=(a - b) / e if e > 0 else float("nan")))
+            rows.append(
+                dict(
+                    force_pN=f,
+                    quantity=q,
+                    up=a,
+                    up_err=ea,
+                    down=b,
+                    down_err=eb,
+                    difference=a - b,
+                    difference_err=e,
+                    pull=(a - b) / e if e > 0 else float("nan"),
+                )
+            )
     return rows

@@ -31,8 +31,14 @@ from .ply import Phi3, load_phi3, rho_from_theta
 from .units import helical_pitch_nm, linking_number_relaxed
 from .wlc import z_wlc
 
-__all__ = ["CurveSpec", "SyntheticCurve", "transition_profile", "model_curve",
-           "generate_curves", "write_response_csv"]
+__all__ = [
+    "CurveSpec",
+    "SyntheticCurve",
+    "transition_profile",
+    "model_curve",
+    "generate_curves",
+    "write_response_csv",
+]
 
 log = logging.getLogger(__name__)
 
@@ -81,11 +87,22 @@ def model_curve(sigma, z0: float, slope: float, intercept: float, width: float):
 
 
 def generate_curves(
-    specs, *, A_nm: float, kT: float, length_nm: float, pitch_nm: float | None = None,
-    phi3: Phi3 | None = None, wlc_model: str = "marko-siggia", n_points: int = 61,
-    z_end_fraction: float = 0.15, transition_fraction: float = 0.3,
-    negative_side: str = "mirror", noise_nm: float = 0.0, seed: int | None = None,
-    turn_step: float | None = None, consistency_tol: float = 1e-3,
+    specs,
+    *,
+    A_nm: float,
+    kT: float,
+    length_nm: float,
+    pitch_nm: float | None = None,
+    phi3: Phi3 | None = None,
+    wlc_model: str = "marko-siggia",
+    n_points: int = 61,
+    z_end_fraction: float = 0.15,
+    transition_fraction: float = 0.3,
+    negative_side: str = "mirror",
+    noise_nm: float = 0.0,
+    seed: int | None = None,
+    turn_step: float | None = None,
+    consistency_tol: float = 1e-3,
 ) -> list[SyntheticCurve]:
     """Generate one response curve per :class:`CurveSpec`.
 
@@ -142,9 +159,14 @@ def generate_curves(
         rho = rho_ply if spec.rho_nm is None else float(spec.rho_nm)
         mismatch = rho / rho_ply - 1.0
         if abs(mismatch) > consistency_tol:
-            log.warning("f = %g pN: rho = %g nm differs from the ply relation (%g nm) by %.2g; "
-                        "the extraction will not return these inputs exactly",
-                        f, rho, rho_ply, mismatch)
+            log.warning(
+                "f = %g pN: rho = %g nm differs from the ply relation (%g nm) by %.2g; "
+                "the extraction will not return these inputs exactly",
+                f,
+                rho,
+                rho_ply,
+                mismatch,
+            )
         z0 = float(z_wlc(f, A_nm, kT, wlc_model))
         slope = -4.0 * math.pi * rho * z0 / (H * math.sin(2 * th))
         intercept = z0 * (1.0 + (1.0 / k) * (1.0 / math.cos(2 * th) - 1.0))

@@ -100,9 +100,17 @@ def _quad_fit(u, y, s_floor: float):
     return coef, cov, s
 
 
-def fit_top(turns, z, *, half_width: float, centre="fit", min_points: int = 5,
-            curvature_sigma: float = 3.0, noise_floor: float = 1e-10,
-            label: str = "") -> TopFit:
+def fit_top(
+    turns,
+    z,
+    *,
+    half_width: float,
+    centre="fit",
+    min_points: int = 5,
+    curvature_sigma: float = 3.0,
+    noise_floor: float = 1e-10,
+    label: str = "",
+) -> TopFit:
     """Fit the top of one curve (see the module docstring).
 
     Parameters
@@ -148,7 +156,8 @@ def fit_top(turns, z, *, half_width: float, centre="fit", min_points: int = 5,
             raise DataError(
                 f"{where}only {m} point(s) ({distinct} distinct turns) within {half_width:.4g} "
                 f"turns of n = {ref:.4g}; need {min_points} and 3 distinct turns to fit the top "
-                f"for z(0)")
+                f"for z(0)"
+            )
         u = n[sel] - ref
         s_floor = noise_floor * max(float(np.max(np.abs(y[sel]))), 1e-300)
         coef, cov, s = _quad_fit(u, y[sel], s_floor)
@@ -175,30 +184,63 @@ def fit_top(turns, z, *, half_width: float, centre="fit", min_points: int = 5,
         jn = np.array([0.0, -1.0 / (2 * c), b / (2 * c * c)])
         ctr = ref + uc
         var_z, var_n, cov_zn = jz @ cov @ jz, jn @ cov @ jn, jz @ cov @ jn
-        method = (f"vertex of a quadratic fitted to {m} points within {half_width:.3g} turns "
-                  f"of the centre (curvature {t:.1f} sigma); turns measured from the centre")
+        method = (
+            f"vertex of a quadratic fitted to {m} points within {half_width:.3g} turns "
+            f"of the centre (curvature {t:.1f} sigma); turns measured from the centre"
+        )
     else:
         # value of the fit at the reference (the encoder zero or the given centre)
         ctr = ref if not fit_centre else 0.0
         if fit_centre and ref != 0.0:
             # a provisional shift that did not converge to a resolved vertex: refit at 0
-            return fit_top(n, y, half_width=half_width, centre="none", min_points=min_points,
-                           curvature_sigma=curvature_sigma, noise_floor=noise_floor,
-                           label=label)
+            return fit_top(
+                n,
+                y,
+                half_width=half_width,
+                centre="none",
+                min_points=min_points,
+                curvature_sigma=curvature_sigma,
+                noise_floor=noise_floor,
+                label=label,
+            )
         z0 = a
         var_z, var_n, cov_zn = cov[0, 0], 0.0, 0.0
-        why = ("centre given" if not isinstance(centre, str) else
-               "encoder zero trusted" if centre == "none" else
-               f"top too flat to locate its centre (curvature {t:.1f} sigma), encoder zero "
-               f"trusted")
-        method = (f"quadratic fitted to {m} points within {half_width:.3g} turns of "
-                  f"n = {ctr:.4g}, its value there ({why})")
-    log.info("%sz(0) = %.6g +- %.2g, hat centre %.4g +- %.2g turns: %s", where, z0,
-             math.sqrt(max(var_z, 0)), ctr, math.sqrt(max(var_n, 0)), method)
-    return TopFit(z0=float(z0), z0_err=float(math.sqrt(max(var_z, 0.0))),
-                  centre_turns=float(ctr), centre_err=float(math.sqrt(max(var_n, 0.0))),
-                  cov_z0_centre=float(cov_zn), centre_fitted=bool(resolved),
-                  curvature=float(c), curvature_t=float(t), n_points=m,
-                  turns_min=float(sel_n.min()), turns_max=float(sel_n.max()),
-                  residual_std=float(s), method=method, quad_ref=float(ref),
-                  quad_coef=np.asarray(coef, float), quad_cov=np.asarray(cov, float))
+        why = (
+            "centre given"
+            if not isinstance(centre, str)
+            else "encoder zero trusted"
+            if centre == "none"
+            else f"top too flat to locate its centre (curvature {t:.1f} sigma), encoder zero "
+            f"trusted"
+        )
+        method = (
+            f"quadratic fitted to {m} points within {half_width:.3g} turns of "
+            f"n = {ctr:.4g}, its value there ({why})"
+        )
+    log.info(
+        "%sz(0) = %.6g +- %.2g, hat centre %.4g +- %.2g turns: %s",
+        where,
+        z0,
+        math.sqrt(max(var_z, 0)),
+        ctr,
+        math.sqrt(max(var_n, 0)),
+        method,
+    )
+    return TopFit(
+        z0=float(z0),
+        z0_err=float(math.sqrt(max(var_z, 0.0))),
+        centre_turns=float(ctr),
+        centre_err=float(math.sqrt(max(var_n, 0.0))),
+        cov_z0_centre=float(cov_zn),
+        centre_fitted=bool(resolved),
+        curvature=float(c),
+        curvature_t=float(t),
+        n_points=m,
+        turns_min=float(sel_n.min()),
+        turns_max=float(sel_n.max()),
+        residual_std=float(s),
+        method=method,
+        quad_ref=float(ref),
+        quad_coef=np.asarray(coef, float),
+        quad_cov=np.asarray(cov, float),
+    )

@@ -53,7 +53,9 @@ def kT_from_temperature(temperature_K: float) -> float:
 
 
 def contour_length_nm(
-    *, length_nm: float | None = None, basepairs: float | None = None,
+    *,
+    length_nm: float | None = None,
+    basepairs: float | None = None,
     rise_nm: float = RISE_NM_PER_BP,
 ) -> float:
     """Contour length ``L`` from nanometres or from a number of base pairs.

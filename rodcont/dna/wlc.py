@@ -179,7 +179,7 @@ def _fit_with_offset(f, z, w, weighted, kT, model, A_guess) -> PersistenceFit:
 
     sol = least_squares(resid, x0=[np.log(A_guess), 0.0], xtol=1e-15, ftol=1e-15, gtol=1e-15)
     A, delta = float(np.exp(sol.x[0])), float(sol.x[1])
-    X = np.column_stack([dz_dA(f, A, kT, model), np.ones_like(z)])    # d model / d(A, delta)
+    X = np.column_stack([dz_dA(f, A, kT, model), np.ones_like(z)])  # d model / d(A, delta)
     info = X.T @ (w[:, None] * X)
     cov = np.linalg.inv(info)
     r = z - z_wlc(f, A, kT, model) - delta
@@ -189,17 +189,37 @@ def _fit_with_offset(f, z, w, weighted, kT, model, A_guess) -> PersistenceFit:
             cov = cov * max(1.0, float(np.sum(w * r**2)) / dof)
     else:
         cov = cov * (float(np.sum(r**2)) / dof if dof > 0 else 0.0)
-    sens = np.linalg.solve(info, X.T * w)        # d(A, delta) / d z0_i
-    log.info("persistence length + offset fit (%s): A = %.4g +- %.2g nm, offset %.3g +- %.2g "
-             "(units of z) from %d forces", model, A, np.sqrt(cov[0, 0]), delta,
-             np.sqrt(cov[1, 1]), f.size)
-    return PersistenceFit(A_nm=A, A_err=float(np.sqrt(cov[0, 0])), dA_dz0=sens[0], model=model,
-                          residuals=r, offset_z=delta, offset_err_z=float(np.sqrt(cov[1, 1])),
-                          doffset_dz0=sens[1], cov_A_offset=float(cov[0, 1]))
+    sens = np.linalg.solve(info, X.T * w)  # d(A, delta) / d z0_i
+    log.info(
+        "persistence length + offset fit (%s): A = %.4g +- %.2g nm, offset %.3g +- %.2g "
+        "(units of z) from %d forces",
+        model,
+        A,
+        np.sqrt(cov[0, 0]),
+        delta,
+        np.sqrt(cov[1, 1]),
+        f.size,
+    )
+    return PersistenceFit(
+        A_nm=A,
+        A_err=float(np.sqrt(cov[0, 0])),
+        dA_dz0=sens[0],
+        model=model,
+        residuals=r,
+        offset_z=delta,
+        offset_err_z=float(np.sqrt(cov[1, 1])),
+        doffset_dz0=sens[1],
+        cov_A_offset=float(cov[0, 1]),
+    )
 
 
 def fit_persistence_length(
-    forces_pN, z0, kT: float, z0_err=None, model: str = "marko-siggia", A_guess: float = 50.0,
+    forces_pN,
+    z0,
+    kT: float,
+    z0_err=None,
+    model: str = "marko-siggia",
+    A_guess: float = 50.0,
     fit_offset: bool = False,
 ) -> PersistenceFit:
     """Fit the persistence length A to the zero-turn extensions ``z0(f)``.
@@ -261,6 +281,11 @@ def fit_persistence_length(
     else:
         var = float(np.sum(r**2)) / dof / info if dof > 0 else 0.0
     dA = w * J / info
-    log.info("persistence length fit (%s): A = %.4g +- %.2g nm from %d forces",
-             model, A, np.sqrt(var), f.size)
+    log.info(
+        "persistence length fit (%s): A = %.4g +- %.2g nm from %d forces",
+        model,
+        A,
+        np.sqrt(var),
+        f.size,
+    )
     return PersistenceFit(A_nm=A, A_err=float(np.sqrt(var)), dA_dz0=dA, model=model, residuals=r)

@@ -18,8 +18,9 @@ from pathlib import Path
 from ..bvp import BVP
 
 _PACKAGE = Path(__file__).resolve().parent.parent  # rodcont/
-_LIBRARIES = tuple(Path(sysconfig.get_paths()[k]).resolve() for k in ("stdlib", "purelib",
-                                                                       "platlib"))
+_LIBRARIES = tuple(
+    Path(sysconfig.get_paths()[k]).resolve() for k in ("stdlib", "purelib", "platlib")
+)
 
 
 class UserCodeError(RuntimeError):
@@ -40,8 +41,11 @@ class UserCodeError(RuntimeError):
         detail = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
         if isinstance(error, KeyError) and len(error.args) == 1:  # str() adds quotes
             key = error.args[0]
-            detail = (f"KeyError: {key}" if isinstance(key, str) and " " in key
-                      else f"KeyError: no key {key!r}")
+            detail = (
+                f"KeyError: {key}"
+                if isinstance(key, str) and " " in key
+                else f"KeyError: no key {key!r}"
+            )
         at = f" at {self.where}" if self.where else ""
         super().__init__(f"{what} raised {detail}{at}")
 
@@ -59,8 +63,9 @@ def _location(error: BaseException) -> str | None:
     user = [f for f in frames if not _is_library(Path(f.filename).resolve())]
     f = (user or frames)[-1]
     code = (f.line or "").strip()
-    return f"{f.filename}:{f.lineno}" + (f" ({code[:77]}...)" if len(code) > 80
-                                         else f" ({code})" if code else "")
+    return f"{f.filename}:{f.lineno}" + (
+        f" ({code[:77]}...)" if len(code) > 80 else f" ({code})" if code else ""
+    )
 
 
 def _wrap(fn: Callable, what: str) -> Callable:
@@ -124,13 +129,19 @@ def problem_file(spec: str, base: str | Path | None = None) -> Path | None:
     if spec in _builtin() or ":" not in spec or not spec.split(":", 1)[0].endswith(".py"):
         return None
     file = Path(spec.rsplit(":", 1)[0]).expanduser()
-    places = [file] if file.is_absolute() else (
-        [Path(base) / file] if base is not None else []) + [Path.cwd() / file]
+    places = (
+        [file]
+        if file.is_absolute()
+        else ([Path(base) / file] if base is not None else []) + [Path.cwd() / file]
+    )
     for p in places:
         if p.is_file():
             return p.resolve()
-    raise FileNotFoundError(f"problem: file not found: {file} (looked for "
-                            + " and ".join(str(p) for p in dict.fromkeys(places)) + ")")
+    raise FileNotFoundError(
+        f"problem: file not found: {file} (looked for "
+        + " and ".join(str(p) for p in dict.fromkeys(places))
+        + ")"
+    )
 
 
 def resolve(spec: str, base: str | Path | None = None) -> Callable[..., BVP]:
@@ -153,10 +164,17 @@ def resolve(spec: str, base: str | Path | None = None) -> Callable[..., BVP]:
         except Exception as e:
             raise UserCodeError(f"problem file {str(file)!r} (importing it)", e) from e
         if not callable(getattr(module, name, None)):
-            found = [k for k, v in vars(module).items() if callable(v) and not k.startswith("_")
-                     and getattr(v, "__module__", None) == module.__name__]
-            raise AttributeError(f"problem: {file} has no factory {name!r} (functions "
-                                 f"defined there: {found})")
+            found = [
+                k
+                for k, v in vars(module).items()
+                if callable(v)
+                and not k.startswith("_")
+                and getattr(v, "__module__", None) == module.__name__
+            ]
+            raise AttributeError(
+                f"problem: {file} has no factory {name!r} (functions defined there: {found})"
+            )
         return getattr(module, name)
-    raise KeyError(f"problem: unknown problem {spec!r}; built-in: {builtin_names()} "
-                   f"or path/to/file.py:factory")
+    raise KeyError(
+        f"problem: unknown problem {spec!r}; built-in: {builtin_names()} or path/to/file.py:factory"
+    )

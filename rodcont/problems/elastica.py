@@ -36,8 +36,12 @@ def buckled_reference(P: float) -> dict[str, float]:
         raise ValueError(f"no buckled solution below P = 4π², got P={P}")
     m = brentq(lambda m: 16 * ellipk(m) ** 2 - P, 0.0, 1 - 1e-15, xtol=1e-16, rtol=1e-15)
     k, K, E = math.sqrt(m), ellipk(m), ellipe(m)
-    return {"end_shortening": 2 - 2 * E / K, "midpoint_deflection": k / K,
-            "end_moment": 2 * k * math.sqrt(P), "k": k}
+    return {
+        "end_shortening": 2 - 2 * E / K,
+        "midpoint_deflection": k / K,
+        "end_moment": 2 * k * math.sqrt(P),
+        "k": k,
+    }
 
 
 def _guess(sigma, p):
@@ -48,8 +52,7 @@ def _guess(sigma, p):
 def build(P: float = 0.0) -> BVP:
     prob = BVP("elastica", parameters={"P": P, "Q": 0.0}, free=["Q"])
     prob.add_segment("rod", list(PLANAR_STATES), planar_rhs, length=1.0, guess=_guess)
-    prob.add_conditions("clamped", lambda a, b, p: [a["theta"], a["x"], a["y"],
-                                                    b["theta"], b["y"]])
+    prob.add_conditions("clamped", lambda a, b, p: [a["theta"], a["x"], a["y"], b["theta"], b["y"]])
     prob.add_monitor("end_shortening", lambda sol: 1.0 - sol.end("x"))
     prob.add_monitor("midpoint_deflection", lambda sol: sol.at(0.5, "y"))
     prob.add_monitor("end_moment", lambda sol: sol.start("m"))

@@ -145,8 +145,9 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
     if structure == "free":
         prob.add_parameter("Q", 0.0, free=True)
         prob.add_segment("rod", STATES, _rhs_q("Q"), length=1.0, guess=_straight)
-        prob.add_conditions("clamped", lambda a, b, p: [a["theta"], a["x"], a["y"],
-                                                        b["theta"], b["y"]])
+        prob.add_conditions(
+            "clamped", lambda a, b, p: [a["theta"], a["x"], a["y"], b["theta"], b["y"]]
+        )
         prob.add_monitor("wall_gap", lambda sol: sol.params["h"] - _max_y(sol))
         prob.add_monitor("contact_moment", lambda sol: sol.at(0.5, "m"))
     elif structure == "point":
@@ -155,13 +156,23 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
         prob.add_segment("left", STATES, _rhs_q("Q"), length=lambda p: p["sc"])
         prob.add_segment("right", STATES, _rhs_point_right, length=lambda p: 1 - p["sc"])
         prob.add_conditions("clamp_left", lambda a, b, p: _clamp_left(a))
-        prob.add_conditions("contact", lambda a, b, p: [
-            b["left", "y"] - p["h"],
-            a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"]]
-            + _continuity(b, a, "left", "right"))
-        prob.add_conditions("clamp_right", lambda a, b, p: [
-            b["right", "y"],
-            a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"]])
+        prob.add_conditions(
+            "contact",
+            lambda a, b, p: (
+                [
+                    b["left", "y"] - p["h"],
+                    a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"],
+                ]
+                + _continuity(b, a, "left", "right")
+            ),
+        )
+        prob.add_conditions(
+            "clamp_right",
+            lambda a, b, p: [
+                b["right", "y"],
+                a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"],
+            ],
+        )
         prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
         prob.add_monitor("contact_angle", lambda sol: sol.end("theta", "left"))
         prob.add_monitor("clamp_angle", lambda sol: sol.end("theta", "right"))
@@ -170,17 +181,21 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
             prob.add_parameter(name, v, free=True)
         prob.add_segment("left", STATES, _rhs_q("N1"), length=lambda p: p["a"])
         prob.add_segment("flat", STATES, _rhs_q(None), length=lambda p: p["l"])
-        prob.add_segment("right", STATES, _rhs_q("N2", -1.0),
-                         length=lambda p: 1 - p["a"] - p["l"])
+        prob.add_segment("right", STATES, _rhs_q("N2", -1.0), length=lambda p: 1 - p["a"] - p["l"])
         prob.add_conditions("clamp_left", lambda a, b, p: _clamp_left(a) + [a["left", "m"]])
-        prob.add_conditions("edge_left", lambda a, b, p: [b["left", "m"], b["left", "y"] - p["h"]]
-                            + _continuity(b, a, "left", "flat"))
+        prob.add_conditions(
+            "edge_left",
+            lambda a, b, p: (
+                [b["left", "m"], b["left", "y"] - p["h"]] + _continuity(b, a, "left", "flat")
+            ),
+        )
         prob.add_conditions("edge_right", lambda a, b, p: _continuity(b, a, "flat", "right"))
         prob.add_conditions("clamp_right", lambda a, b, p: [b["right", "m"], b["right", "y"]])
         prob.add_monitor("edge_angle", lambda sol: sol.end("theta", "left"))
         prob.add_monitor("clamp_angle", lambda sol: sol.end("theta", "right"))
-        prob.add_monitor("flat_buckling",
-                         lambda sol: 2 * math.pi - math.sqrt(sol.params["P"]) * sol.params["l"])
+        prob.add_monitor(
+            "flat_buckling", lambda sol: 2 * math.pi - math.sqrt(sol.params["P"]) * sol.params["l"]
+        )
         prob.add_monitor("flat_height", lambda sol: sol.end("y", "flat") - sol.params["h"])
     if structure == "two":
         _two_contacts(prob)
@@ -211,15 +226,29 @@ def _two_contacts(prob: BVP) -> None:
     prob.add_segment("mid", STATES, _rhs_two("mid"), length=lambda p: p["lm"])
     prob.add_segment("right", STATES, _rhs_two("right"), length=lambda p: 1 - p["a"] - p["lm"])
     prob.add_conditions("clamp_left", lambda a, b, p: _clamp_left(a))
-    prob.add_conditions("contact_A", lambda a, b, p: [
-        b["left", "y"] - p["h"],
-        a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"]]
-        + _continuity(b, a, "left", "mid"))
-    prob.add_conditions("contact_B", lambda a, b, p: [b["mid", "y"] - p["h"], b["mid", "theta"]]
-                        + _continuity(b, a, "mid", "right"))
-    prob.add_conditions("clamp_right", lambda a, b, p: [
-        b["right", "y"],
-        a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"]])
+    prob.add_conditions(
+        "contact_A",
+        lambda a, b, p: (
+            [
+                b["left", "y"] - p["h"],
+                a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"],
+            ]
+            + _continuity(b, a, "left", "mid")
+        ),
+    )
+    prob.add_conditions(
+        "contact_B",
+        lambda a, b, p: (
+            [b["mid", "y"] - p["h"], b["mid", "theta"]] + _continuity(b, a, "mid", "right")
+        ),
+    )
+    prob.add_conditions(
+        "clamp_right",
+        lambda a, b, p: [
+            b["right", "y"],
+            a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"],
+        ],
+    )
     prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
     prob.add_monitor("contact_angle", lambda sol: sol.end("theta", "left"))
     prob.add_monitor("clamp_angle", lambda sol: sol.end("theta", "right"))
@@ -255,8 +284,11 @@ def _extent(structure: str, p: Mapping[str, float]) -> dict[str, tuple[float, fl
         return {"rod": (0.0, 1.0)}
     if structure == "point":
         return {"left": (0.0, p["sc"]), "right": (p["sc"], 1 - p["sc"])}
-    return {"left": (0.0, p["a"]), "flat": (p["a"], p["l"]),
-            "right": (p["a"] + p["l"], 1 - p["a"] - p["l"])}
+    return {
+        "left": (0.0, p["a"]),
+        "flat": (p["a"], p["l"]),
+        "right": (p["a"] + p["l"], 1 - p["a"] - p["l"]),
+    }
 
 
 def state_of(sol):
@@ -306,10 +338,16 @@ def seed_from_reference(prob: BVP, P: float) -> BVP:
     structure, h = prob.metadata["structure"], prob.parameters["h"]
     shot = ref.shoot(structure, P, h)
     v = shot.values
-    names = {"free": {"Q": v["Q"]},
-             "point": {"Q": v["Q"], "N": v["N"], "sc": v.get("contact_position", 0.5)},
-             "line": {"N1": v.get("edge_force", 0.0), "N2": v.get("edge_force_right", 0.0),
-                      "a": v.get("free_length", 0.5), "l": v.get("flat_length", 0.0)}}
+    names = {
+        "free": {"Q": v["Q"]},
+        "point": {"Q": v["Q"], "N": v["N"], "sc": v.get("contact_position", 0.5)},
+        "line": {
+            "N1": v.get("edge_force", 0.0),
+            "N2": v.get("edge_force_right", 0.0),
+            "a": v.get("free_length", 0.5),
+            "l": v.get("flat_length", 0.0),
+        },
+    }
     return seed(prob, shot.state, {"P": P} | names[structure])
 
 
@@ -331,8 +369,9 @@ def with_events(prob: BVP) -> BVP:
         prob.add_event("N", 0.0, kind="CX", action="rebuild")
     elif structure == "line":
         prob.add_event("flat_buckling", 0.0, kind="FL", action="stop")
-    prob.structure = {"contact": {"free": "none", "point": "point", "line": "line"}.get(
-        structure, structure)}
+    prob.structure = {
+        "contact": {"free": "none", "point": "point", "line": "line"}.get(structure, structure)
+    }
     prob.rebuild = _rebuild_hook
     return prob
 

@@ -67,10 +67,18 @@ def free(P: float, h: float = H_DEFAULT) -> dict[str, float]:
         raise ValueError(f"no buckled solution below P = 4π², got P={P}")
     k = _root(lambda k: 4 * _KE(k)[0] - math.sqrt(P), 0.0, 1 - 1e-15)
     K, E = _KE(k)
-    return {"P": P, "phase": "free", "k": k, "Q": 0.0, "N": 0.0,
-            "end_shortening": 2 - 2 * E / K, "end_moment": 2 * k * math.sqrt(P),
-            "contact_moment": -2 * k * math.sqrt(P), "wall_gap": h - k / K,
-            "flat_length": 0.0}
+    return {
+        "P": P,
+        "phase": "free",
+        "k": k,
+        "Q": 0.0,
+        "N": 0.0,
+        "end_shortening": 2 - 2 * E / K,
+        "end_moment": 2 * k * math.sqrt(P),
+        "contact_moment": -2 * k * math.sqrt(P),
+        "wall_gap": h - k / K,
+        "flat_length": 0.0,
+    }
 
 
 def touch(h: float = H_DEFAULT) -> dict[str, float]:
@@ -96,8 +104,16 @@ def _arc(k: float, beta: float, L: float) -> dict[str, float]:
     eta = 4 * k * math.cos(beta) / rF
     c, s = math.cos(phi), math.sin(phi)
     m0 = 2 * k * rF * math.cos(beta)
-    return {"F": F, "phi": phi, "P": F * c, "Q": F * s, "x": xi * c - eta * s,
-            "y": xi * s + eta * c, "m0": m0, "mc": -m0}
+    return {
+        "F": F,
+        "phi": phi,
+        "P": F * c,
+        "Q": F * s,
+        "x": xi * c - eta * s,
+        "y": xi * s + eta * c,
+        "m0": m0,
+        "mc": -m0,
+    }
 
 
 def _point_k(beta: float, h: float, L: float = 0.5) -> float:
@@ -108,10 +124,21 @@ def point_at_beta(beta: float, h: float = H_DEFAULT) -> dict[str, float]:
     """The symmetric point-contact solution with parameter ``β ∈ [0, π/2]``."""
     k = _point_k(beta, h)
     a = _arc(k, beta, 0.5)
-    return {"P": a["P"], "phase": "point", "k": k, "beta": beta, "phi": a["phi"],
-            "Q": a["Q"], "N": 2 * a["Q"], "end_shortening": 1 - 2 * a["x"],
-            "end_moment": a["m0"], "contact_moment": a["mc"], "wall_gap": 0.0,
-            "flat_length": 0.0, "contact_position": 0.5}
+    return {
+        "P": a["P"],
+        "phase": "point",
+        "k": k,
+        "beta": beta,
+        "phi": a["phi"],
+        "Q": a["Q"],
+        "N": 2 * a["Q"],
+        "end_shortening": 1 - 2 * a["x"],
+        "end_moment": a["m0"],
+        "contact_moment": a["mc"],
+        "wall_gap": 0.0,
+        "flat_length": 0.0,
+        "contact_position": 0.5,
+    }
 
 
 def line_contact_start(h: float = H_DEFAULT) -> dict[str, float]:
@@ -135,10 +162,22 @@ def line_at_k(k: float, h: float = H_DEFAULT) -> dict[str, float]:
     c, s = 1 - 2 * k * k, 2 * k * math.sqrt(1 - k * k)
     L = h / ((2 * E / K - 1) * s)
     P = 16 * K * K * c / (L * L)
-    return {"P": P, "phase": "line", "k": k, "phi": 2 * math.asin(k), "Q": P * s / c,
-            "N": P * s / c, "edge_force": P * s / c, "free_length": L, "flat_length": 1 - 2 * L,
-            "end_shortening": 2 * L * (1 - (2 * E / K - 1) * c), "end_moment": 0.0,
-            "contact_moment": 0.0, "wall_gap": 0.0, "P_L2": P * L * L}
+    return {
+        "P": P,
+        "phase": "line",
+        "k": k,
+        "phi": 2 * math.asin(k),
+        "Q": P * s / c,
+        "N": P * s / c,
+        "edge_force": P * s / c,
+        "free_length": L,
+        "flat_length": 1 - 2 * L,
+        "end_shortening": 2 * L * (1 - (2 * E / K - 1) * c),
+        "end_moment": 0.0,
+        "contact_moment": 0.0,
+        "wall_gap": 0.0,
+        "P_L2": P * L * L,
+    }
 
 
 def _line_k(P: float, h: float) -> float:
@@ -176,9 +215,11 @@ def lifted(k_m: float, h: float = H_DEFAULT) -> dict[str, float]:
     def eqs(u, km):
         k, beta, a = u
         arc = _arc(k, beta, a)
-        return [arc["y"] - h, k * math.sqrt(arc["F"]) * math.cos(beta)
-                - km * math.sqrt(arc["P"]),
-                math.sqrt(arc["P"]) * (1 - 2 * a) - 4 * float(ellipk(km * km))]
+        return [
+            arc["y"] - h,
+            k * math.sqrt(arc["F"]) * math.cos(beta) - km * math.sqrt(arc["P"]),
+            math.sqrt(arc["P"]) * (1 - 2 * a) - 4 * float(ellipk(km * km)),
+        ]
 
     u = [fl["k"], math.pi / 2, fl["free_length"]]
     for t in np.linspace(0, 1, 9)[1:]:  # from the lift-off point in small steps of k_m
@@ -187,11 +228,19 @@ def lifted(k_m: float, h: float = H_DEFAULT) -> dict[str, float]:
     arc = _arc(k, beta, a)
     if max(abs(x) for x in eqs(u, k_m)) > 1e-11:
         raise RuntimeError(f"lifted branch: no convergence at k_m={k_m}")
-    return {"P": arc["P"], "phase": "lifted", "k_m": k_m, "N": arc["Q"], "contact_position": a,
-            "end_moment": arc["m0"], "contact_moment": arc["mc"],
-            # the arch of length l_m shortens by l_m (2 − 2E/K), as the free elastica
-            "end_shortening": 1 - 2 * arc["x"] - (1 - 2 * a) * (
-                1 - (2 - 2 * float(ellipe(k_m * k_m)) / float(ellipk(k_m * k_m))))}
+    return {
+        "P": arc["P"],
+        "phase": "lifted",
+        "k_m": k_m,
+        "N": arc["Q"],
+        "contact_position": a,
+        "end_moment": arc["m0"],
+        "contact_moment": arc["mc"],
+        # the arch of length l_m shortens by l_m (2 − 2E/K), as the free elastica
+        "end_shortening": 1
+        - 2 * arc["x"]
+        - (1 - 2 * a) * (1 - (2 - 2 * float(ellipe(k_m * k_m)) / float(ellipk(k_m * k_m)))),
+    }
 
 
 def shoot_two_contacts(P: float, h: float = H_DEFAULT, guess=None) -> Shot:
@@ -207,17 +256,32 @@ def shoot_two_contacts(P: float, h: float = H_DEFAULT, guess=None) -> Shot:
 
     def res(v):
         s1, s2, s3 = run(v)
-        return [s1.y[0, -1], s1.y[3, -1] - h, s2.y[0, -1], s2.y[3, -1] - h, s3.y[0, -1],
-                s3.y[3, -1]]
+        return [
+            s1.y[0, -1],
+            s1.y[3, -1] - h,
+            s2.y[0, -1],
+            s2.y[3, -1] - h,
+            s3.y[0, -1],
+            s3.y[3, -1],
+        ]
 
     v = _solve(res, guess, "two contacts")
     m0, QL, a, Qm, lm, QR = v
     s1, s2, s3 = run(v)
-    return Shot(P, [(0.0, a, QL, s1.sol), (a, a + lm, Qm, s2.sol), (a + lm, 1.0, QR, s3.sol)],
-                {"end_moment": m0, "N": QL - Qm, "N_right": Qm - QR, "Q_middle": Qm,
-                 "contact_position": a, "contact_moment": s1.y[1, -1],
-                 "end_shortening": 1 - s3.y[2, -1],
-                 "sag": h - float(np.min(s2.sol(np.linspace(0, lm, 201))[3]))})
+    return Shot(
+        P,
+        [(0.0, a, QL, s1.sol), (a, a + lm, Qm, s2.sol), (a + lm, 1.0, QR, s3.sol)],
+        {
+            "end_moment": m0,
+            "N": QL - Qm,
+            "N_right": Qm - QR,
+            "Q_middle": Qm,
+            "contact_position": a,
+            "contact_moment": s1.y[1, -1],
+            "end_shortening": 1 - s3.y[2, -1],
+            "sag": h - float(np.min(s2.sol(np.linspace(0, lm, 201))[3])),
+        },
+    )
 
 
 def solution(P: float, h: float = H_DEFAULT) -> dict[str, float]:
@@ -237,13 +301,18 @@ def hamiltonian(theta, m, P: float, Q: float):
 # ------------------------------------------------------------------------------------------
 # shooting (whole rod, no symmetry assumed)
 def _rhs(P: float, Q: float):
-    return lambda s, z: [z[1], -P * math.sin(z[0]) + Q * math.cos(z[0]),
-                         math.cos(z[0]), math.sin(z[0])]
+    return lambda s, z: [
+        z[1],
+        -P * math.sin(z[0]) + Q * math.cos(z[0]),
+        math.cos(z[0]),
+        math.sin(z[0]),
+    ]
 
 
 def _ivp(P: float, Q: float, z0, length: float):
-    return solve_ivp(_rhs(P, Q), (0.0, length), z0, method="DOP853", rtol=RTOL, atol=ATOL,
-                     dense_output=True)
+    return solve_ivp(
+        _rhs(P, Q), (0.0, length), z0, method="DOP853", rtol=RTOL, atol=ATOL, dense_output=True
+    )
 
 
 class Shot:
@@ -280,8 +349,9 @@ class Shot:
 
 
 def _flat(x0: float, h: float):
-    return lambda s: np.array([0 * np.asarray(s), 0 * np.asarray(s), x0 + np.asarray(s),
-                               h + 0 * np.asarray(s)])
+    return lambda s: np.array(
+        [0 * np.asarray(s), 0 * np.asarray(s), x0 + np.asarray(s), h + 0 * np.asarray(s)]
+    )
 
 
 def _solve(res, guess, name: str):
@@ -304,9 +374,19 @@ def shoot_free(P: float, h: float = H_DEFAULT) -> Shot:
     m0, Q = _solve(res, guess, "free")
     sol = _ivp(P, Q, [0, m0, 0, 0], 1.0).sol
     z1 = sol(1.0)
-    return Shot(P, [(0.0, 1.0, Q, sol)], {
-        "end_moment": m0, "Q": Q, "end_shortening": 1 - z1[2], "N": 0.0,
-        "wall_gap": h - sol(0.5)[3], "contact_moment": sol(0.5)[1], "flat_length": 0.0})
+    return Shot(
+        P,
+        [(0.0, 1.0, Q, sol)],
+        {
+            "end_moment": m0,
+            "Q": Q,
+            "end_shortening": 1 - z1[2],
+            "N": 0.0,
+            "wall_gap": h - sol(0.5)[3],
+            "contact_moment": sol(0.5)[1],
+            "flat_length": 0.0,
+        },
+    )
 
 
 def _linear_point_guess(P: float, h: float) -> list[float]:
@@ -334,10 +414,20 @@ def shoot_point(P: float, h: float = H_DEFAULT, guess=None) -> Shot:
     u = _solve(res, _linear_point_guess(P, h) if guess is None else guess, "point")
     m0, Q, N, sc = u
     a, b = run(u)
-    return Shot(P, [(0.0, sc, Q, a.sol), (sc, 1.0, Q - N, b.sol)], {
-        "end_moment": m0, "Q": Q, "N": N, "contact_position": sc,
-        "end_shortening": 1 - b.y[2, -1], "contact_moment": a.y[1, -1], "wall_gap": 0.0,
-        "flat_length": 0.0})
+    return Shot(
+        P,
+        [(0.0, sc, Q, a.sol), (sc, 1.0, Q - N, b.sol)],
+        {
+            "end_moment": m0,
+            "Q": Q,
+            "N": N,
+            "contact_position": sc,
+            "end_shortening": 1 - b.y[2, -1],
+            "contact_moment": a.y[1, -1],
+            "wall_gap": 0.0,
+            "flat_length": 0.0,
+        },
+    )
 
 
 def shoot_line(P: float, h: float = H_DEFAULT, guess=None) -> Shot:
@@ -369,18 +459,32 @@ def shoot_line(P: float, h: float = H_DEFAULT, guess=None) -> Shot:
     QL, a, l, QR = u
     left, right = run(u)
     xa = left.y[2, -1]
-    return Shot(P, [(0.0, a, QL, left.sol), (a, a + l, None, _flat(xa, h)),
-                    (a + l, 1.0, QR, right.sol)], {
-        "end_moment": 0.0, "Q": QL, "N": QL, "edge_force": QL, "edge_force_right": -QR,
-        "free_length": a, "free_length_right": 1 - a - l, "flat_length": l,
-        "end_shortening": 1 - right.y[2, -1], "contact_moment": left.y[1, -1],
-        "edge_angle": left.y[0, -1], "clamp_angle": right.y[0, -1], "wall_gap": 0.0})
+    return Shot(
+        P,
+        [(0.0, a, QL, left.sol), (a, a + l, None, _flat(xa, h)), (a + l, 1.0, QR, right.sol)],
+        {
+            "end_moment": 0.0,
+            "Q": QL,
+            "N": QL,
+            "edge_force": QL,
+            "edge_force_right": -QR,
+            "free_length": a,
+            "free_length_right": 1 - a - l,
+            "flat_length": l,
+            "end_shortening": 1 - right.y[2, -1],
+            "contact_moment": left.y[1, -1],
+            "edge_angle": left.y[0, -1],
+            "clamp_angle": right.y[0, -1],
+            "wall_gap": 0.0,
+        },
+    )
 
 
 def shoot_line_contact_start(h: float = H_DEFAULT) -> Shot:
     """LC by shooting: unknowns ``P, Q``; the half rod starts at rest at the clamp and must
     reach ``m = 0, y = h`` at ``s = 1/2``; the right half is integrated on with ``−Q``
     (``N = 2Q``) and must reach ``θ(1) = y(1) = 0``, checked, not imposed."""
+
     def res(u):
         a = _ivp(u[0], u[1], [0, 0, 0, 0], 0.5)
         return [a.y[1, -1], a.y[3, -1] - h]
@@ -388,21 +492,42 @@ def shoot_line_contact_start(h: float = H_DEFAULT) -> Shot:
     P, Q = _solve(res, [16 * math.pi**2, 16 * math.pi**2 * 2 * h], "LC")
     a = _ivp(P, Q, [0, 0, 0, 0], 0.5)
     b = _ivp(P, -Q, a.y[:, -1], 0.5)
-    return Shot(P, [(0.0, 0.5, Q, a.sol), (0.5, 1.0, -Q, b.sol)], {
-        "P": P, "Q": Q, "N": 2 * Q, "end_shortening": 1 - b.y[2, -1], "end_moment": 0.0,
-        "contact_angle": a.y[0, -1], "clamp_angle": b.y[0, -1], "clamp_height": b.y[3, -1]})
+    return Shot(
+        P,
+        [(0.0, 0.5, Q, a.sol), (0.5, 1.0, -Q, b.sol)],
+        {
+            "P": P,
+            "Q": Q,
+            "N": 2 * Q,
+            "end_shortening": 1 - b.y[2, -1],
+            "end_moment": 0.0,
+            "contact_angle": a.y[0, -1],
+            "clamp_angle": b.y[0, -1],
+            "clamp_height": b.y[3, -1],
+        },
+    )
 
 
 def shoot_touch(h: float = H_DEFAULT) -> Shot:
     """CE by shooting the whole rod: unknowns ``P, m0, Q``; residuals ``θ(1), y(1)`` and
     ``max y − h``, the maximum located as the interior zero of ``θ`` (an integration event)."""
+
     def top(s, z):
         return z[0]
+
     top.direction = -1
 
     def run(u):
-        return solve_ivp(_rhs(u[0], u[2]), (0.0, 1.0), [0, u[1], 0, 0], method="DOP853",
-                         rtol=RTOL, atol=ATOL, dense_output=True, events=top)
+        return solve_ivp(
+            _rhs(u[0], u[2]),
+            (0.0, 1.0),
+            [0, u[1], 0, 0],
+            method="DOP853",
+            rtol=RTOL,
+            atol=ATOL,
+            dense_output=True,
+            events=top,
+        )
 
     def res(u):
         sol = run(u)
@@ -412,9 +537,17 @@ def shoot_touch(h: float = H_DEFAULT) -> Shot:
     k = math.pi * h / 2  # k/K = h with K ≈ π/2
     P, m0, Q = _solve(res, [4 * math.pi**2 * (1 + k * k / 2), 4 * math.pi * k, 0.0], "touch")
     sol = run([P, m0, Q])
-    return Shot(P, [(0.0, 1.0, Q, sol.sol)], {
-        "P": P, "end_moment": m0, "Q": Q, "end_shortening": 1 - sol.y[2, -1],
-        "top_position": float(sol.t_events[0][0])})
+    return Shot(
+        P,
+        [(0.0, 1.0, Q, sol.sol)],
+        {
+            "P": P,
+            "end_moment": m0,
+            "Q": Q,
+            "end_shortening": 1 - sol.y[2, -1],
+            "top_position": float(sol.t_events[0][0]),
+        },
+    )
 
 
 def shoot(phase: str, P: float, h: float = H_DEFAULT) -> Shot:

@@ -80,8 +80,7 @@ def tweezer_end(b, p: Mapping[str, Expr], seg: str | None = None) -> list:
 def end_on_axis() -> list[tuple[str, Any]]:
     """``R(L)·e_x = R(L)·e_y = 0`` (the tweezer end slides along ``e_z``) as the integrands
     ``(name, fn(s, x, p))`` of two integral constraints over the whole rod."""
-    return [("end_x", lambda s, x, p: tangent(x)[0]),
-            ("end_y", lambda s, x, p: tangent(x)[1])]
+    return [("end_x", lambda s, x, p: tangent(x)[0]), ("end_y", lambda s, x, p: tangent(x)[1])]
 
 
 def midpoint_symmetry(b, p: Mapping[str, Expr], force, seg: str | None = None) -> list:

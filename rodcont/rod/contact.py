@@ -99,8 +99,11 @@ def segment_names(k: int) -> list[str]:
 
 def force_names(i: int) -> tuple[str, str, str]:
     """Parameter names of the force on segment ``i`` (``part0``: the scene's)."""
-    return ("force_x", "force_y", "tension") if i == 0 else \
-        (f"force{i}_x", f"force{i}_y", f"force{i}_z")
+    return (
+        ("force_x", "force_y", "tension")
+        if i == 0
+        else (f"force{i}_x", f"force{i}_y", f"force{i}_z")
+    )
 
 
 def segment_force(p, i: int) -> tuple:
@@ -138,8 +141,7 @@ def contact_problem(model: ContactModel, k: int, params: dict[str, float]) -> BV
         for n in (f"contact_s{i}", f"contact_dF{i}", *force_names(i)):
             par[n] = 0.0
             free.append(n)
-    prob = BVP(f"twisted_rod_half_contact{k}", parameters=par, free=free,
-               structure={"contacts": k})
+    prob = BVP(f"twisted_rod_half_contact{k}", parameters=par, free=free, structure={"contacts": k})
     names = segment_names(k)
 
     def length(i):
@@ -157,16 +159,25 @@ def contact_problem(model: ContactModel, k: int, params: dict[str, float]) -> BV
 
         prob.add_segment(nm, CONTACT_STATES, rhs, length=length(i))
     first, last = names[0], names[-1]
-    prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a, first)
-                        + [a[first, r] for r in R_STATES])
+    prob.add_conditions(
+        "clamp", lambda a, b, p: boundary.clamp_origin(a, first) + [a[first, r] for r in R_STATES]
+    )
     for i in range(1, k + 1):
         left, right = names[i - 1], names[i]
         prob.glue(left, right, CONTACT_STATES, name=f"junction{i}")
-        prob.add_conditions(f"contact{i}", lambda a, b, p, i=i, left=left: _contact_conditions(
-            b.segment(left), b[last, "Rz"], p, i, rho))
-    prob.add_conditions("symmetry", lambda a, b, p: boundary.midpoint_symmetry(
-        b, p, segment_force(p, k), last) + [dot([b[last, r] for r in R_STATES],
-                                                 boundary.axis(p["turns"])[1])])
+        prob.add_conditions(
+            f"contact{i}",
+            lambda a, b, p, i=i, left=left: _contact_conditions(
+                b.segment(left), b[last, "Rz"], p, i, rho
+            ),
+        )
+    prob.add_conditions(
+        "symmetry",
+        lambda a, b, p: (
+            boundary.midpoint_symmetry(b, p, segment_force(p, k), last)
+            + [dot([b[last, r] for r in R_STATES], boundary.axis(p["turns"])[1])]
+        ),
+    )
     return prob
 
 
@@ -180,8 +191,7 @@ def _contact_conditions(x, cz, p, i: int, rho: float) -> list:
     t = directors(x["q0"], x["q1"], x["q2"], x["q3"])[2]
     Fl, Fr = segment_force(p, i - 1), segment_force(p, i)
     dF = p[f"contact_dF{i}"]
-    return [dot(w, w) - rho * rho, dot(w, t)] + \
-        [Fl[j] - Fr[j] - dF * w[j] / rho for j in range(3)]
+    return [dot(w, w) - rho * rho, dot(w, t)] + [Fl[j] - Fr[j] - dF * w[j] / rho for j in range(3)]
 
 
 # ------------------------------------------------------------------------------------------
@@ -218,9 +228,18 @@ class HalfFields:
         """States by name at ``s``: ``(len(s), len(names))``."""
         s = np.asarray(s, float)
         cols = {"R": self.R(s), "q": self.q(s), "M": self.M(s)}
-        idx = {"q0": ("q", 0), "q1": ("q", 1), "q2": ("q", 2), "q3": ("q", 3),
-               "Mx": ("M", 0), "My": ("M", 1), "Mz": ("M", 2),
-               "Rx": ("R", 0), "Ry": ("R", 1), "Rz": ("R", 2)}
+        idx = {
+            "q0": ("q", 0),
+            "q1": ("q", 1),
+            "q2": ("q", 2),
+            "q3": ("q", 3),
+            "Mx": ("M", 0),
+            "My": ("M", 1),
+            "Mz": ("M", 2),
+            "Rx": ("R", 0),
+            "Ry": ("R", 1),
+            "Rz": ("R", 2),
+        }
         return np.column_stack([cols[idx[n][0]][:, idx[n][1]] for n in names])
 
 
@@ -247,8 +266,7 @@ def _perp(hf: HalfFields):
     return P, c
 
 
-def gap_minima(hf: HalfFields, rho: float, samples: int = GAP_SAMPLES
-               ) -> list[tuple[float, float]]:
+def gap_minima(hf: HalfFields, rho: float, samples: int = GAP_SAMPLES) -> list[tuple[float, float]]:
     """Interior local minima ``(s, distance)`` of the partner distance ``2 |P (R − C)|``,
     each inside one segment (the contact points, which are segment ends, and the apex never
     count), refined by Newton on ``(P d)·(P d)' = 0``."""
@@ -276,8 +294,9 @@ def gap_minima(hf: HalfFields, rho: float, samples: int = GAP_SAMPLES
     return out
 
 
-def _partner_derivatives(hf: HalfFields, P: np.ndarray, c: np.ndarray, s: float
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _partner_derivatives(
+    hf: HalfFields, P: np.ndarray, c: np.ndarray, s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``P d``, ``P t`` and ``P t'`` at ``s`` (``d = R − C``), the tangent and its derivative
     from the frame and moment states (``t = d3(q)``, ``t' = M × t`` on the isotropic rod,
     K0 = 1): the quantities of the tangency condition, more accurate than the derivatives of
@@ -351,8 +370,9 @@ def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
     if kind == "CE":
         m = gap_minima(hf, model.radius)
         if not m:
-            log.warning("%s: no interior minimum of the partner distance at the located point",
-                        stop.label)
+            log.warning(
+                "%s: no interior minimum of the partner distance at the located point", stop.label
+            )
             return None
         s_new = min(m, key=lambda x: x[1])[0]
         j = int(np.searchsorted(hf.breaks, s_new)) - 1  # old segment that is split
@@ -374,8 +394,7 @@ def rebuild(model: ContactModel, lay, sol, stop) -> Rebuilt | None:
     params, guess = _start_of(new, hf, contacts, forces)
     if kind == "CE":  # the new contact's force must grow from 0
         name = f"contact_dF{j + 1}"
-        new.orient = lambda cont, pt: float(pt.tangent[cont.coll.free.index(name)
-                                                      + cont.ipar])
+        new.orient = lambda cont, pt: float(pt.tangent[cont.coll.free.index(name) + cont.ipar])
         new.entered = name
     else:  # the partner distance at the leaving contact must open
         new.orient = _gap_growth
@@ -392,8 +411,9 @@ def _start_of(new: BVP, hf: HalfFields, contacts: list, forces: list) -> tuple[d
         params[f"contact_dF{i}"] = dF
         params.update(dict(zip(force_names(i), forces[i], strict=True)))
     breaks = [0.0] + [c[0] for c in contacts] + [0.5]
-    seg_range = {nm: (breaks[i], breaks[i + 1]) for i, nm in
-                 enumerate([s.name for s in new.segments])}
+    seg_range = {
+        nm: (breaks[i], breaks[i + 1]) for i, nm in enumerate([s.name for s in new.segments])
+    }
 
     def guess(seg, sigma, profile=None):
         a, b = seg_range[seg]
@@ -413,8 +433,9 @@ SPLIT_HALF_WIDTH = 2e-3
 the first point of the new structure."""
 
 
-def split(model: ContactModel, lay, sol, hf: HalfFields, i: int, contacts: list,
-          forces: list, label: str) -> Rebuilt | None:
+def split(
+    model: ContactModel, lay, sol, hf: HalfFields, i: int, contacts: list, forces: list, label: str
+) -> Rebuilt | None:
     """CS: contact ``i`` splits into two at ``s_i ∓ e`` (``e`` = :data:`SPLIT_HALF_WIDTH`).
 
     At the degenerate point itself the two-contact structure is singular (the two contacts
@@ -432,32 +453,33 @@ def split(model: ContactModel, lay, sol, hf: HalfFields, i: int, contacts: list,
     P, c = _perp(hf)
     w = P @ (hf.R(s_c) - c)
     nhat = w / np.linalg.norm(w)
-    new_contacts = contacts[: i - 1] + [(s_c - e, 0.5 * dF), (s_c + e, 0.5 * dF)] \
-        + contacts[i:]
-    new_forces = forces[:i] + [tuple(np.asarray(forces[i - 1]) - 0.5 * dF * nhat)] \
-        + forces[i:]
+    new_contacts = contacts[: i - 1] + [(s_c - e, 0.5 * dF), (s_c + e, 0.5 * dF)] + contacts[i:]
+    new_forces = forces[:i] + [tuple(np.asarray(forces[i - 1]) - 0.5 * dF * nhat)] + forces[i:]
     p = sol.params
     scene_par = {n: p[n] for n in ("turns", "tension", "K3")}
     k = len(new_contacts)
     tmp = contact_problem(model, k, scene_par)
     tmp.add_parameter("split_half_width", e)
-    tmp.add_conditions("split", lambda a, b, q: [q[f"contact_s{i + 1}"] - q[f"contact_s{i}"]
-                                                 - 2 * q["split_half_width"]])
+    tmp.add_conditions(
+        "split",
+        lambda a, b, q: [q[f"contact_s{i + 1}"] - q[f"contact_s{i}"] - 2 * q["split_half_width"]],
+    )
     params, guess = _start_of(tmp, hf, new_contacts, new_forces)
     for n, v in params.items():
         tmp.parameters[n] = float(v)
-    coll = Collocation(tmp, sol.coll.ntst, sol.coll.ncol,
-                       ["split_half_width", "turns", *tmp.free])
-    cont = Continuer(coll, NewtonCorrector(1e-9, 12), Settings("split_half_width"),
-                     tmp.parameters)
-    u0 = coll.from_function(cont.mesh, [lambda sg, nm=sg.name: guess(nm, sg)
-                                        for sg in tmp.segments],
-                            [tmp.parameters[f] for f in coll.free])
+    coll = Collocation(tmp, sol.coll.ntst, sol.coll.ncol, ["split_half_width", "turns", *tmp.free])
+    cont = Continuer(coll, NewtonCorrector(1e-9, 12), Settings("split_half_width"), tmp.parameters)
+    u0 = coll.from_function(
+        cont.mesh,
+        [lambda sg, nm=sg.name: guess(nm, sg) for sg in tmp.segments],
+        [tmp.parameters[f] for f in coll.free],
+    )
     try:
         pt = cont.start(u0)
     except Exception as err:  # noqa: BLE001 - any failure: the branch ends at CS
-        log.warning("%s: the split of contact %d did not converge (%s); the branch ends "
-                    "here", label, i, err)
+        log.warning(
+            "%s: the split of contact %d did not converge (%s); the branch ends here", label, i, err
+        )
         return None
     sol2 = cont.solution(pt)
     lay2 = model.layout_for(tmp)
@@ -465,19 +487,37 @@ def split(model: ContactModel, lay, sol, hf: HalfFields, i: int, contacts: list,
     q = sol2.params
     contacts2 = [(q[f"contact_s{j}"], q[f"contact_dF{j}"]) for j in range(1, k + 1)]
     forces2 = [tuple(f) for f in hf2.forces]
-    log.info("%s: contact %d splits: s = %.6g, %.6g (ΔF = %.4g, %.4g) at n = %.10g (n at CS "
-             "%.10g)", label, i, contacts2[i - 1][0], contacts2[i][0], contacts2[i - 1][1],
-             contacts2[i][1], q["turns"], p["turns"])
+    log.info(
+        "%s: contact %d splits: s = %.6g, %.6g (ΔF = %.4g, %.4g) at n = %.10g (n at CS %.10g)",
+        label,
+        i,
+        contacts2[i - 1][0],
+        contacts2[i][0],
+        contacts2[i - 1][1],
+        contacts2[i][1],
+        q["turns"],
+        p["turns"],
+    )
     gap = contact_gap(hf2, model.radius)
     if gap < -SPLIT_GAP_TOLERANCE:
-        log.warning("%s: after the split of contact %d the partner distance dips below 2ρ "
-                    "between the contacts (gap %.3g): the contact region is turning into a "
-                    "line contact (not modelled); the branch ends", label, i, gap)
+        log.warning(
+            "%s: after the split of contact %d the partner distance dips below 2ρ "
+            "between the contacts (gap %.3g): the contact region is turning into a "
+            "line contact (not modelled); the branch ends",
+            label,
+            i,
+            gap,
+        )
         return None
     if min(c[1] for c in contacts2) < 0:
-        log.warning("%s: the split of contact %d gives a contact force ΔF < 0 (%s): not a "
-                    "split into two point contacts (a line contact may open here); the branch "
-                    "ends", label, i, ", ".join(f"{c[1]:.4g}" for c in contacts2))
+        log.warning(
+            "%s: the split of contact %d gives a contact force ΔF < 0 (%s): not a "
+            "split into two point contacts (a line contact may open here); the branch "
+            "ends",
+            label,
+            i,
+            ", ".join(f"{c[1]:.4g}" for c in contacts2),
+        )
         return None
     new = scene_problem(model, k, {**scene_par, "turns": q["turns"]})
     params2, guess2 = _start_of(new, hf2, contacts2, forces2)
@@ -495,8 +535,9 @@ def split(model: ContactModel, lay, sol, hf: HalfFields, i: int, contacts: list,
 def _gap_growth(cont, pt, eps: float = 1e-4) -> float:
     """Derivative of ``contact_gap`` along the tangent of ``pt`` (central difference)."""
     fn = next(m.fn for m in cont.coll.bvp.monitors if m.name == "contact_gap")
-    vals = [fn(Solution(cont.coll, pt.u + h * pt.tangent, cont.p_fixed, pt.mesh))
-            for h in (eps, -eps)]
+    vals = [
+        fn(Solution(cont.coll, pt.u + h * pt.tangent, cont.p_fixed, pt.mesh)) for h in (eps, -eps)
+    ]
     return (vals[0] - vals[1]) / (2 * eps)
 
 
@@ -519,8 +560,11 @@ def _start_margin(problem: BVP, pt) -> None:
     for ev in problem.events:
         if ev.monitor == name and ev.value == 0.0:
             ev.value = 2.0 * float(v)
-            log.info("%s starts at %.3g (discretisation error): its event value is set to "
-                     "twice that", name, v)
+            log.info(
+                "%s starts at %.3g (discretisation error): its event value is set to twice that",
+                name,
+                v,
+            )
 
 
 class ContactRun(Run):
@@ -545,8 +589,10 @@ class ContactRun(Run):
             def start(u, direction=1.0):
                 pt = base(u, direction)
                 if orient(cont, pt) < 0:
-                    log.info("%s: the admissible side is against the old direction: "
-                             "turning back", problem.name)
+                    log.info(
+                        "%s: the admissible side is against the old direction: turning back",
+                        problem.name,
+                    )
                     pt = base(pt.u, -direction)
                 _start_margin(problem, pt)
                 return pt

@@ -32,7 +32,6 @@ MIRROR_SAMPLES = 30
 numpy monitor's uniform 600, and denser where the adapted mesh is fine)."""
 
 
-
 @dataclass
 class KernelResult:
     """One evaluation: nodal fields ``(N, ·)`` on the segment and its integrals.
@@ -104,8 +103,11 @@ class RodKernel:
 
         G0, G1, wq, _ = gauss(p + 2)  # twist and energy
         Q, dQ = ca.mtimes(G0, qn), ca.mtimes(G1, qn)
-        u3 = 2.0 * (Q[:, 0] * dQ[:, 3] - Q[:, 3] * dQ[:, 0] + Q[:, 2] * dQ[:, 1]
-                    - Q[:, 1] * dQ[:, 2]) / ca.sum2(Q * Q)
+        u3 = (
+            2.0
+            * (Q[:, 0] * dQ[:, 3] - Q[:, 3] * dQ[:, 0] + Q[:, 2] * dQ[:, 1] - Q[:, 1] * dQ[:, 2])
+            / ca.sum2(Q * Q)
+        )
         Mq = ca.mtimes(G0, Mn)
         Dq = directors(Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3])
         mq = ca.horzcat(*[ca.sum2(Mq * ca.horzcat(*d)) for d in Dq])
@@ -127,9 +129,11 @@ class RodKernel:
         D = ca.mtimes(Ls, PR) - ca.repmat(ca.horzcat(0, 0, cz), ns, 1)
         W = 2.0 * (D - ca.mtimes(ca.mtimes(D, a.T), a))
         fields = ca.horzcat(Rn, tn, qn, Mn)  # (p + 1, 13)
-        local = ca.Function("monitors", [Pq, PM, h, R0, K, F, a, cz],
-                            [fields.T, twist, energy, fuller, den, denb[[0, p]], Hn,
-                             ca.sum2(W * W)])
+        local = ca.Function(
+            "monitors",
+            [Pq, PM, h, R0, K, F, a, cz],
+            [fields.T, twist, energy, fuller, den, denb[[0, p]], Hn, ca.sum2(W * W)],
+        )
         # ---- the segment: map over the intervals
         u = ca.MX.sym("u", coll.size)
         sg = ca.MX.sym("mesh", nt + 1)
@@ -141,25 +145,27 @@ class RodKernel:
         def values(names):  # (p + 1, nt c): interval j's block in columns j c … (j + 1) c
             at = idx[:, :, [col[k] for k in names]]  # (nt, p + 1, c)
             # one gather in column-major order (column j c + k, then the row), then reshaped
-            return ca.reshape(u[np.transpose(at, (0, 2, 1)).ravel().tolist()], p + 1,
-                              nt * len(names))
+            return ca.reshape(
+                u[np.transpose(at, (0, 2, 1)).ravel().tolist()], p + 1, nt * len(names)
+            )
 
         Vq, VM = values(("q0", "q1", "q2", "q3")), values(("Mx", "My", "Mz"))
         dR = step.map(nt, "serial")(Vq, hs)  # (1, 3 nt)
         ends = ca.cumsum(ca.reshape(dR, 3, nt), 1)  # R at the end of every interval
         Rs = ca.reshape(ca.horzcat(ca.MX.zeros(3, 1), ends[:, : nt - 1]), 1, 3 * nt)
         zend = ends[2, nt - 1]  # R_z at the segment's end
-        X, tw, en, fw, dg, db, H, md = local.map(nt, "serial")(Vq, VM, hs, Rs, Km, Fm, am,
-                                                                zend)
+        X, tw, en, fw, dg, db, H, md = local.map(nt, "serial")(Vq, VM, hs, Rs, Km, Fm, am, zend)
         # X: (13, nt (p + 1)): nodes τ = 0 … (p − 1)/p of every interval, then the last τ = 1
         keep = [j * (p + 1) + i for j in range(nt) for i in range(p)] + [nt * (p + 1) - 1]
         Hk = ca.vec(H)[keep]
         dens = ca.vertcat(ca.vec(dg), ca.vec(db[0, :]), db[1, nt - 1])
         self.function = ca.Function(
-            "rod_kernel", [u, sg, ell, Km, Fm, am],
+            "rod_kernel",
+            [u, sg, ell, Km, Fm, am],
             [X[:, keep].T, ca.sum2(tw), ca.sum2(en), ca.sum2(fw), dens, Hk, ca.vec(md)],
             ["u", "mesh", "ell", "K", "F", "axis"],
-            ["nodes", "twist", "energy", "fuller", "fuller_den", "hamiltonian", "mirror_dd"])
+            ["nodes", "twist", "energy", "fuller", "fuller_den", "hamiltonian", "mirror_dd"],
+        )
         self.compiled = False
         fn = None
         if getattr(coll, "compiled", False):
@@ -172,14 +178,28 @@ class RodKernel:
         self._call = _BufferedFunction(self.fn)
         self._positions: tuple = (None, None)
 
-    def __call__(self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F,
-                 axis=(0.0, 0.0, 0.0)) -> KernelResult:
+    def __call__(
+        self, u: np.ndarray, mesh: np.ndarray, ell: float, K, F, axis=(0.0, 0.0, 0.0)
+    ) -> KernelResult:
         sg = self.coll.segment_mesh(mesh, self.si)
         nodes, tw, en, fw, den, H, md = (a.copy() for a in self._call(u, sg, ell, K, F, axis))
         X = nodes.reshape(13, -1).T  # CasADi's column-major nonzeros of the (N, 13) matrix
         s, x, sm = self.positions(sg, ell)
-        return KernelResult(X[:, 0:3], X[:, 3:6], X[:, 6:10], X[:, 10:13], float(tw[0]),
-                            float(en[0]), float(fw[0]), x, den, H, s, sm, md)
+        return KernelResult(
+            X[:, 0:3],
+            X[:, 3:6],
+            X[:, 6:10],
+            X[:, 10:13],
+            float(tw[0]),
+            float(en[0]),
+            float(fw[0]),
+            x,
+            den,
+            H,
+            s,
+            sm,
+            md,
+        )
 
     def positions(self, sg: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
         """Arc length of the nodes, of Fuller's points (Gauss nodes, then breaks) and of the
@@ -188,12 +208,21 @@ class RodKernel:
         key = (sg.tobytes(), ell)
         if self._positions[0] != key:
             p = self.coll.ncol
-            s = np.append((sg[:-1, None] + np.diff(sg)[:, None] * (np.arange(p) / p)).ravel(),
-                          sg[-1]) * ell
+            s = (
+                np.append(
+                    (sg[:-1, None] + np.diff(sg)[:, None] * (np.arange(p) / p)).ravel(), sg[-1]
+                )
+                * ell
+            )
             x = ell * (sg[:-1, None] + np.diff(sg)[:, None] * self._tau_f[None, :]).ravel()
             x = np.concatenate([x, ell * sg])
-            sm = ell * (sg[:-1, None] + np.diff(sg)[:, None]
-                        * (np.arange(self.samples) / MIRROR_SAMPLES)).ravel()
+            sm = (
+                ell
+                * (
+                    sg[:-1, None]
+                    + np.diff(sg)[:, None] * (np.arange(self.samples) / MIRROR_SAMPLES)
+                ).ravel()
+            )
             for arr in (s, x, sm):
                 arr.setflags(write=False)
             self._positions = (key, (s, x, sm))

@@ -156,8 +156,9 @@ def _directors_form() -> np.ndarray:
     C = np.empty((4, 4, 9))
     for k in range(4):
         for m in range(4):
-            C[k, m] = 0.5 * (frame(E[k] + E[m]) - frame(E[k]) - frame(E[m])) if k != m \
-                else frame(E[k])
+            C[k, m] = (
+                0.5 * (frame(E[k] + E[m]) - frame(E[k]) - frame(E[m])) if k != m else frame(E[k])
+            )
     return C.reshape(16, 9)
 
 
@@ -189,5 +190,6 @@ def straight_states(s: np.ndarray, turns: float, K3: float, length: float) -> np
     s = np.asarray(s, float)
     tau = 2 * np.pi * turns / length
     z = np.zeros_like(s)
-    return np.column_stack([z, z, s, np.cos(0.5 * tau * s), z, z, np.sin(0.5 * tau * s),
-                            z, z, z + K3 * tau])
+    return np.column_stack(
+        [z, z, s, np.cos(0.5 * tau * s), z, z, np.sin(0.5 * tau * s), z, z, z + K3 * tau]
+    )

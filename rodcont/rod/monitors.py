@@ -107,8 +107,9 @@ class PieceGrid:
         arbitrary points ``x`` (as ``PPoly``: a break belongs to the piece on its right, the
         end pieces extrapolate): the argument of :meth:`RodView.at`."""
         # np.minimum/np.maximum: np.clip costs ~10 us a call, as much as the rest together
-        j = np.minimum(np.maximum(np.searchsorted(self.breaks, x, side="right") - 1, 0),
-                       self.h.size - 1)
+        j = np.minimum(
+            np.maximum(np.searchsorted(self.breaks, x, side="right") - 1, 0), self.h.size - 1
+        )
         tau = (x - self.breaks[j]) / self.h[j]
         V = np.empty((tau.size, self.degree + 1))  # powers by products: a third of pow's cost
         V[:, -1] = 1.0
@@ -140,8 +141,9 @@ class PieceGrid:
             self._memo[key] = x, w, self.operator(x, 1)
         return self._memo[key]
 
-    def mirror_samples(self, length: float, samples: int, partners: bool = True
-                       ) -> tuple[np.ndarray, csr_array]:
+    def mirror_samples(
+        self, length: float, samples: int, partners: bool = True
+    ) -> tuple[np.ndarray, csr_array]:
         """``sg = linspace(0, L/2, samples + 1)[:-1]`` and the :meth:`operator` of values at
         ``[sg, L − sg]`` (at ``sg`` alone without ``partners``; cached)."""
         key = ("mirror", length, samples, partners)
@@ -222,8 +224,9 @@ class RodView:
         """
         if name not in self._coef:  # (3, K, p+1, d): τ-monomials of the field, d/ds, d²/ds²
             Y = getattr(self, name)[self.grid.index]
-            self._coef[name] = (node_weights(self.degree)[:, None] @ Y) \
-                * self.grid.scale[:, :, None, None]
+            self._coef[name] = (node_weights(self.degree)[:, None] @ Y) * self.grid.scale[
+                :, :, None, None
+            ]
         j, V = loc
         return np.einsum("nk,rnkd->rnd", V, self._coef[name][: nu + 1, j])
 
@@ -303,17 +306,18 @@ class Layout:
     length: float = 1.0
 
 
-def _segment_fields(sol, si: int, start: np.ndarray
-                    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _segment_fields(sol, si: int, start: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Arc length and the fields R, q, M at the sample nodes of segment ``si``; R (which the
     rod scenes do not collocate) recovered by :func:`_centreline_coefficients` from its value
     ``start`` at the segment's start."""
     sig, X = sol.sample_segment(si, per_interval=sol.coll.ncol)
     seg = sol.coll.bvp.segments[si]
     col = {k: i for i, k in enumerate(seg.states)}
-    f = {"q": X[:, [col[k] for k in ("q0", "q1", "q2", "q3")]],
-         "M": X[:, [col[k] for k in ("Mx", "My", "Mz")]],
-         "R": sol.sample_coefficients(_centreline_coefficients(sol, si, start), sol.coll.ncol)}
+    f = {
+        "q": X[:, [col[k] for k in ("q0", "q1", "q2", "q3")]],
+        "M": X[:, [col[k] for k in ("Mx", "My", "Mz")]],
+        "R": sol.sample_coefficients(_centreline_coefficients(sol, si, start), sol.coll.ncol),
+    }
     return sig * sol.length(seg.name), f
 
 
@@ -346,9 +350,14 @@ def compiled(sol, lay: Layout) -> KernelResult | None:
     if cached is None:
         p = sol.params
         k = kernel(sol.coll, half=lay.formulation == "half")
-        cached = k(sol.u, sol.mesh, sol.length(sol.coll.bvp.segments[0].name),
-                   np.asarray(lay.stiffness(p), float), np.asarray(lay.force(p, 0), float),
-                   symmetry_axis(p["turns"]))
+        cached = k(
+            sol.u,
+            sol.mesh,
+            sol.length(sol.coll.bvp.segments[0].name),
+            np.asarray(lay.stiffness(p), float),
+            np.asarray(lay.force(p, 0), float),
+            symmetry_axis(p["turns"]),
+        )
         sol.cache["rod_kernel"] = cached
     return cached
 
@@ -357,8 +366,18 @@ def _segment_view(sol, lay: Layout, kr: KernelResult) -> RodView:
     """The :class:`RodView` of a one-segment solution from its compiled nodal fields."""
     p = sol.params
     F = np.broadcast_to(np.asarray(lay.force(p, 0), float), kr.R.shape)  # constant
-    return RodView(kr.s, kr.R, kr.t, kr.q, kr.M, F, sol.coll.ncol, p["turns"], lay.length,
-                   tuple(float(k) for k in lay.stiffness(p)))
+    return RodView(
+        kr.s,
+        kr.R,
+        kr.t,
+        kr.q,
+        kr.M,
+        F,
+        sol.coll.ncol,
+        p["turns"],
+        lay.length,
+        tuple(float(k) for k in lay.stiffness(p)),
+    )
 
 
 def view(sol, lay: Layout, numpy: bool = False) -> RodView:
@@ -400,8 +419,19 @@ def view(sol, lay: Layout, numpy: bool = False) -> RodView:
     else:
         raise ValueError(f"unknown formulation {lay.formulation!r}")
     D = directors_np(f_all["q"])
-    v = RodView(s_all, f_all["R"], D[:, :, 2], f_all["q"], f_all["M"], F_all, sol.coll.ncol,
-                n, L, tuple(float(k) for k in lay.stiffness(p)), D)
+    v = RodView(
+        s_all,
+        f_all["R"],
+        D[:, :, 2],
+        f_all["q"],
+        f_all["M"],
+        F_all,
+        sol.coll.ncol,
+        n,
+        L,
+        tuple(float(k) for k in lay.stiffness(p)),
+        D,
+    )
     if not numpy:
         sol.cache["rod_view"] = v
     return v
@@ -419,15 +449,25 @@ def half_view(sol, lay: Layout, numpy: bool = False) -> RodView:
     if not numpy:
         cached = sol.cache.get("rod_half_view")
         if cached is None:
-            cached = sol.cache["rod_half_view"] = _segment_view(sol, lay,
-                                                                compiled(sol, lay))
+            cached = sol.cache["rod_half_view"] = _segment_view(sol, lay, compiled(sol, lay))
         return cached
     p = sol.params
     s, f = _segment_fields(sol, 0, np.zeros(3))
     F = np.repeat(np.asarray(lay.force(p, 0), float)[None, :], len(s), axis=0)
     D = directors_np(f["q"])
-    return RodView(s, f["R"], D[:, :, 2], f["q"], f["M"], F, sol.coll.ncol, p["turns"],
-                   lay.length, tuple(float(k) for k in lay.stiffness(p)), D)
+    return RodView(
+        s,
+        f["R"],
+        D[:, :, 2],
+        f["q"],
+        f["M"],
+        F,
+        sol.coll.ncol,
+        p["turns"],
+        lay.length,
+        tuple(float(k) for k in lay.stiffness(p)),
+        D,
+    )
 
 
 def _segments_view(sol, lay: Layout) -> RodView:
@@ -440,8 +480,10 @@ def _segments_view(sol, lay: Layout) -> RodView:
     s0 = 0.0
     for si, seg in enumerate(sol.coll.bvp.segments):
         sig, X = sol.sample_segment(si, per_interval=sol.coll.ncol)
-        col = [seg.states.index(k) for k in ("Rx", "Ry", "Rz", "q0", "q1", "q2", "q3",
-                                             "Mx", "My", "Mz")]
+        col = [
+            seg.states.index(k)
+            for k in ("Rx", "Ry", "Rz", "q0", "q1", "q2", "q3", "Mx", "My", "Mz")
+        ]
         ell = sol.length(seg.name)
         s, X = s0 + sig * ell, X[:, col]
         F = np.repeat(np.asarray(lay.force(p, si), float)[None, :], len(s), axis=0)
@@ -453,9 +495,19 @@ def _segments_view(sol, lay: Layout) -> RodView:
         s0 += ell
     X = np.concatenate(parts_X)
     D = directors_np(X[:, 3:7])
-    return RodView(np.concatenate(parts_s), X[:, :3], D[:, :, 2], X[:, 3:7], X[:, 7:],
-                   np.concatenate(parts_F), sol.coll.ncol, p["turns"], lay.length,
-                   tuple(float(k) for k in lay.stiffness(p)), D)
+    return RodView(
+        np.concatenate(parts_s),
+        X[:, :3],
+        D[:, :, 2],
+        X[:, 3:7],
+        X[:, 7:],
+        np.concatenate(parts_F),
+        sol.coll.ncol,
+        p["turns"],
+        lay.length,
+        tuple(float(k) for k in lay.stiffness(p)),
+        D,
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -476,8 +528,11 @@ def twist(v: RodView) -> float:
     collocation polynomials)."""
     Q, dQ = v.at_gauss("q", v.degree + 2)
     w = v.grid.gauss(v.degree + 2)[1]
-    u3 = 2.0 * (Q[:, 0] * dQ[:, 3] - Q[:, 3] * dQ[:, 0] + Q[:, 2] * dQ[:, 1]
-                - Q[:, 1] * dQ[:, 2]) / np.sum(Q * Q, axis=1)
+    u3 = (
+        2.0
+        * (Q[:, 0] * dQ[:, 3] - Q[:, 3] * dQ[:, 0] + Q[:, 2] * dQ[:, 1] - Q[:, 1] * dQ[:, 2])
+        / np.sum(Q * Q, axis=1)
+    )
     return float(w @ u3) / (2.0 * np.pi)
 
 
@@ -490,8 +545,9 @@ def fuller(v: RodView):
     nq = max(8, v.degree + 3)
     x, w, _ = v.grid.gauss(nq)
     t, dt = v.at_gauss("t", nq)
-    return fuller_writhe_sampled(x, w, t, dt, v.grid.breaks, v.t[::v.degree],
-                                 threshold=FULLER_THRESHOLD)
+    return fuller_writhe_sampled(
+        x, w, t, dt, v.grid.breaks, v.t[:: v.degree], threshold=FULLER_THRESHOLD
+    )
 
 
 def gauss(v: RodView, max_points: int = 64) -> float:
@@ -553,8 +609,9 @@ def mirror_distance(v: RodView, samples: int = 600) -> float:
     return _signed_neck(sg, np.einsum("ij,ij->i", w, w), partner, L)
 
 
-def mirror_distance_half(h: RodView, samples: int = 600,
-                         sampled: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+def mirror_distance_half(
+    h: RodView, samples: int = 600, sampled: tuple[np.ndarray, np.ndarray] | None = None
+) -> float:
     """:func:`mirror_distance` of a symmetric solution from its computed half ``h``
     (:func:`half_view`), without building the other half.
 
@@ -584,9 +641,11 @@ def mirror_distance_half(h: RodView, samples: int = 600,
 
 
 def _matvec(A: list, x: list) -> list:
-    return [A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2],
-            A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2],
-            A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2]]
+    return [
+        A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2],
+        A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2],
+        A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2],
+    ]
 
 
 def _dot(a: list, b: list) -> float:
@@ -685,13 +744,13 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
             return replace(f, writhe=k * f.writhe) if half else f
         i = int(np.argmin(kr.fuller_den))
         margin = float(kr.fuller_den[i])
-        return FullerWrithe(k * kr.fuller, margin, float(kr.fuller_x[i]),
-                            margin > FULLER_THRESHOLD)
+        return FullerWrithe(k * kr.fuller, margin, float(kr.fuller_x[i]), margin > FULLER_THRESHOLD)
 
     def integral(name, fn):
         def value(v, sol):
             kr = compiled(sol, lay)
             return k * (fn(v) if kr is None else getattr(kr, name))
+
         return value
 
     def fw(sol):
@@ -712,47 +771,55 @@ def add_rod_monitors(prob: BVP, lay: Layout, isotropic: bool, scales=None) -> No
     prob.add_monitor("writhe", lambda sol: fw(sol).writhe)
     prob.add_monitor("fuller_margin", lambda sol: fw(sol).min_one_plus_cos)
     prob.add_monitor("fuller_valid", lambda sol: float(fw(sol).valid))
-    prob.add_monitor("link_defect",
-                     lambda sol: sol.params["turns"] - tw(sol) - fw(sol).writhe)
+    prob.add_monitor("link_defect", lambda sol: sol.params["turns"] - tw(sol) - fw(sol).writhe)
     prob.add_monitor("energy", en)
+
     def ham(sol):
         kr = compiled(sol, lay)
-        return kr.hamiltonian if kr is not None else \
-            cached(sol, "hamiltonian", hamiltonian, with_sol=False)
+        return (
+            kr.hamiltonian
+            if kr is not None
+            else cached(sol, "hamiltonian", hamiltonian, with_sol=False)
+        )
 
     prob.add_monitor("hamiltonian", lambda sol: float(ham(sol)[0]))
     prob.add_monitor("hamiltonian_spread", lambda sol: float(np.ptp(ham(sol))))
-    prob.add_monitor("quat_norm_error",
-                     lambda sol: float(np.max(np.abs(np.linalg.norm(P(sol).q, axis=1) - 1))))
+    prob.add_monitor(
+        "quat_norm_error", lambda sol: float(np.max(np.abs(np.linalg.norm(P(sol).q, axis=1) - 1)))
+    )
     if isotropic:
-        prob.add_monitor("twist_moment_residual",
-                         lambda sol: twist_moment_residual(P(sol), tw(sol)))
+        prob.add_monitor(
+            "twist_moment_residual", lambda sol: twist_moment_residual(P(sol), tw(sol))
+        )
 
     def neck(v, sol):
         if not half:
             return mirror_distance(v)
         kr = compiled(sol, lay)
-        return mirror_distance_half(v, sampled=None if kr is None else
-                                    (kr.mirror_s, kr.mirror_dd))
+        return mirror_distance_half(v, sampled=None if kr is None else (kr.mirror_s, kr.mirror_dd))
 
     def mirror(sol):
         return cached(sol, "mirror", neck)
 
     prob.add_monitor("mirror_distance", mirror)
+
     def wg(sol):
         return cached(sol, "gauss", gauss, whole=True, with_sol=False)
 
     prob.add_monitor("writhe_gauss", wg, at_labels_only=True)
-    prob.add_monitor("link_defect_gauss", lambda sol: sol.params["turns"] - tw(sol) - wg(sol),
-                     at_labels_only=True)
+    prob.add_monitor(
+        "link_defect_gauss",
+        lambda sol: sol.params["turns"] - tw(sol) - wg(sol),
+        at_labels_only=True,
+    )
     if scales is not None and not scales.trivial:
-        suffix = {"length": "_nm", "moment": "_pN_nm"} if scales.system == "physical" else \
-            {"length": "_user", "moment": "_user"}
-        prob.add_monitor("end_to_end" + suffix["length"],
-                         lambda sol: ext(sol) * scales.length)
-        prob.add_monitor("torque" + suffix["moment"],
-                         lambda sol: torque(P(sol)) * scales.moment)
+        suffix = (
+            {"length": "_nm", "moment": "_pN_nm"}
+            if scales.system == "physical"
+            else {"length": "_user", "moment": "_user"}
+        )
+        prob.add_monitor("end_to_end" + suffix["length"], lambda sol: ext(sol) * scales.length)
+        prob.add_monitor("torque" + suffix["moment"], lambda sol: torque(P(sol)) * scales.moment)
         prob.add_monitor("energy" + suffix["moment"], lambda sol: en(sol) * scales.moment)
         if scales.system == "physical" and scales.kT is not None:
-            prob.add_monitor("energy_kT",
-                             lambda sol: en(sol) * scales.moment / scales.kT)
+            prob.add_monitor("energy_kT", lambda sol: en(sol) * scales.moment / scales.kT)

@@ -36,8 +36,13 @@ def _curve(run_dir: Path, summary: dict, y: str, ylabel: str, out: Path) -> Path
         data = read_branch(run_dir / br["file"])
         if "turns" not in data or y not in data:
             continue
-        ax.plot(data["turns"], data[y], "-", lw=1.4,
-                label=f"branch {br['id']}" + (f" (from {br['parent']})" if br["parent"] else ""))
+        ax.plot(
+            data["turns"],
+            data[y],
+            "-",
+            lw=1.4,
+            label=f"branch {br['id']}" + (f" (from {br['parent']})" if br["parent"] else ""),
+        )
         drawn = True
     if not drawn:
         plt.close(fig)
@@ -126,10 +131,18 @@ def rod_figure(v, label: str):
     ax.set_zlabel("z")
     ax.set_title(f"{label}: n = {v.turns:.4g}")
     e = side_direction(R)
-    views = ((R @ np.r_[e, 0.0], R[:, 2], stripe @ np.r_[e, 0.0], stripe[:, 2],
-              f"along ({e[0]:.2f}, {e[1]:.2f}, 0)", "z",
-              "side view"),
-             (R[:, 0], R[:, 1], stripe[:, 0], stripe[:, 1], "x", "y", "top view"))
+    views = (
+        (
+            R @ np.r_[e, 0.0],
+            R[:, 2],
+            stripe @ np.r_[e, 0.0],
+            stripe[:, 2],
+            f"along ({e[0]:.2f}, {e[1]:.2f}, 0)",
+            "z",
+            "side view",
+        ),
+        (R[:, 0], R[:, 1], stripe[:, 0], stripe[:, 1], "x", "y", "top view"),
+    )
     for i, (hx, hy, sx, sy, xl, yl, title) in enumerate(views):
         a = fig.add_subplot(1, 3, 2 + i)
         a.scatter(hx, hy, c=s, cmap="viridis", s=3)
@@ -169,8 +182,10 @@ def plot_rod_run(run_dir: str | Path) -> list[Path]:
         raise FileNotFoundError(f"no summary.json in {run_dir}: not a rodcont run folder")
     summary = json.loads(summary_file.read_text())
     files: list[Path] = []
-    for y, ylabel, name in (("extension", "extension z = Z/L", "rod_extension_vs_turns.png"),
-                            ("torque", "torque M·e_z  [K0/L]", "rod_torque_vs_turns.png")):
+    for y, ylabel, name in (
+        ("extension", "extension z = Z/L", "rod_extension_vs_turns.png"),
+        ("torque", "torque M·e_z  [K0/L]", "rod_torque_vs_turns.png"),
+    ):
         p = _curve(run_dir, summary, y, ylabel, run_dir / name)
         if p is not None:
             files.append(p)
@@ -202,8 +217,11 @@ def _half_centreline(p, samples: int = 800) -> tuple[np.ndarray, np.ndarray]:
         else:
             q = X[[st.index(k) for k in ("q0", "q1", "q2", "q3")]].T
             t = directors_np(q)[:, :, 2]
-            mid = directors_np(p.at_sigma(0.5 * (sig[1:] + sig[:-1]), seg)[
-                [st.index(k) for k in ("q0", "q1", "q2", "q3")]].T)[:, :, 2]
+            mid = directors_np(
+                p.at_sigma(0.5 * (sig[1:] + sig[:-1]), seg)[
+                    [st.index(k) for k in ("q0", "q1", "q2", "q3")]
+                ].T
+            )[:, :, 2]
             h = ell / samples
             inc = h / 6.0 * (t[:-1] + 4.0 * mid + t[1:])
             R = np.vstack([np.zeros(3), np.cumsum(inc, axis=0)])
@@ -227,8 +245,10 @@ def _tube(R: np.ndarray, radius: float, sides: int = 14) -> tuple[np.ndarray, ..
         normals[i] = n
     binormals = np.cross(t, normals)
     phi = np.linspace(0.0, 2.0 * np.pi, sides + 1)
-    P = R[:, None, :] + radius * (np.cos(phi)[None, :, None] * normals[:, None, :]
-                                  + np.sin(phi)[None, :, None] * binormals[:, None, :])
+    P = R[:, None, :] + radius * (
+        np.cos(phi)[None, :, None] * normals[:, None, :]
+        + np.sin(phi)[None, :, None] * binormals[:, None, :]
+    )
     return P[..., 0], P[..., 1], P[..., 2]
 
 
@@ -268,8 +288,17 @@ def plot_contact_tubes(run_dir: str | Path) -> list[Path]:
         ax = fig.add_subplot(projection="3d")
         X, Y, Z = _tube(full, radius)
         colors = plt.cm.viridis(np.repeat(sfull[:, None], X.shape[1], axis=1))
-        ax.plot_surface(X, Y, Z, facecolors=colors, linewidth=0, antialiased=False,
-                        shade=True, rstride=1, cstride=1)
+        ax.plot_surface(
+            X,
+            Y,
+            Z,
+            facecolors=colors,
+            linewidth=0,
+            antialiased=False,
+            shade=True,
+            rstride=1,
+            cstride=1,
+        )
         k = sum(1 for key in p.params if key.startswith("contact_s"))
         for i in range(1, k + 1):
             si = p.params[f"contact_s{i}"]

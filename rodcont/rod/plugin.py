@@ -36,12 +36,17 @@ def check(cfg: dict) -> None:
     from ..config import ConfigError
 
     if cfg["units"]["system"] not in ("dimensionless", "physical"):
-        raise ConfigError(f"units.system must be 'dimensionless' or 'physical', got "
-                          f"{cfg['units']['system']!r}")
+        raise ConfigError(
+            f"units.system must be 'dimensionless' or 'physical', got {cfg['units']['system']!r}"
+        )
     for sect in ("rod", "load", "contact"):
         for k, v in cfg[sect].items():
-            if isinstance(v, int | float) and k != "bending_stiffness_2" and v <= 0 \
-                    and not (sect == "load" and k == "tension" and v == 0):
+            if (
+                isinstance(v, int | float)
+                and k != "bending_stiffness_2"
+                and v <= 0
+                and not (sect == "load" and k == "tension" and v == 0)
+            ):
                 raise ConfigError(f"{sect}.{k} must be > 0, got {v}")
 
 

@@ -82,8 +82,15 @@ def ply_theta(f: float, K0: float, rho: float) -> float:
     if target <= 0:
         raise ValueError("f rho^2 / K0 must be positive")
     hi = np.pi / 4 * (1 - 1e-15)
-    return float(brentq(lambda th: float(ply_force(th)) - target, 1e-8, hi, xtol=1e-15,
-                        rtol=4 * np.finfo(float).eps))
+    return float(
+        brentq(
+            lambda th: float(ply_force(th)) - target,
+            1e-8,
+            hi,
+            xtol=1e-15,
+            rtol=4 * np.finfo(float).eps,
+        )
+    )
 
 
 def ply_twist_rate(theta: float, rho: float, K0: float, K3: float, eps: int) -> float:

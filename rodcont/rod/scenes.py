@@ -53,8 +53,13 @@ def _straight_guess(offset: float, ell: float) -> Callable:
     return guess
 
 
-def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict | None = None,
-                turns: float = 0.0, contact: dict | None = None) -> BVP:
+def twisted_rod(
+    rod: dict | None = None,
+    load: dict | None = None,
+    units: dict | None = None,
+    turns: float = 0.0,
+    contact: dict | None = None,
+) -> BVP:
     """The magnetic-tweezer twisted rod (see the module docstring).
 
     Parameters
@@ -86,8 +91,9 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
     """
     rod = dict(rod or {})
     if rod.get("radius") is not None:
-        raise ValueError("rod.radius is now contact.radius (the cross-section radius switches "
-                         "self-contact on)")
+        raise ValueError(
+            "rod.radius is now contact.radius (the cross-section radius switches self-contact on)"
+        )
     contact = {k: v for k, v in dict(contact or {}).items() if v is not None}
     if contact:
         unknown = set(contact) - {"radius"}
@@ -102,12 +108,16 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
     if form not in FORMULATIONS:
         raise ValueError(f"rod.formulation must be one of {list(FORMULATIONS)}, got {form!r}")
     if contact and form != "half":
-        raise ValueError("contact: self-contact is modelled between mirror partners of the "
-                         "symmetric half rod only; it needs rod.formulation: half (isotropic "
-                         f"section), got {form!r}")
+        raise ValueError(
+            "contact: self-contact is modelled between mirror partners of the "
+            "symmetric half rod only; it needs rod.formulation: half (isotropic "
+            f"section), got {form!r}"
+        )
     if aniso and form == "half":
-        raise ValueError("rod.formulation: 'half' needs an isotropic section (the π-rotation "
-                         "symmetry); with rod.bending_stiffness_2 use 'full'")
+        raise ValueError(
+            "rod.formulation: 'half' needs an isotropic section (the π-rotation "
+            "symmetry); with rod.bending_stiffness_2 use 'full'"
+        )
     params = {"turns": float(turns), "tension": val["tension"], "K3": val["K3"]}
     if aniso:
         params["K2"] = val["K2"]
@@ -117,8 +127,11 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
     if layout_name == "full2":
         params["phase_force"] = 0.0
         free.append("phase_force")
-    name = {"half": "twisted_rod_half", "full": "twisted_rod_full_anisotropic",
-            "full2": "twisted_rod_full"}[layout_name]
+    name = {
+        "half": "twisted_rod_half",
+        "full": "twisted_rod_full_anisotropic",
+        "full2": "twisted_rod_full",
+    }[layout_name]
     prob = BVP(name, parameters=params, free=free)
 
     def stiffness(p):
@@ -138,24 +151,35 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
         return (force_left if layout_name == "full2" and si == 0 else force)(p)
 
     if layout_name == "half":
-        prob.add_segment("rod", HALF_STATES, rod_rhs(stiffness, force), length=0.5,
-                         guess=_straight_guess(0.0, 0.5))
+        prob.add_segment(
+            "rod",
+            HALF_STATES,
+            rod_rhs(stiffness, force),
+            length=0.5,
+            guess=_straight_guess(0.0, 0.5),
+        )
         prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a))
-        prob.add_conditions("symmetry", lambda a, b, p: boundary.midpoint_symmetry(
-            b, p, force(p)))
+        prob.add_conditions("symmetry", lambda a, b, p: boundary.midpoint_symmetry(b, p, force(p)))
         prob.add_integral("midpoint_on_axis", boundary.on_symmetry_axis)
     elif layout_name == "full":
-        prob.add_segment("rod", STATES, rod_rhs(stiffness, force), length=1.0,
-                         guess=_straight_guess(0.0, 1.0))
+        prob.add_segment(
+            "rod", STATES, rod_rhs(stiffness, force), length=1.0, guess=_straight_guess(0.0, 1.0)
+        )
         prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a))
         prob.add_conditions("tweezer", lambda a, b, p: boundary.tweezer_end(b, p))
         for name, fn in boundary.end_on_axis():
             prob.add_integral(name, fn)
     else:
-        prob.add_segment("left", STATES, rod_rhs(stiffness, force_left), length=0.5,
-                         guess=_straight_guess(0.0, 0.5))
-        prob.add_segment("right", STATES, rod_rhs(stiffness, force), length=0.5,
-                         guess=_straight_guess(0.5, 0.5))
+        prob.add_segment(
+            "left",
+            STATES,
+            rod_rhs(stiffness, force_left),
+            length=0.5,
+            guess=_straight_guess(0.0, 0.5),
+        )
+        prob.add_segment(
+            "right", STATES, rod_rhs(stiffness, force), length=0.5, guess=_straight_guess(0.5, 0.5)
+        )
         prob.add_conditions("clamp", lambda a, b, p: boundary.clamp_origin(a, "left"))
         prob.add_conditions("junction", lambda a, b, p: boundary.junction(b, a, "left", "right"))
         prob.add_conditions("tweezer", lambda a, b, p: boundary.tweezer_end(b, p, "right"))
@@ -176,12 +200,23 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
     lay = Layout(layout_name, force_of_segment, stiffness, 1.0)
     finish(prob, lay)
     if contact:
-        def base(p):
-            return twisted_rod(rod={k: v for k, v in rod.items() if k != "radius"},
-                               load=load, units=units, turns=p["turns"], contact=contact)
 
-        model = ContactModel(val["radius"], stiffness, finish, base,
-                             lambda pr: Layout("half", force_of_segment, stiffness, 1.0))
+        def base(p):
+            return twisted_rod(
+                rod={k: v for k, v in rod.items() if k != "radius"},
+                load=load,
+                units=units,
+                turns=p["turns"],
+                contact=contact,
+            )
+
+        model = ContactModel(
+            val["radius"],
+            stiffness,
+            finish,
+            base,
+            lambda pr: Layout("half", force_of_segment, stiffness, 1.0),
+        )
         prob.structure = {"contacts": 0}
         attach(prob, model, lay)
         prob.run_class = ContactRun
@@ -191,8 +226,9 @@ def twisted_rod(rod: dict | None = None, load: dict | None = None, units: dict |
 twisted_rod.accepts_scene = True
 
 
-def planar_elastica(rod: dict | None = None, load: dict | None = None,
-                    units: dict | None = None, P: float = 0.0) -> BVP:
+def planar_elastica(
+    rod: dict | None = None, load: dict | None = None, units: dict | None = None, P: float = 0.0
+) -> BVP:
     """The clamped–clamped planar elastica as a rod scene (states ``θ, m, x, y``).
 
     Parameters
@@ -230,8 +266,7 @@ def planar_elastica(rod: dict | None = None, load: dict | None = None,
         return np.column_stack([z, z, sigma, z])
 
     prob.add_segment("rod", PLANAR_STATES, planar_rhs, length=1.0, guess=guess)
-    prob.add_conditions("clamped", lambda a, b, p: [a["theta"], a["x"], a["y"], b["theta"],
-                                                    b["y"]])
+    prob.add_conditions("clamped", lambda a, b, p: [a["theta"], a["x"], a["y"], b["theta"], b["y"]])
     prob.add_monitor("end_shortening", lambda sol: 1.0 - sol.end("x"))
     prob.add_monitor("midpoint_deflection", lambda sol: sol.at(0.5, "y"))
     prob.add_monitor("end_moment", lambda sol: sol.start("m"))

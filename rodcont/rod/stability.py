@@ -116,8 +116,12 @@ def critical_moment_dimensionless(F: float, *, dq: float = 0.01, q_max: float = 
         qc = qs[i]
     else:
         qc = brentq(
-            lambda q: float(characteristic_function(q, F)), qs[i], qs[i + 1],
-            xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200,
+            lambda q: float(characteristic_function(q, F)),
+            qs[i],
+            qs[i + 1],
+            xtol=1e-15,
+            rtol=4 * np.finfo(float).eps,
+            maxiter=200,
         )
     return float(2.0 * np.sqrt(4.0 * qc * qc + F))
 

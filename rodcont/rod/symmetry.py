@@ -37,10 +37,15 @@ def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     # every component mixes p and q, so all four have the broadcast shape
     p0, p1, p2, p3 = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     q0, q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-                     p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-                     p0 * q2 + p2 * q0 + p3 * q1 - p1 * q3,
-                     p0 * q3 + p3 * q0 + p1 * q2 - p2 * q1], axis=-1)
+    return np.stack(
+        [
+            p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+            p0 * q2 + p2 * q0 + p3 * q1 - p1 * q3,
+            p0 * q3 + p3 * q0 + p1 * q2 - p2 * q1,
+        ],
+        axis=-1,
+    )
 
 
 def symmetry_axis(n: float) -> np.ndarray:
@@ -153,7 +158,6 @@ def _mirror_quaternion_matrix(a: np.ndarray) -> np.ndarray:
     :func:`qmul` calls cost more than mirroring a whole half rod.
     """
     a0, a1, a2 = a
-    return np.array([[a0, 0.0, -a2, a1],
-                     [0.0, a0, a1, a2],
-                     [-a2, a1, -a0, 0.0],
-                     [a1, a2, 0.0, -a0]])
+    return np.array(
+        [[a0, 0.0, -a2, a1], [0.0, a0, a1, a2], [-a2, a1, -a0, 0.0], [a1, a2, 0.0, -a0]]
+    )

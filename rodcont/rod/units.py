@@ -62,12 +62,20 @@ class Scales:
 
     def block(self, internal: dict[str, float]) -> dict[str, Any]:
         """A ``units`` description (both systems) for summaries and plots."""
-        out: dict[str, Any] = {"system": self.system, **asdict(self),
-                               "force_unit": self.force, "moment_unit": self.moment,
-                               "internal": dict(internal)}
+        out: dict[str, Any] = {
+            "system": self.system,
+            **asdict(self),
+            "force_unit": self.force,
+            "moment_unit": self.moment,
+            "internal": dict(internal),
+        }
         if self.system == "physical":
-            out["labels"] = {"length": "nm", "force": "pN", "moment": "pN nm",
-                             "stiffness": "pN nm^2"}
+            out["labels"] = {
+                "length": "nm",
+                "force": "pN",
+                "moment": "pN nm",
+                "stiffness": "pN nm^2",
+            }
         return out
 
 
@@ -81,8 +89,9 @@ def _positive(sect: dict, key: str, where: str, default: float | None) -> float 
     return v
 
 
-def scene_values(rod: dict | None, load: dict | None,
-                 units: dict | None) -> tuple[Scales, dict[str, float | None]]:
+def scene_values(
+    rod: dict | None, load: dict | None, units: dict | None
+) -> tuple[Scales, dict[str, float | None]]:
     """Scales and the internal values ``tension, K3, K2, radius`` of a rod scene.
 
     Parameters
@@ -115,15 +124,21 @@ def scene_values(rod: dict | None, load: dict | None,
         K0 = _positive(rod, "bending_stiffness", "rod", None)
         if K0 is None:
             if A is None:
-                raise ValueError("units.system: physical needs rod.bending_stiffness (pN nm^2) "
-                                 "or units.persistence_length_nm with units.kT_pN_nm")
+                raise ValueError(
+                    "units.system: physical needs rod.bending_stiffness (pN nm^2) "
+                    "or units.persistence_length_nm with units.kT_pN_nm"
+                )
             if kT is None:
-                raise ValueError("units.kT_pN_nm is required to convert "
-                                 "units.persistence_length_nm into K0 = A kT")
+                raise ValueError(
+                    "units.kT_pN_nm is required to convert "
+                    "units.persistence_length_nm into K0 = A kT"
+                )
             K0 = A * kT
         elif A is not None and kT is not None and abs(A * kT - K0) > 1e-9 * K0:
-            raise ValueError(f"rod.bending_stiffness = {K0} contradicts "
-                             f"units.persistence_length_nm x units.kT_pN_nm = {A * kT}")
+            raise ValueError(
+                f"rod.bending_stiffness = {K0} contradicts "
+                f"units.persistence_length_nm x units.kT_pN_nm = {A * kT}"
+            )
     else:
         if A is not None:
             raise ValueError("units.persistence_length_nm needs units.system: physical")
@@ -136,6 +151,10 @@ def scene_values(rod: dict | None, load: dict | None,
     K3 = _positive(rod, "twist_stiffness", "rod", DEFAULT_TWIST_RATIO * K0)
     K2 = _positive(rod, "bending_stiffness_2", "rod", None)
     rho = _positive(rod, "radius", "rod", None)
-    values = {"tension": float(f) / sc.force, "K3": K3 / K0,
-              "K2": None if K2 is None else K2 / K0, "radius": None if rho is None else rho / L}
+    values = {
+        "tension": float(f) / sc.force,
+        "K3": K3 / K0,
+        "K2": None if K2 is None else K2 / K0,
+        "radius": None if rho is None else rho / L,
+    }
     return sc, values

@@ -92,16 +92,16 @@ def piecewise_field(s: np.ndarray, values: np.ndarray, degree: int | None = None
         K = (N - 1) // p
         c = np.empty((p + 1, K, d))
         for k in range(K):
-            xs = s[k * p: k * p + p + 1]
+            xs = s[k * p : k * p + p + 1]
             h = xs[-1] - xs[0]
             u = (xs - xs[0]) / h
             V = np.vander(u, p + 1)  # highest power first
-            coef = np.linalg.solve(V, Y[k * p: k * p + p + 1])
+            coef = np.linalg.solve(V, Y[k * p : k * p + p + 1])
             c[:, k, :] = coef / h ** np.arange(p, -1, -1)[:, None]
         return PPoly(c, s[::p].copy(), extrapolate=True)
     k = min(5, N - 1)
     spl = make_interp_spline(s, Y, k=k)
-    knots = np.unique(spl.t[k: -k])
+    knots = np.unique(spl.t[k:-k])
     c = np.empty((k + 1, knots.size - 1, d))
     for j in range(k + 1):
         c[k - j] = spl(knots[:-1], nu=j) / factorial(j)
@@ -301,8 +301,9 @@ def _gauss_kernel(R1, T1, R2, T2):
 
 
 @lru_cache(maxsize=64)
-def _near_masks(npieces: int, nq: int, closed: bool, i0: int, i1: int
-                ) -> tuple[np.ndarray, np.ndarray]:
+def _near_masks(
+    npieces: int, nq: int, closed: bool, i0: int, i1: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``i0:i1`` of the mask of node pairs in the same or adjacent pieces (wrapping
     around on a closed curve), and the same relation between pieces ``i0/nq … i1/nq`` and all
     pieces (read-only; cached: the same for every curve with this layout)."""
@@ -438,8 +439,12 @@ def gauss_writhe(
         lo, hl = curve.breaks[:-1], 0.5 * np.diff(curve.breaks)
         xa = lo[ia, None] + hl[ia, None] * (xg + 1.0)
         xb = lo[ib, None] + hl[ib, None] * (xg + 1.0)
-        Kab = _gauss_kernel(Rp(xa)[:, :, None, :], Tp(xa)[:, :, None, :],
-                            Rp(xb)[:, None, :, :], Tp(xb)[:, None, :, :])
+        Kab = _gauss_kernel(
+            Rp(xa)[:, :, None, :],
+            Tp(xa)[:, :, None, :],
+            Rp(xb)[:, None, :, :],
+            Tp(xb)[:, None, :, :],
+        )
         total += float(np.einsum("pi,pij,pj->", hl[ia, None] * wg, Kab, hl[ib, None] * wg))
     # adjacent pieces: direct kernel (no cancellation), counted twice (symmetric kernel)
     Rk = Rq.reshape(npieces, nq, 3)
@@ -451,8 +456,12 @@ def gauss_writhe(
     if pairs:
         ka = np.array([p[0] for p in pairs])
         kb = np.array([p[1] for p in pairs])
-        Kab = _gauss_kernel(Rk[ka][:, :, None, :], Tk[ka][:, :, None, :],
-                            Rk[kb][:, None, :, :], Tk[kb][:, None, :, :])
+        Kab = _gauss_kernel(
+            Rk[ka][:, :, None, :],
+            Tk[ka][:, :, None, :],
+            Rk[kb][:, None, :, :],
+            Tk[kb][:, None, :, :],
+        )
         total += 2.0 * float(np.einsum("pi,pij,pj->", wk[ka], Kab, wk[kb]))
     # same-piece pairs: split the inner integral at the outer node
     nqi = nq
@@ -480,9 +489,11 @@ def gauss_writhe(
         #   = (d_x t_y - d_y t_x) / (|d| (|d| - d_z)); lower half-line R(0) - u a (oriented +a):
         #   = (d_x t_y - d_y t_x) / (|d| (|d| + d_z)).
         cL = (dL[:, 0] * Tl[:, 1] - dL[:, 1] * Tl[:, 0]) / (
-            np.linalg.norm(dL, axis=1) * _plus_stable(dL * np.array([1.0, 1.0, -1.0])))
+            np.linalg.norm(dL, axis=1) * _plus_stable(dL * np.array([1.0, 1.0, -1.0]))
+        )
         c0 = (d0[:, 0] * Tl[:, 1] - d0[:, 1] * Tl[:, 0]) / (
-            np.linalg.norm(d0, axis=1) * _plus_stable(d0))
+            np.linalg.norm(d0, axis=1) * _plus_stable(d0)
+        )
         wr += float(w @ (cL + c0)) / (2.0 * np.pi)
     return wr
 
