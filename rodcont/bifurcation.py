@@ -322,55 +322,69 @@ def locate(
     scale = max(abs(flo), abs(fhi))
     h = NODE_SPACING * abs(ds)
     tol = max(loc.tolerance, 0.1 * h) if singular else loc.tolerance
-    for _ in range(max_iterations):
-        s = (lo * fhi - hi * flo) / (fhi - flo)
-        if not lo < s < hi:
-            s = 0.5 * (lo + hi)
-        # start from the converged point nearest in s: late trials then converge at once
-        near = min(known, key=lambda k: abs(k[0] - s)) if warm else None
-        P = loc.trial(s, near)
-        if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
-            s = 0.5 * (lo + hi)
-            P = loc.trial(s, None)
-        if P is None:
-            if hi - lo > 1e-6 * abs(ds):
-                log.warning(
-                    "location failed: corrector does not converge near s=%.3g "
-                    "(between steps %d and %d)",
-                    s,
-                    A.step,
-                    B.step,
-                )
-                return s, None
+    interpolate = singular and h > 0
+    while True:
+        for _ in range(max_iterations):
+            s = (lo * fhi - hi * flo) / (fhi - flo)
+            if not lo < s < hi:
+                s = 0.5 * (lo + hi)
+            # start from the converged point nearest in s: late trials then converge at once
+            near = min(known, key=lambda k: abs(k[0] - s)) if warm else None
+            P = loc.trial(s, near)
+            if P is None and hi - lo > 1e-6 * abs(ds):  # far from converged: bisect instead
+                s = 0.5 * (lo + hi)
+                P = loc.trial(s, None)
+            if P is None:
+                if hi - lo > 1e-6 * abs(ds):
+                    log.warning(
+                        "location failed: corrector does not converge near s=%.3g "
+                        "(between steps %d and %d)",
+                        s,
+                        A.step,
+                        B.step,
+                    )
+                    return s, None
+                break
+            fs = fn(P)
+            P.fac = None  # trial points are tested once: release their factorisation
+            known.append((s, P))
+            best_f_before = best_f
+            if abs(fs) < best_f:
+                best, best_s, best_f = P, s, abs(fs)
+            if fs * fhi > 0:  # the end kept twice in a row gets its value scaled down
+                m = 1.0 - fs / fhi
+                hi, fhi = s, fs
+                if side == -1:
+                    flo *= m if m > 0 else 0.5
+                side = -1
+            elif fs * flo > 0:
+                m = 1.0 - fs / flo
+                lo, flo = s, fs
+                if side == 1:
+                    fhi *= m if m > 0 else 0.5
+                side = 1
+            else:
+                break
+            stalled = stalled + 1 if abs(fs) > 0.5 * best_f_before else 0
+            if hi - lo <= tol or abs(fs) <= 1e-15 * scale or abs(s - s_prev) <= tol or stalled >= 3:
+                break  # bracket or step below tolerance, or the test at its noise level
+            s_prev = s
+        if not interpolate:
             break
-        fs = fn(P)
-        P.fac = None  # trial points are tested once: release their factorisation
-        known.append((s, P))
-        best_f_before = best_f
-        if abs(fs) < best_f:
-            best, best_s, best_f = P, s, abs(fs)
-        if fs * fhi > 0:  # the end kept twice in a row gets its value scaled down
-            m = 1.0 - fs / fhi
-            hi, fhi = s, fs
-            if side == -1:
-                flo *= m if m > 0 else 0.5
-            side = -1
-        elif fs * flo > 0:
-            m = 1.0 - fs / flo
-            lo, flo = s, fs
-            if side == 1:
-                fhi *= m if m > 0 else 0.5
-            side = 1
-        else:
-            break
-        stalled = stalled + 1 if abs(fs) > 0.5 * best_f_before else 0
-        if hi - lo <= tol or abs(fs) <= 1e-15 * scale or abs(s - s_prev) <= tol or stalled >= 3:
-            break  # bracket or step below tolerance, or the test at its noise level
-        s_prev = s
-    if singular and h > 0:
+        interpolate = False
         found = _zero_from_nodes(loc, fn, best_s, h, known)
         if found is not None:
             best_s, best = found
+            break
+        # the nodes failed (a corrector, or no real root): trials to the full tolerance
+        log.warning(
+            "branch point near s=%.6g (between steps %d and %d): interpolation "
+            "nodes failed; located by trials to the tolerance instead",
+            best_s,
+            A.step,
+            B.step,
+        )
+        tol, stalled = loc.tolerance, 0
     if not best.monitors:
         best.monitors = loc.monitors(best)
     return best_s, best

@@ -770,6 +770,15 @@ class Continuer:
         if both:
             sw = replace(sw, side="both")
         run_settings = self.set
+        first = min(
+            abs(sw.ds if sw.ds is not None else run_settings.ds),
+            sw.ds_max if sw.ds_max is not None else run_settings.ds_max,
+        )
+        if first < run_settings.ds_min:
+            raise ValueError(
+                f"switch: first step {first:g} (min of |ds| and ds_max) is below "
+                f"ds_min = {run_settings.ds_min:g}"
+            )
         self.set = sw.applied_to(run_settings)
         try:
             self._check_observable(self.set)

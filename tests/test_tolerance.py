@@ -124,3 +124,33 @@ def test_accepted_points_error_below_tolerance(chord):
     # λ ≈ 3.46 near the fold where the convergence constant is large
     for tol in (1e-4, 1e-6, 1e-8):
         assert _bratu_point_errors(tol, chord) <= 0.6 * tol, tol
+
+
+def test_failed_interpolation_nodes_fall_back_to_trials(monkeypatch, caplog):
+    from rodcont import bifurcation
+
+    monkeypatch.setattr(bifurcation, "_zero_from_nodes", lambda *a, **k: None)
+    with caplog.at_level("WARNING"):
+        bp = _secondary_bp(1e-8, chord=False)
+    assert any("interpolation nodes failed" in r.message for r in caplog.records)
+    # trials to the full tolerance near the singular point (measured 8.1e-11), not the
+    # 3e-4-of-a-step search that precedes the nodes
+    assert abs(bp.params["P"] - ends_meet()) < 1e-9
+
+
+def test_switch_first_step_below_ds_min_is_refused():
+    from rodcont.continuation import SwitchSettings
+    from rodcont.problems import elastica
+
+    prob = elastica.build()
+    coll = Collocation(prob, 10, 4, ["P", "Q"])
+    cont = Continuer(
+        coll,
+        NewtonCorrector(),
+        Settings("P", ds=5, ds_max=5, max_steps=20, bounds={"P": (-1, 50)}),
+        prob.parameters,
+    )
+    br = cont.follow(cont.start(initial_guess(coll, prob, cont.mesh)))
+    bp = [p for p in br.special if p.type == "BP"][0]
+    with pytest.raises(ValueError, match="below ds_min"):
+        cont.switch(bp, settings=SwitchSettings(ds_max=1e-9))
