@@ -112,6 +112,12 @@ def _clamp_left(a):
     return [a["left", "theta"], a["left", "x"], a["left", "y"]]
 
 
+def _moment_factor(a, b, p, seg: str):
+    """``m_start + m_end − √P θ_end`` of a free piece ending at a point contact or a clamp:
+    the regular form of its end's tangency (the module docstring's "point")."""
+    return a[seg, "m"] + b[seg, "m"] - ca.sqrt(p["P"]) * b[seg, "theta"]
+
+
 def _continuity(b, a, left: str, right: str):
     return [b[left, k] - a[right, k] for k in STATES]
 
@@ -161,7 +167,7 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
             lambda a, b, p: (
                 [
                     b["left", "y"] - p["h"],
-                    a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"],
+                    _moment_factor(a, b, p, "left"),
                 ]
                 + _continuity(b, a, "left", "right")
             ),
@@ -170,7 +176,7 @@ def build(structure: str, h: float = 0.1, P: float = 0.0) -> BVP:
             "clamp_right",
             lambda a, b, p: [
                 b["right", "y"],
-                a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"],
+                _moment_factor(a, b, p, "right"),
             ],
         )
         prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
@@ -231,7 +237,7 @@ def _two_contacts(prob: BVP) -> None:
         lambda a, b, p: (
             [
                 b["left", "y"] - p["h"],
-                a["left", "m"] + b["left", "m"] - ca.sqrt(p["P"]) * b["left", "theta"],
+                _moment_factor(a, b, p, "left"),
             ]
             + _continuity(b, a, "left", "mid")
         ),
@@ -246,7 +252,7 @@ def _two_contacts(prob: BVP) -> None:
         "clamp_right",
         lambda a, b, p: [
             b["right", "y"],
-            a["right", "m"] + b["right", "m"] - ca.sqrt(p["P"]) * b["right", "theta"],
+            _moment_factor(a, b, p, "right"),
         ],
     )
     prob.add_monitor("contact_moment", lambda sol: sol.end("m", "left"))
